@@ -1,0 +1,53 @@
+"""gkpca: human motion de-noising with (greedy) kernel PCA.
+
+A Rust engine (kernels, greedy reduced-set selection, kernel PCA, fixed-point pre-images,
+PCA) behind scikit-learn style estimators, after Tangkuampien & Suter, "Human motion
+de-noising via greedy kernel PCA filtering" (ICPR 2006).
+
+Examples
+--------
+>>> import numpy as np, gkpca
+>>> t = np.linspace(0, 2 * np.pi, 100)
+>>> X = np.c_[np.cos(t), np.sin(t), np.cos(2 * t)]
+>>> Z = gkpca.KernelPCADenoiser(n_components=6).fit(X).denoise(X + 0.05)
+>>> Z.shape
+(100, 3)
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from ._base import DenoiseInfo, check_array, mean_squared_error, median_distance
+from ._estimators import KernelPCADenoiser, PCADenoiser
+from ._greedy import GreedyKernelPCADenoiser, GreedySelection, greedy_select
+from ._io import load, save
+from .exceptions import InputError, NotFittedError, NumericalError
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "DenoiseInfo",
+    "GreedyKernelPCADenoiser",
+    "GreedySelection",
+    "InputError",
+    "KernelPCADenoiser",
+    "NotFittedError",
+    "NumericalError",
+    "PCADenoiser",
+    "check_array",
+    "greedy_select",
+    "load",
+    "mean_squared_error",
+    "median_distance",
+    "save",
+]
+
+
+def __getattr__(name: str) -> Any:
+    # Submodules with heavier imports load on first use.
+    if name in ("mocap", "viz", "cli", "experiments", "tune"):
+        import importlib
+
+        return importlib.import_module(f".{name}", __name__)
+    raise AttributeError(f"module 'gkpca' has no attribute {name!r}")

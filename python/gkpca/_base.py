@@ -1,0 +1,298 @@
+"""Shared machinery of the estimators: parameters, validation, diagnostics."""
+
+from __future__ import annotations
+
+import inspect
+import numbers
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .exceptions import InputError, NotFittedError
+
+#: Rows sampled (evenly spaced, deterministic) to estimate the median pairwise distance.
+MEDIAN_SAMPLE = 2000
+
+
+def check_array(X: ArrayLike, name: str = "X") -> NDArray[np.float64]:
+    """Convert ``X`` to a C-contiguous float64 matrix of poses, or raise ``InputError``.
+
+    Parameters
+    ----------
+    X : array_like of shape (n_frames, n_values)
+        Real numbers; integers and booleans are converted.
+    name : str
+        The argument's name, used in error messages.
+
+    Returns
+    -------
+    ndarray of shape (n_frames, n_values), float64
+
+    Examples
+    --------
+    >>> check_array([[1, 2], [3, 4]]).dtype
+    dtype('float64')
+    """
+    arr = np.asarray(X)
+    if arr.dtype.kind not in "biuf":
+        raise InputError(
+            f"{name} must hold real numbers, got dtype {arr.dtype} (shape {arr.shape})"
+        )
+    if arr.ndim != 2:
+        raise InputError(f"{name} must be 2-D (frames × values), got shape {arr.shape}")
+    if arr.shape[0] == 0:
+        raise InputError(f"{name} has no rows (shape {arr.shape}); at least one pose is required")
+    if arr.shape[1] == 0:
+        raise InputError(f"{name} has no columns (shape {arr.shape})")
+    out = np.ascontiguousarray(arr, dtype=np.float64)
+    bad = ~np.isfinite(out)
+    if bad.any():
+        r, c = (int(v) for v in np.argwhere(bad)[0])
+        raise InputError(
+            f"{name} contains a non-finite value ({out[r, c]}) at row {r}, column {c}"
+            f" (shape {out.shape})"
+        )
+    return out
+
+
+def check_int(value: Any, name: str, low: int, high: int | None = None) -> int:
+    """Check that ``value`` is an integer in ``[low, high]``; return it as ``int``.
+
+    Examples
+    --------
+    >>> check_int(3, "k", 1, 5)
+    3
+    """
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+        raise InputError(f"{name} must be an integer, got {value!r}")
+    v = int(value)
+    if v < low or (high is not None and v > high):
+        rng = f">= {low}" if high is None else f"in [{low}, {high}]"
+        raise InputError(f"{name} must be {rng}, got {v}")
+    return v
+
+
+def check_float(value: Any, name: str, *, positive: bool = False) -> float:
+    """Check that ``value`` is a finite real number (``> 0`` if ``positive``, else ``>= 0``).
+
+    Examples
+    --------
+    >>> check_float(0.5, "tol")
+    0.5
+    """
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise InputError(f"{name} must be a real number, got {value!r}")
+    v = float(value)
+    if not np.isfinite(v) or (v <= 0 if positive else v < 0):
+        raise InputError(f"{name} must be finite and {'> 0' if positive else '>= 0'}, got {v}")
+    return v
+
+
+def check_choice(value: Any, name: str, choices: tuple[str, ...]) -> str:
+    """Check that ``value`` is one of ``choices``.
+
+    Examples
+    --------
+    >>> check_choice("input", "init", ("input", "nearest"))
+    'input'
+    """
+    if value not in choices:
+        raise InputError(f"{name} must be one of {choices}, got {value!r}")
+    return str(value)
+
+
+def check_n_jobs(n_jobs: Any) -> int | None:
+    """``None`` or ``-1``: every core (rayon's pool); otherwise an integer ``>= 1``.
+
+    Examples
+    --------
+    >>> check_n_jobs(-1) is None
+    True
+    """
+    if n_jobs is None or (not isinstance(n_jobs, bool) and n_jobs == -1):
+        return None
+    return check_int(n_jobs, "n_jobs", 1)
+
+
+def median_distance(X: ArrayLike) -> float:
+    """The median Euclidean distance between distinct rows of ``X``: the default ``sigma``.
+
+    For more than ``MEDIAN_SAMPLE`` rows, the median is taken over ``MEDIAN_SAMPLE`` evenly
+    spaced rows (deterministic). Returns 1.0 when every row is identical.
+
+    Examples
+    --------
+    >>> median_distance([[0.0], [1.0], [3.0]])
+    2.0
+    """
+    A = check_array(X)
+    if A.shape[0] > MEDIAN_SAMPLE:
+        A = A[np.linspace(0, A.shape[0] - 1, MEDIAN_SAMPLE).astype(np.int64)]
+    sq = np.einsum("ij,ij->i", A, A)
+    d2 = np.maximum(sq[:, None] + sq[None, :] - 2.0 * (A @ A.T), 0.0)
+    iu = np.triu_indices(A.shape[0], k=1)
+    if iu[0].size == 0:
+        return 1.0
+    med = float(np.median(np.sqrt(d2[iu])))
+    return med if med > 0 else 1.0
+
+
+@dataclass(frozen=True)
+class DenoiseInfo:
+    """Per-pose diagnostics of the last ``denoise`` call.
+
+    Attributes
+    ----------
+    n_iter : ndarray of int64
+        Fixed-point iterations per pose (0 for exact pre-images).
+    converged : ndarray of bool
+        Whether the step tolerance was reached.
+    restarted : ndarray of bool
+        Whether the iteration restarted from the nearest training pose after its denominator
+        collapsed.
+    flagged : ndarray of bool
+        Whether the restart collapsed too and the best candidate seen was returned.
+    feature_distance : ndarray of float64
+        Final feature-space distance ``|Phi(z) - P Phi(x)|^2``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> info = DenoiseInfo(np.array([3]), np.array([True]), np.array([False]),
+    ...                    np.array([False]), np.array([0.1]))
+    >>> info.n_converged
+    1
+    """
+
+    n_iter: NDArray[np.int64]
+    converged: NDArray[np.bool_]
+    restarted: NDArray[np.bool_]
+    flagged: NDArray[np.bool_]
+    feature_distance: NDArray[np.float64]
+
+    @property
+    def n_converged(self) -> int:
+        """Number of poses whose iteration converged."""
+        return int(np.count_nonzero(self.converged))
+
+    @property
+    def n_flagged(self) -> int:
+        """Number of flagged poses."""
+        return int(np.count_nonzero(self.flagged))
+
+
+class BaseDenoiser:
+    """scikit-learn style base: ``get_params``/``set_params`` from the ``__init__`` signature,
+    a readable ``repr``, fitted-state checks and the shared ``score``.
+
+    ``__init__`` of a subclass only stores its arguments; ``fit`` validates them.
+    """
+
+    @classmethod
+    def _param_names(cls) -> list[str]:
+        sig = inspect.signature(cls.__init__)
+        return [p for p in sig.parameters if p != "self"]
+
+    def get_params(self, deep: bool = True) -> dict[str, Any]:
+        """Parameters of this estimator, as passed to ``__init__``.
+
+        Examples
+        --------
+        >>> from gkpca import KernelPCADenoiser
+        >>> KernelPCADenoiser(sigma=2.0).get_params()["sigma"]
+        2.0
+        """
+        return {name: getattr(self, name) for name in self._param_names()}
+
+    def set_params(self, **params: Any) -> BaseDenoiser:
+        """Set parameters; unknown names raise ``InputError``.
+
+        Examples
+        --------
+        >>> from gkpca import KernelPCADenoiser
+        >>> KernelPCADenoiser().set_params(n_components=4).n_components
+        4
+        """
+        valid = set(self._param_names())
+        for key, value in params.items():
+            if key not in valid:
+                raise InputError(
+                    f"invalid parameter {key!r} for {type(self).__name__}; valid: {sorted(valid)}"
+                )
+            setattr(self, key, value)
+        return self
+
+    def __repr__(self) -> str:
+        sig = inspect.signature(type(self).__init__)
+        changed = [
+            f"{k}={v!r}"
+            for k, v in self.get_params().items()
+            if sig.parameters[k].default is inspect.Parameter.empty
+            or not _same(v, sig.parameters[k].default)
+        ]
+        return f"{type(self).__name__}({', '.join(changed)})"
+
+    def _check_fitted(self) -> None:
+        if not hasattr(self, "n_features_in_"):
+            raise NotFittedError(
+                f"this {type(self).__name__} instance is not fitted yet; call fit(X) first"
+            )
+
+    def _check_input(self, X: ArrayLike, name: str = "X") -> NDArray[np.float64]:
+        self._check_fitted()
+        A = check_array(X, name)
+        if A.shape[1] != self.n_features_in_:
+            raise InputError(
+                f"{name} has {A.shape[1]} values per pose (shape {A.shape}), but "
+                f"{type(self).__name__} was fitted with {self.n_features_in_}"
+            )
+        return A
+
+    def denoise(self, X: ArrayLike) -> NDArray[np.float64]:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def score(self, X_noisy: ArrayLike, X_clean: ArrayLike) -> float:
+        """Negative mean squared pose error of de-noising ``X_noisy`` against ``X_clean``.
+
+        ``-1/N sum_i |x_i - x^_i|^2`` (the seed's C, negated so that larger is better, as
+        scikit-learn's model selection expects).
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from gkpca import PCADenoiser
+        >>> X = np.random.default_rng(0).normal(size=(20, 3))
+        >>> PCADenoiser(n_components=3).fit(X).score(X, X) > -1e-20
+        True
+        """
+        clean = self._check_input(X_clean, "X_clean")
+        noisy = self._check_input(X_noisy, "X_noisy")
+        if noisy.shape != clean.shape:
+            raise InputError(
+                f"X_noisy and X_clean must have the same shape, got {noisy.shape} and {clean.shape}"
+            )
+        return -mean_squared_error(clean, self.denoise(noisy))
+
+
+def mean_squared_error(X: ArrayLike, Y: ArrayLike) -> float:
+    """The seed's error ``C = 1/N sum_i |x_i - y_i|^2`` (squared norm per pose, averaged).
+
+    Examples
+    --------
+    >>> mean_squared_error([[0.0, 0.0]], [[3.0, 4.0]])
+    25.0
+    """
+    A = np.asarray(X, dtype=np.float64)
+    B = np.asarray(Y, dtype=np.float64)
+    if A.shape != B.shape:
+        raise InputError(f"shapes differ: {A.shape} and {B.shape}")
+    return float(np.mean(np.sum((A - B) ** 2, axis=1)))
+
+
+def _same(a: Any, b: Any) -> bool:
+    try:
+        return bool(a == b) and type(a) is type(b)
+    except Exception:  # arrays and other exotic values
+        return False

@@ -1,0 +1,210 @@
+"""Type stubs of the Rust extension ``gkpca._core`` (engine bindings)."""
+
+from typing import Any, final
+
+import numpy as np
+from numpy.typing import NDArray
+
+_F64 = NDArray[np.float64]
+
+__all__ = [
+    "InputError",
+    "NumericalError",
+    "KernelPcaModel",
+    "PcaModel",
+    "kernel_block",
+    "gram",
+]
+
+class InputError(ValueError): ...
+class NumericalError(RuntimeError): ...
+
+def kernel_block(
+    a: _F64,
+    b: _F64,
+    kernel: str = "gaussian",
+    sigma: float = 1.0,
+    degree: int = 3,
+    gamma: float = 1.0,
+    coef0: float = 1.0,
+    n_jobs: int | None = None,
+) -> _F64: ...
+def gram(
+    x: _F64,
+    kernel: str = "gaussian",
+    sigma: float = 1.0,
+    degree: int = 3,
+    gamma: float = 1.0,
+    coef0: float = 1.0,
+    n_jobs: int | None = None,
+) -> _F64: ...
+
+@final
+class KernelPcaModel:
+    @staticmethod
+    def fit(
+        x: _F64,
+        n_components: int,
+        kernel: str = "gaussian",
+        sigma: float = 1.0,
+        degree: int = 3,
+        gamma: float = 1.0,
+        coef0: float = 1.0,
+        eigen_solver: str = "auto",
+        n_jobs: int | None = None,
+    ) -> KernelPcaModel: ...
+    @staticmethod
+    def from_parts(
+        x_train: _F64,
+        alpha: _F64,
+        eigenvalues: _F64,
+        col_mean: _F64,
+        k_mean: float,
+        kernel: str = "gaussian",
+        sigma: float = 1.0,
+        degree: int = 3,
+        gamma: float = 1.0,
+        coef0: float = 1.0,
+    ) -> KernelPcaModel: ...
+    def transform(
+        self, x: _F64, n_components: int | None = None, n_jobs: int | None = None
+    ) -> _F64: ...
+    def gamma(self, x: _F64, n_components: int | None = None, n_jobs: int | None = None) -> _F64: ...
+    def feature_space_error(
+        self, x: _F64, n_components: int | None = None, n_jobs: int | None = None
+    ) -> _F64: ...
+    def denoise(
+        self,
+        x: _F64,
+        max_iter: int = 500,
+        tol: float = 1e-07,
+        init: str = "input",
+        n_components: int | None = None,
+        n_jobs: int | None = None,
+    ) -> tuple[_F64, dict[str, Any]]: ...
+    @property
+    def x_train(self) -> _F64: ...
+    @property
+    def alpha(self) -> _F64: ...
+    @property
+    def eigenvalues(self) -> _F64: ...
+    @property
+    def col_mean(self) -> _F64: ...
+    @property
+    def k_mean(self) -> float: ...
+    @property
+    def n_components(self) -> int: ...
+
+@final
+class PcaModel:
+    @staticmethod
+    def fit(x: _F64, n_components: int) -> PcaModel: ...
+    @staticmethod
+    def from_parts(mean: _F64, components: _F64, explained_variance: _F64) -> PcaModel: ...
+    def transform(self, x: _F64) -> _F64: ...
+    def denoise(self, x: _F64) -> _F64: ...
+    @property
+    def mean(self) -> _F64: ...
+    @property
+    def components(self) -> _F64: ...
+    @property
+    def explained_variance(self) -> _F64: ...
+
+# ---- greedy KPCA (rust/gkpca-python/src/greedy.rs) ------------------------------------------
+_I64 = NDArray[np.int64]
+
+def greedy_select(
+    x: _F64,
+    kernel: str = "gaussian",
+    sigma: float = 1.0,
+    degree: int = 3,
+    gamma: float = 1.0,
+    coef0: float = 1.0,
+    selection: str = "greedy",
+    lookahead: int = 10,
+    n_basis: int | None = None,
+    fraction: float | None = None,
+    tol: float | None = None,
+    tol_mean: float | None = None,
+    seed: int = 0,
+    return_factor: bool = False,
+    n_jobs: int | None = None,
+) -> dict[str, Any]: ...
+
+@final
+class GreedyKpcaModel:
+    @staticmethod
+    def fit(
+        x: _F64,
+        n_components: int | None = None,
+        default_components: int = 32,
+        basis: str = "subset",
+        kernel: str = "gaussian",
+        sigma: float = 1.0,
+        degree: int = 3,
+        gamma: float = 1.0,
+        coef0: float = 1.0,
+        selection: str = "greedy",
+        lookahead: int = 10,
+        n_basis: int | None = None,
+        fraction: float | None = None,
+        tol: float | None = None,
+        tol_mean: float | None = None,
+        seed: int = 0,
+        eigen_solver: str = "auto",
+        n_jobs: int | None = None,
+    ) -> GreedyKpcaModel: ...
+    @staticmethod
+    def from_parts(
+        x_basis: _F64,
+        alpha: _F64,
+        eigenvalues: _F64,
+        mean_coef: _F64,
+        basis: str = "subset",
+        indices: _I64 | None = None,
+        residual_mean: _F64 | None = None,
+        residual_max: _F64 | None = None,
+        stop: str = "count",
+        kernel: str = "gaussian",
+        sigma: float = 1.0,
+        degree: int = 3,
+        gamma: float = 1.0,
+        coef0: float = 1.0,
+    ) -> GreedyKpcaModel: ...
+    def transform(self, x: _F64, n_components: int | None = None, n_jobs: int | None = None) -> _F64: ...
+    def gamma(self, x: _F64, n_components: int | None = None, n_jobs: int | None = None) -> _F64: ...
+    def feature_space_error(
+        self, x: _F64, n_components: int | None = None, n_jobs: int | None = None
+    ) -> _F64: ...
+    def denoise(
+        self,
+        x: _F64,
+        max_iter: int = 500,
+        tol: float = 1e-07,
+        init: str = "input",
+        n_components: int | None = None,
+        n_jobs: int | None = None,
+    ) -> tuple[_F64, dict[str, Any]]: ...
+    @property
+    def x_basis(self) -> _F64: ...
+    @property
+    def alpha(self) -> _F64: ...
+    @property
+    def eigenvalues(self) -> _F64: ...
+    @property
+    def mean_coef(self) -> _F64: ...
+    @property
+    def n_components(self) -> int: ...
+    @property
+    def n_basis(self) -> int: ...
+    @property
+    def basis(self) -> str: ...
+    @property
+    def basis_indices(self) -> _I64 | None: ...
+    @property
+    def residual_mean(self) -> _F64 | None: ...
+    @property
+    def residual_max(self) -> _F64 | None: ...
+    @property
+    def stop(self) -> str | None: ...
+# ---- end greedy KPCA --------------------------------------------------------------------------

@@ -1,0 +1,410 @@
+"""Greedy kernel PCA (GKPCA): a reduced training set chosen by greedy selection (Franc &
+Hlavac 2003), as in Tangkuampien & Suter (2006); projecting and de-noising a pose then costs M
+kernel evaluations instead of N."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from . import _core
+from ._base import check_array, check_choice, check_float, check_int, check_n_jobs
+from ._estimators import DEFAULT_COMPONENTS, EIGEN_SOLVERS, INITS, KernelPCADenoiser
+from .exceptions import InputError
+
+SELECTIONS = ("greedy", "lookahead", "rpcholesky", "uniform")
+BASES = ("subset", "nystrom")
+
+
+@dataclass(frozen=True)
+class GreedySelection:
+    """The result of :func:`greedy_select`.
+
+    Attributes
+    ----------
+    indices : ndarray of int64, shape (M,)
+        Selected frames, in selection order.
+    residual_mean : ndarray of shape (M,)
+        Mean feature-space residual ``eps_MS`` (the seed's eqs. 7 and 9) after each step.
+    residual_max : ndarray of shape (M,)
+        Largest residual after each step.
+    residuals : ndarray of shape (N,)
+        Final residual ``|Phi(x_i) - P Phi(x_i)|^2`` of every frame (0 for selected frames).
+    stop : str
+        What stopped the selection: "count" (``n_basis``/``fraction``), "tol", "tol_mean" or
+        "exhausted" (every frame lies in the span of the selected ones).
+    sigma : float
+        The Gaussian width used.
+    factor : ndarray of shape (N, M) or None
+        The pivoted Cholesky factor ``G`` (``G G^T`` approximates the kernel matrix), if asked.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from gkpca import greedy_select
+    >>> X = np.random.default_rng(0).normal(size=(50, 3))
+    >>> s = greedy_select(X, sigma=1.0, n_basis=5)
+    >>> s.indices.shape, s.stop
+    ((5,), 'count')
+    """
+
+    indices: NDArray[np.int64]
+    residual_mean: NDArray[np.float64]
+    residual_max: NDArray[np.float64]
+    residuals: NDArray[np.float64]
+    stop: str
+    sigma: float
+    factor: NDArray[np.float64] | None = None
+
+
+def _selection_kwargs(
+    n: int,
+    *,
+    n_basis: Any,
+    fraction: Any,
+    tol: Any,
+    tol_mean: Any,
+    selection: Any,
+    lookahead: Any,
+    random_state: Any,
+) -> dict[str, Any]:
+    """Validate the selection parameters (InputError naming the bad one)."""
+    sel = check_choice(selection, "selection", SELECTIONS)
+    depth = check_int(lookahead, "lookahead", 2)
+    nb = None if n_basis is None else check_int(n_basis, "n_basis", 1, n)
+    if fraction is None:
+        frac = None
+    else:
+        frac = check_float(fraction, "fraction", positive=True)
+        if frac > 1.0:
+            raise InputError(f"fraction must be in (0, 1], got {frac}")
+    return {
+        "selection": sel,
+        "lookahead": depth,
+        "n_basis": nb,
+        "fraction": None if nb is not None else frac,
+        "tol": None if tol is None else check_float(tol, "tol"),
+        "tol_mean": None if tol_mean is None else check_float(tol_mean, "tol_mean"),
+        "seed": _seed(random_state),
+    }
+
+
+def _seed(random_state: Any) -> int:
+    """A 64-bit seed: an int as given; ``None`` draws one from NumPy's global generator (so
+    ``np.random.seed`` makes it reproducible); a ``np.random.Generator`` draws from it."""
+    if random_state is None:
+        return int(np.random.randint(0, 2**63 - 1, dtype=np.int64))
+    if isinstance(random_state, np.random.Generator):
+        return int(random_state.integers(0, 2**63 - 1))
+    if isinstance(random_state, np.random.RandomState):
+        return int(random_state.randint(0, 2**63 - 1, dtype=np.int64))
+    v = check_int(random_state, "random_state", 0)
+    if v >= 2**64:
+        raise InputError(f"random_state must be below 2**64, got {v}")
+    return v
+
+
+def greedy_select(
+    X: ArrayLike,
+    sigma: float | None = None,
+    *,
+    n_basis: int | None = None,
+    fraction: float | None = 0.3,
+    tol: float | None = None,
+    tol_mean: float | None = None,
+    selection: str = "greedy",
+    lookahead: int = 10,
+    random_state: Any = None,
+    kernel: str = "gaussian",
+    degree: int = 3,
+    gamma: float = 1.0,
+    coef0: float = 1.0,
+    return_factor: bool = False,
+    n_jobs: int | None = None,
+) -> GreedySelection:
+    """Select a reduced set of frames whose feature-space span represents all of ``X``.
+
+    The residual ``d_i = |Phi(x_i) - P Phi(x_i)|^2`` of every frame starts at ``k(x_i, x_i)``;
+    each step adds a frame and updates every residual through one new column of an incremental
+    pivoted Cholesky factor (memory ``O(N M)``, never ``N x N``).
+
+    Parameters
+    ----------
+    X : array_like of shape (n_frames, n_values)
+    sigma : float or None
+        Gaussian width; ``None``: the median distance between frames.
+    n_basis : int or None
+        Select at most this many frames (``1 <= n_basis <= n_frames``); overrides ``fraction``.
+    fraction : float or None, default=0.3
+        Select at most ``round(fraction * n_frames)`` frames, halves rounded up, at least 1
+        (``0 < fraction <= 1``).
+    tol : float or None
+        Stop once the largest residual is at most ``tol``.
+    tol_mean : float or None
+        Stop once the mean residual ``eps_MS`` is at most ``tol_mean``.
+    selection : {"greedy", "lookahead", "rpcholesky", "uniform"}
+        ``greedy``: the frame of largest residual (ties: lowest index), as in the seed;
+        ``lookahead``: Franc's greedyappx score with a ``lookahead``-step lookahead;
+        ``rpcholesky``: pivot sampled in proportion to the residual; ``uniform``: a random subset.
+    lookahead : int, default=10
+        Lookahead depth (``>= 2``) of ``selection="lookahead"``.
+    random_state : int, numpy Generator or None
+        Seed of the random variants.
+    kernel, degree, gamma, coef0 : the kernel (see :class:`KernelPCADenoiser`).
+    return_factor : bool
+        Also return the N x M factor.
+    n_jobs : int or None
+        Threads; the result does not depend on it.
+
+    Returns
+    -------
+    GreedySelection
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from gkpca import greedy_select
+    >>> X = np.random.default_rng(1).normal(size=(200, 4))
+    >>> s = greedy_select(X, sigma=2.0, tol_mean=1e-3, fraction=1.0)
+    >>> bool(s.residual_mean[-1] <= 1e-3), s.stop
+    (True, 'tol_mean')
+    """
+    A = check_array(X)
+    kw = KernelPCADenoiser(
+        sigma=sigma, kernel=kernel, degree=degree, gamma=gamma, coef0=coef0
+    )._kernel_kwargs(A)
+    skw = _selection_kwargs(
+        A.shape[0],
+        n_basis=n_basis,
+        fraction=fraction,
+        tol=tol,
+        tol_mean=tol_mean,
+        selection=selection,
+        lookahead=lookahead,
+        random_state=random_state,
+    )
+    out = _core.greedy_select(
+        A, return_factor=bool(return_factor), n_jobs=check_n_jobs(n_jobs), **kw, **skw
+    )
+    return GreedySelection(
+        indices=out["indices"],
+        residual_mean=out["residual_mean"],
+        residual_max=out["residual_max"],
+        residuals=out["residuals"],
+        stop=str(out["stop"]),
+        sigma=float(kw["sigma"]),
+        factor=out.get("factor"),
+    )
+
+
+class GreedyKernelPCADenoiser(KernelPCADenoiser):
+    """Greedy kernel PCA de-noiser (GKPCA, Tangkuampien & Suter 2006): kernel PCA over a
+    reduced set of training frames selected greedily, then the fixed-point pre-image.
+
+    The seed keeps 30% of the frames. Projection and de-noising cost M kernel evaluations per
+    pose (M: the number of basis frames) instead of N.
+
+    Parameters
+    ----------
+    n_components : int or None, default=None
+        Feature-space axes; ``None``: ``min(32, M)``. At most M.
+    sigma : float or None, default=None
+        Gaussian width; ``None``: the median distance between training poses.
+    fraction : float or None, default=0.3
+        Keep at most ``round(fraction * n_samples)`` frames; ignored when ``n_basis`` is given.
+    n_basis : int or None, default=None
+        Keep at most this many frames.
+    tol : float or None, default=None
+        Stop selecting once the largest feature-space residual is at most ``tol``.
+    tol_mean : float or None, default=None
+        Stop selecting once the mean residual ``eps_MS`` is at most ``tol_mean``.
+    selection : {"greedy", "lookahead", "rpcholesky", "uniform"}, default="greedy"
+        See :func:`greedy_select`.
+    basis : {"subset", "nystrom"}, default="subset"
+        ``subset``: kernel PCA of the selected frames alone (the seed). ``nystrom``: the
+        principal axes of all training frames projected onto the span of the selected ones
+        (Franc's greedykpca).
+    random_state : int, numpy Generator or None, default=None
+        Seed of the random selections.
+    lookahead : int, default=10
+        Depth of ``selection="lookahead"``.
+    kernel, degree, gamma, coef0, max_iter, init, eigen_solver, n_jobs :
+        As in :class:`KernelPCADenoiser`.
+    preimage_tol : float, default=1e-7
+        The pre-image step tolerance (``tol`` of :class:`KernelPCADenoiser`).
+
+    Attributes
+    ----------
+    basis_indices_ : ndarray of int64, shape (M,)
+        The basis frames' indices in the training set, in selection order.
+    residual_mean_, residual_max_ : ndarray of shape (M,)
+        Mean and largest residual after each selection step.
+    stop_ : str
+        What stopped the selection (see :class:`GreedySelection`).
+    X_fit_ : ndarray of shape (M, n_features)
+        The basis frames (the poses the expansions run over).
+    alphas_ : ndarray of shape (M, n_components_)
+        The axes expressed over the basis images: ``beta = alphas_^T k_B(x) - offset``.
+    mean_coef_ : ndarray of shape (M,)
+        Expansion of the mean over the basis images.
+    eigenvalues_, sigma_, n_components_, n_features_in_, denoise_info_ :
+        As in :class:`KernelPCADenoiser`.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from gkpca import GreedyKernelPCADenoiser
+    >>> t = np.linspace(0, 2 * np.pi, 300)
+    >>> X = np.c_[np.cos(t), np.sin(t)]
+    >>> noisy = X + np.random.default_rng(0).normal(scale=0.1, size=X.shape)
+    >>> est = GreedyKernelPCADenoiser(n_components=8, sigma=0.5).fit(X)
+    >>> est.basis_indices_.shape
+    (90,)
+    >>> Z = est.denoise(noisy)
+    >>> bool(np.mean((Z - X) ** 2) < np.mean((noisy - X) ** 2))
+    True
+    """
+
+    def __init__(
+        self,
+        n_components: int | None = None,
+        sigma: float | None = None,
+        fraction: float | None = 0.3,
+        n_basis: int | None = None,
+        tol: float | None = None,
+        tol_mean: float | None = None,
+        selection: str = "greedy",
+        basis: str = "subset",
+        random_state: Any = None,
+        lookahead: int = 10,
+        kernel: str = "gaussian",
+        degree: int = 3,
+        gamma: float = 1.0,
+        coef0: float = 1.0,
+        max_iter: int = 500,
+        preimage_tol: float = 1e-7,
+        init: str = "input",
+        eigen_solver: str = "auto",
+        n_jobs: int | None = None,
+    ) -> None:
+        self.n_components = n_components
+        self.sigma = sigma
+        self.fraction = fraction
+        self.n_basis = n_basis
+        self.tol = tol
+        self.tol_mean = tol_mean
+        self.selection = selection
+        self.basis = basis
+        self.random_state = random_state
+        self.lookahead = lookahead
+        self.kernel = kernel
+        self.degree = degree
+        self.gamma = gamma
+        self.coef0 = coef0
+        self.max_iter = max_iter
+        self.preimage_tol = preimage_tol
+        self.init = init
+        self.eigen_solver = eigen_solver
+        self.n_jobs = n_jobs
+
+    def _preimage_kwargs(self) -> dict[str, Any]:
+        return {
+            "max_iter": check_int(self.max_iter, "max_iter", 1),
+            "tol": check_float(self.preimage_tol, "preimage_tol"),
+            "init": check_choice(self.init, "init", INITS),
+            "n_jobs": check_n_jobs(self.n_jobs),
+        }
+
+    def fit(self, X: ArrayLike, y: object = None) -> GreedyKernelPCADenoiser:
+        """Select the basis frames among ``X`` (n_frames × n_values) and fit the axes."""
+        A = check_array(X)
+        n = A.shape[0]
+        k = None if self.n_components is None else check_int(self.n_components, "n_components", 1, n)
+        basis = check_choice(self.basis, "basis", BASES)
+        kw = self._kernel_kwargs(A)
+        self._preimage_kwargs()
+        solver = check_choice(self.eigen_solver, "eigen_solver", EIGEN_SOLVERS)
+        skw = _selection_kwargs(
+            n,
+            n_basis=self.n_basis,
+            fraction=self.fraction,
+            tol=self.tol,
+            tol_mean=self.tol_mean,
+            selection=self.selection,
+            lookahead=self.lookahead,
+            random_state=self.random_state,
+        )
+        model = _core.GreedyKpcaModel.fit(
+            A,
+            k,
+            default_components=DEFAULT_COMPONENTS,
+            basis=basis,
+            eigen_solver=solver,
+            n_jobs=check_n_jobs(self.n_jobs),
+            **kw,
+            **skw,
+        )
+        self.seed_ = int(skw["seed"])
+        self._set_model(model, kw)
+        return self
+
+    def _set_model(self, model: Any, kw: dict[str, Any]) -> None:
+        self._model = model
+        self.kernel_params_ = dict(kw)
+        self.sigma_ = float(kw["sigma"])
+        self.X_fit_ = model.x_basis
+        self.alphas_ = model.alpha
+        self.eigenvalues_ = model.eigenvalues
+        self.mean_coef_ = model.mean_coef
+        self.basis_indices_ = model.basis_indices
+        self.residual_mean_ = model.residual_mean
+        self.residual_max_ = model.residual_max
+        self.stop_ = model.stop
+        self.n_components_ = int(model.n_components)
+        self.n_basis_ = int(model.n_basis)
+        self.n_features_in_ = int(self.X_fit_.shape[1])
+
+    def expansion(self, X: ArrayLike) -> NDArray[np.float64]:
+        """Coefficients ``gamma`` (n_poses × M) of the projections over the basis images
+        (in selection order): ``P Phi(x) = sum_s gamma_s Phi(X_fit_[s])``."""
+        return super().expansion(X)
+
+    # -- persistence ------------------------------------------------------------------------
+    def _state_arrays(self) -> dict[str, NDArray[Any]]:
+        return {
+            "x_basis": self.X_fit_,
+            "alpha": self.alphas_,
+            "eigenvalues": self.eigenvalues_,
+            "mean_coef": self.mean_coef_,
+            "basis_indices": np.asarray(self.basis_indices_, dtype=np.int64),
+            "residual_mean": self.residual_mean_,
+            "residual_max": self.residual_max_,
+        }
+
+    def _state_scalars(self) -> dict[str, Any]:
+        return {
+            "kernel_params": self.kernel_params_,
+            "basis": self._model.basis,
+            "stop": self.stop_,
+            "seed": self.seed_,
+        }
+
+    def _restore(self, scalars: dict[str, Any], arrays: dict[str, NDArray[Any]]) -> None:
+        kw = dict(scalars["kernel_params"])
+        model = _core.GreedyKpcaModel.from_parts(
+            arrays["x_basis"],
+            arrays["alpha"],
+            arrays["eigenvalues"],
+            arrays["mean_coef"],
+            basis=str(scalars["basis"]),
+            indices=np.ascontiguousarray(arrays["basis_indices"], dtype=np.int64),
+            residual_mean=arrays["residual_mean"],
+            residual_max=arrays["residual_max"],
+            stop=str(scalars["stop"]),
+            **kw,
+        )
+        self.seed_ = int(scalars["seed"])
+        self._set_model(model, kw)

@@ -1,0 +1,615 @@
+"""The ``gkpca`` command: fit de-noisers on motion files, de-noise, add noise, draw, demo.
+
+Run ``gkpca --help`` or ``gkpca <command> --help``. Inputs are BVH or AMC
+files (an AMC finds its ``<subject>.asf`` beside it, or use ``--asf``), or the
+built-in procedural motions ``procedural:walking`` / ``procedural:boxing``
+(optionally ``procedural:walking:SEED``). Errors print one line,
+``gkpca: error: ...``, and exit with status 1 (2 for usage errors). Outputs are
+written atomically and never over an input file.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import IO, Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = ["main", "Progress"]
+
+PROCEDURAL_PREFIX = "procedural:"
+DEFAULT_PROCEDURAL_FRAMES = 480
+
+
+class CommandError(Exception):
+    """A user-facing failure, printed as ``gkpca: error: <message>``."""
+
+
+class Progress:
+    """A tiny progress bar on a stream (stderr by default).
+
+    On a terminal it redraws one line; otherwise it prints a single summary
+    line when closed. Use as a context manager.
+
+    Parameters
+    ----------
+    total : int
+        Number of steps.
+    label : str
+    stream : file-like, optional
+    enabled : bool, optional
+        False silences it entirely.
+
+    Examples
+    --------
+    >>> import io
+    >>> buf = io.StringIO()
+    >>> with Progress(3, "work", stream=buf) as bar:
+    ...     for _ in range(3):
+    ...         bar.advance()
+    >>> buf.getvalue().startswith("work: 3/3")
+    True
+    """
+
+    def __init__(
+        self, total: int, label: str, stream: IO[str] | None = None, enabled: bool = True
+    ) -> None:
+        self.total = max(int(total), 1)
+        self.label = label
+        self.stream = stream if stream is not None else sys.stderr
+        self.enabled = enabled
+        self.done = 0
+        self.start = time.perf_counter()
+        isatty = getattr(self.stream, "isatty", None)
+        self.live = bool(enabled and callable(isatty) and isatty())
+
+    def __enter__(self) -> Progress:
+        self._draw()
+        return self
+
+    def advance(self, n: int = 1) -> None:
+        """Record ``n`` more finished steps."""
+        self.done = min(self.total, self.done + n)
+        self._draw()
+
+    def _draw(self) -> None:
+        if not self.live:
+            return
+        width = 24
+        filled = int(width * self.done / self.total)
+        bar = "#" * filled + "-" * (width - filled)
+        self.stream.write(f"\r{self.label} [{bar}] {self.done}/{self.total}")
+        self.stream.flush()
+
+    def __exit__(self, *exc: object) -> None:
+        if not self.enabled:
+            return
+        elapsed = time.perf_counter() - self.start
+        prefix = "\r" if self.live else ""
+        self.stream.write(f"{prefix}{self.label}: {self.done}/{self.total} in {elapsed:.2f} s\n")
+        self.stream.flush()
+
+
+# --------------------------------------------------------------------------- helpers
+def _mocap() -> Any:
+    from . import mocap
+
+    return mocap
+
+
+def _estimators() -> Any:
+    try:
+        import gkpca
+    except ImportError as exc:  # pragma: no cover - only without the built extension
+        raise CommandError(
+            f"the gkpca estimators are unavailable ({exc}); build the extension"
+        ) from exc
+    return gkpca
+
+
+def _load_motion(spec: str, asf: str | None = None, drop: Any = "auto") -> Any:
+    mocap = _mocap()
+    if spec.startswith(PROCEDURAL_PREFIX):
+        parts = spec[len(PROCEDURAL_PREFIX) :].split(":")
+        seed = 0
+        if len(parts) > 2 or not parts[0]:
+            raise CommandError(f"bad procedural motion {spec!r}; use procedural:walking[:SEED]")
+        if len(parts) == 2:
+            try:
+                seed = int(parts[1])
+            except ValueError:
+                raise CommandError(f"bad seed in {spec!r}") from None
+        try:
+            return mocap.procedural.generate(
+                parts[0], n_frames=DEFAULT_PROCEDURAL_FRAMES, seed=seed
+            )
+        except ValueError as exc:
+            raise CommandError(str(exc)) from None
+    return mocap.load(spec, skeleton=asf, drop_reference_frame=drop)
+
+
+def _same_file(a: str | os.PathLike[str], b: str | os.PathLike[str]) -> bool:
+    pa, pb = Path(a), Path(b)
+    try:
+        if pa.exists() and pb.exists():
+            return os.path.samefile(pa, pb)
+    except OSError:
+        pass
+    return pa.resolve() == pb.resolve()
+
+
+def _check_output(output: str, inputs: Sequence[str | None]) -> Path:
+    out = Path(output)
+    for src in inputs:
+        if src and not src.startswith(PROCEDURAL_PREFIX) and _same_file(out, src):
+            raise CommandError(f"refusing to overwrite the input file {src}")
+    if out.exists() and out.is_dir():
+        raise CommandError(f"output {output} is a directory")
+    parent = out.parent if str(out.parent) else Path(".")
+    if not parent.is_dir():
+        raise CommandError(f"output directory {parent} does not exist")
+    return out
+
+
+def _drop_option(value: str) -> Any:
+    return {"auto": "auto", "yes": True, "no": False}[value]
+
+
+def _make_estimator(
+    method: str, n_components: int | None, sigma: float | None, fraction: float
+) -> Any:
+    gk = _estimators()
+    if method == "pca":
+        return gk.PCADenoiser(n_components=n_components)
+    if method == "kpca":
+        return gk.KernelPCADenoiser(n_components=n_components, sigma=sigma)
+    cls = getattr(gk, "GreedyKernelPCADenoiser", None)
+    if cls is None:
+        raise CommandError("GreedyKernelPCADenoiser is not available in this build of gkpca")
+    return cls(n_components=n_components, sigma=sigma, fraction=fraction)
+
+
+def _denoise_chunked(
+    est: Any, X: NDArray[np.float64], label: str, quiet: bool, chunk: int = 256
+) -> NDArray[np.float64]:
+    out = np.empty_like(X)
+    starts = range(0, len(X), chunk)
+    with Progress(len(starts), label, enabled=not quiet) as bar:
+        for s in starts:
+            out[s : s + chunk] = est.denoise(X[s : s + chunk])
+            bar.advance()
+    return out
+
+
+def _mse(A: NDArray[np.float64], B: NDArray[np.float64]) -> float:
+    """The seed's cost: mean over frames of the squared pose-vector error."""
+    return float(np.mean(np.sum((A - B) ** 2, axis=1)))
+
+
+# --------------------------------------------------------------------------- commands
+def cmd_fit(args: argparse.Namespace) -> int:
+    out = _check_output(args.output, list(args.train) + [args.asf])
+    motions = []
+    with Progress(len(args.train), "loading", enabled=not args.quiet) as bar:
+        for spec in args.train:
+            motions.append(_load_motion(spec, args.asf, _drop_option(args.drop_reference_frame)))
+            bar.advance()
+    dims = {m.n_pose_features for m in motions}
+    if len(dims) != 1:
+        raise CommandError(
+            f"training motions have different pose sizes {sorted(dims)}; use one skeleton"
+        )
+    columns = motions[0].pose_columns
+    for spec, m in zip(args.train, motions, strict=True):
+        if m.pose_columns != columns:
+            raise CommandError(f"{spec}: skeleton differs from {args.train[0]} (joint names)")
+    X = np.concatenate([m.poses for m in motions])
+    est = _make_estimator(args.method, args.n_components, args.sigma, args.fraction)
+    with Progress(
+        1, f"fitting {args.method} on {len(X)} poses x {X.shape[1]}", enabled=not args.quiet
+    ) as bar:
+        est.fit(X)
+        bar.advance()
+    est.save(str(out))
+    if not args.quiet:
+        print(f"wrote {out}", file=sys.stderr)
+    return 0
+
+
+def cmd_denoise(args: argparse.Namespace) -> int:
+    out = _check_output(args.output, [args.input, args.model, args.asf])
+    gk = _estimators()
+    est = gk.load(args.model)
+    motion = _load_motion(args.input, args.asf, _drop_option(args.drop_reference_frame))
+    X = motion.poses
+    expected = getattr(est, "n_features_in_", X.shape[1])
+    if expected != X.shape[1]:
+        raise CommandError(
+            f"model {args.model} was trained on {expected}-value poses, "
+            f"{args.input} gives {X.shape[1]} (a different skeleton?)"
+        )
+    Z = _denoise_chunked(est, X, "de-noising", args.quiet)
+    motion.with_poses(Z, twist=args.twist).save(out)
+    if not args.quiet:
+        print(f"wrote {out}", file=sys.stderr)
+    return 0
+
+
+def cmd_noise(args: argparse.Namespace) -> int:
+    out = _check_output(args.output, [args.input, args.asf])
+    if not (np.isfinite(args.std) and args.std >= 0):
+        raise CommandError(f"--std must be a non-negative number, got {args.std}")
+    motion = _load_motion(args.input, args.asf, _drop_option(args.drop_reference_frame))
+    rng = np.random.default_rng(args.seed)
+    noisy = motion.poses + rng.normal(0.0, args.std, motion.poses.shape)
+    motion.with_poses(noisy).save(out)
+    if not args.quiet:
+        print(f"wrote {out}", file=sys.stderr)
+    return 0
+
+
+def cmd_view(args: argparse.Namespace) -> int:
+    out = _check_output(args.output, list(args.inputs) + [args.asf])
+    suffix = out.suffix.lower()
+    if suffix not in (".gif", ".mp4", ".png", ".svg", ".pdf"):
+        raise CommandError(f"output must be .gif, .mp4, .png, .svg or .pdf, got {out.name!r}")
+    labels = args.labels.split(",") if args.labels else None
+    if labels is not None and len(labels) != len(args.inputs):
+        raise CommandError(f"--labels has {len(labels)} names for {len(args.inputs)} inputs")
+    motions = [
+        _load_motion(s, args.asf, _drop_option(args.drop_reference_frame)) for s in args.inputs
+    ]
+    _render(
+        motions, out, labels or [Path(s).stem if ":" not in s else s for s in args.inputs], args
+    )
+    print(out)
+    return 0
+
+
+def _render(motions: list[Any], out: Path, labels: list[str], args: argparse.Namespace) -> None:
+    try:
+        from . import viz
+    except ImportError as exc:  # pragma: no cover
+        raise CommandError(str(exc)) from None
+    try:
+        viz._pyplot()
+    except ImportError as exc:
+        raise CommandError(str(exc)) from None
+    with Progress(1, f"drawing {out.name}", enabled=not args.quiet) as bar:
+        if out.suffix.lower() in (".gif", ".mp4"):
+            viz.animate(
+                motions, out, labels, fps=args.fps, max_frames=args.max_frames, azimuth=args.azimuth
+            )
+        else:
+            viz.plot_strip(motions, out, labels, n_columns=args.columns, azimuth=args.azimuth)
+        bar.advance()
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    out = _check_output(args.output, [args.input, args.asf])
+    mocap = _mocap()
+    if args.input:
+        clean = _load_motion(args.input, args.asf, _drop_option(args.drop_reference_frame))
+        if args.frames:
+            clean = clean[: args.frames]
+    else:
+        clean = mocap.procedural.generate(args.motion, n_frames=args.frames or 480, seed=args.seed)
+    X = clean.poses
+    rng = np.random.default_rng(args.seed)
+    noisy = X + rng.normal(0.0, args.std, X.shape)
+    rows = [("noisy input", "-", "-", _mse(noisy, X), 0.0)]
+    results: dict[str, NDArray[np.float64]] = {}
+    methods = [("PCA", "pca"), ("KPCA", "kpca"), ("GKPCA", "gkpca")]
+    with Progress(len(methods), "de-noising with PCA, KPCA, GKPCA", enabled=not args.quiet) as bar:
+        for label, method in methods:
+            k = args.n_components if method != "pca" else args.pca_components
+            try:
+                est = _make_estimator(method, k, args.sigma, args.fraction)
+            except CommandError as exc:
+                print(f"gkpca: warning: {exc}; skipping {label}", file=sys.stderr)
+                bar.advance()
+                continue
+            t0 = time.perf_counter()
+            est.fit(X)
+            Z = est.denoise(noisy)
+            dt = time.perf_counter() - t0
+            results[label] = Z
+            basis = getattr(est, "basis_indices_", None)
+            n_train = len(X) if basis is None else len(basis)
+            rows.append(
+                (label, str(getattr(est, "n_components_", k)), str(n_train), _mse(Z, X), dt)
+            )
+            bar.advance()
+    source = args.input or f"procedural {args.motion} (seed {args.seed})"
+    print(
+        f"motion: {source}, {clean.n_frames} frames, {X.shape[1]} pose values; "
+        f"noise std {args.std:g}"
+    )
+    print(f"{'method':<12} {'components':>10} {'training':>9} {'mse':>10} {'seconds':>8}")
+    for name, comp, ntrain, mse, dt in rows:
+        print(f"{name:<12} {comp:>10} {ntrain:>9} {mse:>10.4f} {dt:>8.2f}")
+    best = "GKPCA" if "GKPCA" in results else ("KPCA" if "KPCA" in results else "PCA")
+    panels = [clean.with_poses(noisy)]
+    labels = ["noisy"]
+    for name in ("PCA", best) if best != "PCA" else ("PCA",):
+        if name in results:
+            panels.append(clean.with_poses(results[name]))
+            labels.append(name)
+    panels.append(clean)
+    labels.append("clean")
+    _render(panels, out, labels, args)
+    print(f"picture: {out}")
+    return 0
+
+
+# --------------------------------------------------------------------------- parser
+def _add_input_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--asf",
+        metavar="ASF",
+        help="ASF skeleton for AMC inputs (default: <subject>.asf beside the AMC)",
+    )
+    p.add_argument(
+        "--drop-reference-frame",
+        choices=("auto", "yes", "no"),
+        default="auto",
+        help="drop a leading reference pose (cgspeed BVH files have one); default: auto-detect",
+    )
+
+
+def _add_picture_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--fps", type=float, default=30.0, help="animation frame rate (default 30)")
+    p.add_argument(
+        "--max-frames", type=int, default=240, help="cap on animation frames (default 240)"
+    )
+    p.add_argument("--columns", type=int, default=6, help="frames in a PNG strip (default 6)")
+    p.add_argument(
+        "--azimuth", type=float, default=35.0, help="camera angle about the vertical, degrees"
+    )
+
+
+def _positive_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1: {text!r}")
+    return v
+
+
+def _fraction(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not 0 < v <= 1:
+        raise argparse.ArgumentTypeError(f"must be in (0, 1]: {text!r}")
+    return v
+
+
+def _positive_float(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not (np.isfinite(v) and v > 0):
+        raise argparse.ArgumentTypeError(f"must be positive: {text!r}")
+    return v
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of the ``gkpca`` command."""
+    parser = argparse.ArgumentParser(
+        prog="gkpca",
+        description="De-noise human motion capture with PCA, kernel PCA and greedy kernel PCA.",
+        epilog="Inputs: .bvh or .amc files, or procedural:walking / procedural:boxing[:SEED].",
+    )
+    parser.add_argument("-q", "--quiet", action="store_true", help="no progress output")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    sub.required = True
+
+    p = sub.add_parser(
+        "fit",
+        help="train a de-noiser on motion files",
+        description="Train a de-noiser on the pose vectors of one or more motions and save it.",
+    )
+    p.add_argument("train", nargs="+", metavar="TRAIN", help="training motion files")
+    p.add_argument("-o", "--output", required=True, metavar="MODEL", help="model file to write")
+    p.add_argument(
+        "--method",
+        choices=("pca", "kpca", "gkpca"),
+        default="gkpca",
+        help="de-noiser (default gkpca)",
+    )
+    p.add_argument(
+        "--n-components",
+        type=_positive_int,
+        default=None,
+        metavar="K",
+        help="principal components kept",
+    )
+    p.add_argument(
+        "--sigma",
+        type=_positive_float,
+        default=None,
+        metavar="S",
+        help="Gaussian kernel width (default: from the data)",
+    )
+    p.add_argument(
+        "--fraction",
+        type=_fraction,
+        default=0.3,
+        metavar="F",
+        help="GKPCA reduced-set fraction (default 0.3)",
+    )
+    _add_input_options(p)
+    p.set_defaults(func=cmd_fit)
+
+    p = sub.add_parser(
+        "denoise",
+        help="de-noise a motion file with a model",
+        description="De-noise a motion's poses with a saved model and write the result as BVH.",
+    )
+    p.add_argument("input", metavar="INPUT", help="motion file to de-noise")
+    p.add_argument(
+        "-m", "--model", required=True, metavar="MODEL", help="model written by 'gkpca fit'"
+    )
+    p.add_argument("-o", "--output", required=True, metavar="OUTPUT.bvh", help="BVH file to write")
+    p.add_argument(
+        "--twist",
+        choices=("original", "rest"),
+        default="original",
+        help="where bone twists come from (see Motion.with_poses)",
+    )
+    _add_input_options(p)
+    p.set_defaults(func=cmd_denoise)
+
+    p = sub.add_parser(
+        "noise",
+        help="add Gaussian noise to a motion's poses",
+        description="Add Gaussian noise in pose space and write the noisy motion as BVH "
+        "(rebuilt on the skeleton, so bone lengths stay).",
+    )
+    p.add_argument("input", metavar="INPUT")
+    p.add_argument(
+        "--std",
+        type=float,
+        required=True,
+        metavar="S",
+        help="noise standard deviation, in the file's length units",
+    )
+    p.add_argument("--seed", type=int, default=0, metavar="N", help="random seed (default 0)")
+    p.add_argument("-o", "--output", required=True, metavar="OUTPUT.bvh")
+    _add_input_options(p)
+    p.set_defaults(func=cmd_noise)
+
+    p = sub.add_parser(
+        "view",
+        help="draw motions side by side",
+        description="Draw stick figures of motions side by side: an animation "
+        "(.gif, .mp4 with ffmpeg) or a strip of frames (.png).",
+    )
+    p.add_argument("inputs", nargs="+", metavar="INPUT")
+    p.add_argument(
+        "-o", "--output", required=True, metavar="PICTURE", help="anim.gif, anim.mp4 or strip.png"
+    )
+    p.add_argument("--labels", help="comma-separated panel titles")
+    _add_input_options(p)
+    _add_picture_options(p)
+    p.set_defaults(func=cmd_view)
+
+    p = sub.add_parser(
+        "demo",
+        help="noise, de-noise with PCA/KPCA/GKPCA, print errors, draw",
+        description="Add noise to a motion (default: the procedural walk), de-noise it with "
+        "PCA, KPCA and GKPCA trained on the clean motion, print the error table and write "
+        "a picture.",
+    )
+    p.add_argument("--input", metavar="FILE", help="motion file instead of the procedural motion")
+    p.add_argument(
+        "--motion",
+        choices=("walking", "boxing"),
+        default="walking",
+        help="procedural motion (default walking)",
+    )
+    p.add_argument(
+        "--frames",
+        type=_positive_int,
+        default=None,
+        help="number of frames (procedural default 480; files: all)",
+    )
+    p.add_argument(
+        "--std", type=float, default=0.5, metavar="S", help="pose-space noise std (default 0.5)"
+    )
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument(
+        "--n-components",
+        type=_positive_int,
+        default=32,
+        metavar="K",
+        help="KPCA/GKPCA components (default 32)",
+    )
+    p.add_argument(
+        "--pca-components",
+        type=_positive_int,
+        default=8,
+        metavar="K",
+        help="PCA components (default 8)",
+    )
+    p.add_argument("--sigma", type=_positive_float, default=None, metavar="S")
+    p.add_argument("--fraction", type=_fraction, default=0.3, metavar="F")
+    p.add_argument(
+        "-o",
+        "--output",
+        default="gkpca-demo.gif",
+        metavar="PICTURE",
+        help="picture to write (default gkpca-demo.gif)",
+    )
+    _add_input_options(p)
+    _add_picture_options(p)
+    p.set_defaults(func=cmd_demo)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the ``gkpca`` command line; return the exit status.
+
+    Parameters
+    ----------
+    argv : sequence of str, optional
+        Arguments without the program name (default: ``sys.argv[1:]``).
+
+    Returns
+    -------
+    int
+        0 on success, 1 on a failure (one line on stderr), 2 on a usage error.
+
+    Examples
+    --------
+    >>> main(["noise", "procedural:walking", "--std", "0.1", "-o", "/nonexistent/x.bvh"])
+    1
+    """
+    parser = build_parser()
+    try:
+        args = parser.parse_args(None if argv is None else list(argv))
+    except SystemExit as exc:  # --help (0) or a usage error (2)
+        return int(exc.code or 0) if not isinstance(exc.code, str) else 2
+    try:
+        return int(args.func(args))
+    except KeyboardInterrupt:
+        print("gkpca: interrupted", file=sys.stderr)
+        return 130
+    except (
+        CommandError,
+        ValueError,
+        OSError,
+        RuntimeError,
+        ImportError,
+        KeyError,
+        TypeError,
+    ) as exc:
+        message = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        if isinstance(exc, OSError) and exc.filename and exc.filename not in message:
+            message = f"{exc.filename}: {message}"
+        print(f"gkpca: error: {message}", file=sys.stderr)
+        return 1
+    except Exception as exc:  # an internal bug: still one line, traceback on request
+        if os.environ.get("GKPCA_DEBUG"):
+            raise
+        print(
+            f"gkpca: error: internal error ({type(exc).__name__}: {exc}); "
+            "set GKPCA_DEBUG=1 for a traceback",
+            file=sys.stderr,
+        )
+        return 1
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

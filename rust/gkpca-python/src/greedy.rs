@@ -1,0 +1,296 @@
+//! Bindings of the reduced-set selection (`greedy_select`) and the GKPCA model
+//! (`GreedyKpcaModel`). Conversion, GIL release and error mapping only.
+
+use gkpca::greedy::{Basis, GreedyKpca, SelectionRecord};
+use gkpca::select::{SelectOptions, Selection, StopReason, select};
+use gkpca::{EigenSolver, preimage};
+use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2};
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+
+use crate::{PyRes, compute, denoised_to_py, kernel_spec, owned1, owned2, preimage_options};
+
+#[allow(clippy::too_many_arguments)]
+fn select_options(
+    selection: &str,
+    lookahead: usize,
+    n_basis: Option<usize>,
+    fraction: Option<f64>,
+    tol: Option<f64>,
+    tol_mean: Option<f64>,
+    seed: u64,
+) -> PyRes<SelectOptions> {
+    Ok(SelectOptions {
+        selection: Selection::parse(selection, lookahead)?,
+        n_basis,
+        fraction,
+        tol_max: tol,
+        tol_mean,
+        seed,
+    })
+}
+
+/// Reduced-set selection; returns a dict with `indices` (selection order), `residual_mean`,
+/// `residual_max` (per step), `residuals` (final, per frame), `stop` and, if asked, `factor`.
+#[pyfunction]
+#[pyo3(signature = (x, kernel="gaussian", sigma=1.0, degree=3, gamma=1.0, coef0=1.0, selection="greedy", lookahead=10, n_basis=None, fraction=None, tol=None, tol_mean=None, seed=0, return_factor=false, n_jobs=None))]
+#[allow(clippy::too_many_arguments)]
+fn greedy_select<'py>(
+    py: Python<'py>,
+    x: PyReadonlyArray2<'py, f64>,
+    kernel: &str,
+    sigma: f64,
+    degree: u32,
+    gamma: f64,
+    coef0: f64,
+    selection: &str,
+    lookahead: usize,
+    n_basis: Option<usize>,
+    fraction: Option<f64>,
+    tol: Option<f64>,
+    tol_mean: Option<f64>,
+    seed: u64,
+    return_factor: bool,
+    n_jobs: Option<usize>,
+) -> PyResult<Bound<'py, PyDict>> {
+    let spec = kernel_spec(kernel, sigma, degree, gamma, coef0)?;
+    let opts = select_options(selection, lookahead, n_basis, fraction, tol, tol_mean, seed)?;
+    let x = owned2(&x);
+    let s = compute(py, n_jobs, || select(x.view(), &spec, &opts))?;
+    let out = PyDict::new(py);
+    let idx: Vec<i64> = s.indices.iter().map(|&i| i as i64).collect();
+    out.set_item("indices", idx.into_pyarray(py))?;
+    out.set_item("residual_mean", s.residual_mean.into_pyarray(py))?;
+    out.set_item("residual_max", s.residual_max.into_pyarray(py))?;
+    out.set_item("residuals", s.residuals.into_pyarray(py))?;
+    out.set_item("stop", s.stop.name())?;
+    if return_factor {
+        out.set_item("factor", s.factor.into_pyarray(py))?;
+    }
+    Ok(out)
+}
+
+/// A fitted reduced-set kernel PCA model (engine object behind
+/// `gkpca.GreedyKernelPCADenoiser`).
+#[pyclass(module = "gkpca._core", name = "GreedyKpcaModel", frozen)]
+struct PyGreedyKpca {
+    inner: GreedyKpca,
+}
+
+#[pymethods]
+impl PyGreedyKpca {
+    /// Selects basis frames among the rows of `x` and fits the axes. `n_components=None`
+    /// keeps `min(default_components, M)` axes.
+    #[staticmethod]
+    #[pyo3(signature = (x, n_components=None, default_components=32, basis="subset", kernel="gaussian", sigma=1.0, degree=3, gamma=1.0, coef0=1.0, selection="greedy", lookahead=10, n_basis=None, fraction=None, tol=None, tol_mean=None, seed=0, eigen_solver="auto", n_jobs=None))]
+    #[allow(clippy::too_many_arguments)]
+    fn fit(
+        py: Python<'_>,
+        x: PyReadonlyArray2<'_, f64>,
+        n_components: Option<usize>,
+        default_components: usize,
+        basis: &str,
+        kernel: &str,
+        sigma: f64,
+        degree: u32,
+        gamma: f64,
+        coef0: f64,
+        selection: &str,
+        lookahead: usize,
+        n_basis: Option<usize>,
+        fraction: Option<f64>,
+        tol: Option<f64>,
+        tol_mean: Option<f64>,
+        seed: u64,
+        eigen_solver: &str,
+        n_jobs: Option<usize>,
+    ) -> PyRes<Self> {
+        let spec = kernel_spec(kernel, sigma, degree, gamma, coef0)?;
+        let basis = Basis::parse(basis)?;
+        let solver = EigenSolver::parse(eigen_solver)?;
+        let opts = select_options(selection, lookahead, n_basis, fraction, tol, tol_mean, seed)?;
+        let x = owned2(&x);
+        let inner = compute(py, n_jobs, || {
+            let sel = select(x.view(), &spec, &opts)?;
+            let k = n_components.unwrap_or(default_components.min(sel.indices.len()).max(1));
+            GreedyKpca::from_selection(x.view(), spec, sel, basis, k, solver)
+        })?;
+        Ok(PyGreedyKpca { inner })
+    }
+
+    /// Rebuilds a model from its arrays.
+    #[staticmethod]
+    #[pyo3(signature = (x_basis, alpha, eigenvalues, mean_coef, basis="subset", indices=None, residual_mean=None, residual_max=None, stop="count", kernel="gaussian", sigma=1.0, degree=3, gamma=1.0, coef0=1.0))]
+    #[allow(clippy::too_many_arguments)]
+    fn from_parts(
+        x_basis: PyReadonlyArray2<'_, f64>,
+        alpha: PyReadonlyArray2<'_, f64>,
+        eigenvalues: PyReadonlyArray1<'_, f64>,
+        mean_coef: PyReadonlyArray1<'_, f64>,
+        basis: &str,
+        indices: Option<PyReadonlyArray1<'_, i64>>,
+        residual_mean: Option<PyReadonlyArray1<'_, f64>>,
+        residual_max: Option<PyReadonlyArray1<'_, f64>>,
+        stop: &str,
+        kernel: &str,
+        sigma: f64,
+        degree: u32,
+        gamma: f64,
+        coef0: f64,
+    ) -> PyRes<Self> {
+        let spec = kernel_spec(kernel, sigma, degree, gamma, coef0)?;
+        let record = match (indices, residual_mean, residual_max) {
+            (Some(i), Some(a), Some(b)) => {
+                let raw = i.as_array();
+                if raw.iter().any(|&v| v < 0) {
+                    return Err(gkpca::GkpcaError::Format("negative basis index".into()).into());
+                }
+                Some(SelectionRecord {
+                    indices: raw.iter().map(|&v| v as usize).collect(),
+                    residual_mean: a.as_array().to_vec(),
+                    residual_max: b.as_array().to_vec(),
+                    stop: StopReason::parse(stop)?,
+                })
+            }
+            _ => None,
+        };
+        let inner = GreedyKpca::from_parts(
+            spec,
+            Basis::parse(basis)?,
+            owned2(&x_basis),
+            owned2(&alpha),
+            owned1(&eigenvalues),
+            owned1(&mean_coef),
+            record,
+        )?;
+        Ok(PyGreedyKpca { inner })
+    }
+
+    /// Coordinates on the first `n_components` axes.
+    #[pyo3(signature = (x, n_components=None, n_jobs=None))]
+    fn transform<'py>(
+        &self,
+        py: Python<'py>,
+        x: PyReadonlyArray2<'py, f64>,
+        n_components: Option<usize>,
+        n_jobs: Option<usize>,
+    ) -> PyRes<Bound<'py, PyArray2<f64>>> {
+        let x = owned2(&x);
+        let b = compute(py, n_jobs, || {
+            self.inner.transform_k(x.view(), n_components)
+        })?;
+        Ok(b.into_pyarray(py))
+    }
+
+    /// Expansion coefficients γ of the projected points over the basis frames.
+    #[pyo3(signature = (x, n_components=None, n_jobs=None))]
+    fn gamma<'py>(
+        &self,
+        py: Python<'py>,
+        x: PyReadonlyArray2<'py, f64>,
+        n_components: Option<usize>,
+        n_jobs: Option<usize>,
+    ) -> PyRes<Bound<'py, PyArray2<f64>>> {
+        let x = owned2(&x);
+        let g = compute(py, n_jobs, || self.inner.gamma(x.view(), n_components))?;
+        Ok(g.into_pyarray(py))
+    }
+
+    /// Feature-space reconstruction error |Φ(x) - PΦ(x)|² per row.
+    #[pyo3(signature = (x, n_components=None, n_jobs=None))]
+    fn feature_space_error<'py>(
+        &self,
+        py: Python<'py>,
+        x: PyReadonlyArray2<'py, f64>,
+        n_components: Option<usize>,
+        n_jobs: Option<usize>,
+    ) -> PyRes<Bound<'py, PyArray1<f64>>> {
+        let x = owned2(&x);
+        let e = compute(py, n_jobs, || {
+            self.inner.feature_space_error(x.view(), n_components)
+        })?;
+        Ok(e.into_pyarray(py))
+    }
+
+    /// De-noises the rows of `x`; returns (poses, diagnostics).
+    #[pyo3(signature = (x, max_iter=500, tol=1e-7, init="input", n_components=None, n_jobs=None))]
+    #[allow(clippy::too_many_arguments, clippy::type_complexity)]
+    fn denoise<'py>(
+        &self,
+        py: Python<'py>,
+        x: PyReadonlyArray2<'py, f64>,
+        max_iter: usize,
+        tol: f64,
+        init: &str,
+        n_components: Option<usize>,
+        n_jobs: Option<usize>,
+    ) -> PyResult<(Bound<'py, PyArray2<f64>>, Bound<'py, PyDict>)> {
+        let opts = preimage_options(max_iter, tol, init, n_components)?;
+        let x = owned2(&x);
+        let d = compute(py, n_jobs, || {
+            preimage::denoise(&self.inner, x.view(), &opts)
+        })?;
+        denoised_to_py(py, d)
+    }
+
+    /// The basis frames, M × d, in selection order.
+    #[getter]
+    fn x_basis<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
+        self.inner.basis_x().to_owned().into_pyarray(py)
+    }
+    #[getter]
+    fn alpha<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
+        self.inner.alpha().to_owned().into_pyarray(py)
+    }
+    #[getter]
+    fn eigenvalues<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        self.inner.eigenvalues().to_owned().into_pyarray(py)
+    }
+    #[getter]
+    fn mean_coef<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        self.inner.mean_coef().to_owned().into_pyarray(py)
+    }
+    #[getter]
+    fn n_components(&self) -> usize {
+        self.inner.n_components()
+    }
+    #[getter]
+    fn n_basis(&self) -> usize {
+        self.inner.n_basis()
+    }
+    #[getter]
+    fn basis(&self) -> &'static str {
+        self.inner.basis_kind().name()
+    }
+    /// Indices of the basis frames in the training set (selection order), or None.
+    #[getter]
+    fn basis_indices<'py>(&self, py: Python<'py>) -> Option<Bound<'py, PyArray1<i64>>> {
+        self.inner.selection().map(|r| {
+            let v: Vec<i64> = r.indices.iter().map(|&i| i as i64).collect();
+            v.into_pyarray(py)
+        })
+    }
+    #[getter]
+    fn residual_mean<'py>(&self, py: Python<'py>) -> Option<Bound<'py, PyArray1<f64>>> {
+        self.inner
+            .selection()
+            .map(|r| r.residual_mean.clone().into_pyarray(py))
+    }
+    #[getter]
+    fn residual_max<'py>(&self, py: Python<'py>) -> Option<Bound<'py, PyArray1<f64>>> {
+        self.inner
+            .selection()
+            .map(|r| r.residual_max.clone().into_pyarray(py))
+    }
+    #[getter]
+    fn stop(&self) -> Option<&'static str> {
+        self.inner.selection().map(|r| r.stop.name())
+    }
+}
+
+/// Adds the greedy KPCA functions and classes to the module.
+pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<PyGreedyKpca>()?;
+    m.add_function(wrap_pyfunction!(greedy_select, m)?)?;
+    Ok(())
+}

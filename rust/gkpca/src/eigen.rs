@@ -1,0 +1,200 @@
+//! Top-k eigenpairs of symmetric matrices with faer: a dense self-adjoint eigendecomposition,
+//! or a partial (restarted Lanczos / Krylov–Schur) solver when k is much smaller than n.
+
+use faer::{
+    Col, Mat, MatRef, Par,
+    diag::Diag,
+    dyn_stack::{MemBuffer, MemStack},
+    linalg::evd::{ComputeEigenvectors, self_adjoint_evd, self_adjoint_evd_scratch},
+    matrix_free::eigen::{
+        PartialEigenParams, partial_self_adjoint_eigen, partial_self_adjoint_eigen_scratch,
+    },
+};
+use ndarray::{Array1, Array2, ArrayView2};
+
+use crate::error::{GkpcaError, Result, invalid};
+
+/// Which eigensolver computes the top eigenpairs.
+///
+/// # Example
+/// ```
+/// use gkpca::EigenSolver;
+/// assert_eq!(EigenSolver::Auto.resolve(5000, 32), EigenSolver::Lanczos);
+/// assert_eq!(EigenSolver::Auto.resolve(300, 32), EigenSolver::Dense);
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum EigenSolver {
+    /// Dense for small matrices or many components, Lanczos otherwise.
+    Auto,
+    /// Full dense self-adjoint eigendecomposition, O(n³).
+    Dense,
+    /// Partial Krylov solver for the k largest eigenpairs, O(n²·k) per restart.
+    Lanczos,
+}
+
+impl EigenSolver {
+    /// The concrete solver `Auto` picks for an `n × n` matrix and `k` eigenpairs: Lanczos when
+    /// `n > 600` and `10·k < n`, dense otherwise.
+    pub fn resolve(self, n: usize, k: usize) -> EigenSolver {
+        match self {
+            EigenSolver::Auto if n > 600 && 10 * k < n => EigenSolver::Lanczos,
+            EigenSolver::Auto => EigenSolver::Dense,
+            other => other,
+        }
+    }
+
+    /// Parses "auto", "dense" or "lanczos" (also "arpack").
+    ///
+    /// # Example
+    /// ```
+    /// assert!(gkpca::EigenSolver::parse("qr").is_err());
+    /// ```
+    pub fn parse(name: &str) -> Result<Self> {
+        match name {
+            "auto" => Ok(EigenSolver::Auto),
+            "dense" => Ok(EigenSolver::Dense),
+            "lanczos" | "arpack" => Ok(EigenSolver::Lanczos),
+            other => Err(invalid(
+                "eigen_solver",
+                format!("unknown solver {other:?}; expected \"auto\", \"dense\" or \"lanczos\""),
+            )),
+        }
+    }
+}
+
+/// The `k` largest eigenpairs of the symmetric matrix `a`, eigenvalues descending, eigenvectors
+/// as the columns of the returned `n × k` matrix, each with its largest-magnitude entry positive
+/// (a deterministic sign convention).
+///
+/// Lanczos falls back to the dense solver when it does not converge on all `k` pairs.
+///
+/// # Example
+/// ```
+/// use gkpca::{eigen::top_eigenpairs, EigenSolver};
+/// use ndarray::array;
+/// let a = array![[2.0, 0.0], [0.0, 1.0]];
+/// let (vals, vecs) = top_eigenpairs(a.view(), 1, EigenSolver::Dense).unwrap();
+/// assert!((vals[0] - 2.0).abs() < 1e-12);
+/// assert!((vecs[[0, 0]] - 1.0).abs() < 1e-12);
+/// ```
+pub fn top_eigenpairs(
+    a: ArrayView2<'_, f64>,
+    k: usize,
+    solver: EigenSolver,
+) -> Result<(Array1<f64>, Array2<f64>)> {
+    let n = a.nrows();
+    if a.ncols() != n {
+        return Err(GkpcaError::ShapeMismatch {
+            what: "a",
+            expected: "a square matrix".into(),
+            got: format!("({}, {})", a.nrows(), a.ncols()),
+        });
+    }
+    let k = k.min(n);
+    if k == 0 {
+        return Ok((Array1::zeros(0), Array2::zeros((n, 0))));
+    }
+    let a = a.as_standard_layout();
+    // Symmetric, so the row-major buffer read as column-major is the same matrix.
+    let m = MatRef::from_column_major_slice(a.as_slice().expect("contiguous"), n, n);
+    let (mut vals, mut vecs) = match solver.resolve(n, k) {
+        EigenSolver::Lanczos => match lanczos(m, k) {
+            Some(pair) => pair,
+            None => dense(m, k)?,
+        },
+        _ => dense(m, k)?,
+    };
+    // Sort descending (Lanczos returns by magnitude).
+    let mut order: Vec<usize> = (0..vals.len()).collect();
+    order.sort_by(|&i, &j| vals[j].total_cmp(&vals[i]).then(i.cmp(&j)));
+    vals = order.iter().map(|&i| vals[i]).collect();
+    vecs = Array2::from_shape_fn((n, k), |(r, c)| vecs[[r, order[c]]]);
+    fix_signs(&mut vecs);
+    Ok((vals, vecs))
+}
+
+fn dense(m: MatRef<'_, f64>, k: usize) -> Result<(Array1<f64>, Array2<f64>)> {
+    let n = m.nrows();
+    let par = Par::Seq;
+    let mut u = Mat::<f64>::zeros(n, n);
+    let mut s = Diag::<f64>::zeros(n);
+    let mut buf = MemBuffer::new(self_adjoint_evd_scratch::<f64>(
+        n,
+        ComputeEigenvectors::Yes,
+        par,
+        Default::default(),
+    ));
+    self_adjoint_evd(
+        m,
+        s.as_mut(),
+        Some(u.as_mut()),
+        par,
+        MemStack::new(&mut buf),
+        Default::default(),
+    )
+    .map_err(|e| GkpcaError::Numerical {
+        stage: "dense eigendecomposition",
+        reason: format!("{e:?}"),
+    })?;
+    // Ascending order: the top k are the last k.
+    let vals = Array1::from_shape_fn(k, |c| s[n - 1 - c]);
+    let vecs = Array2::from_shape_fn((n, k), |(r, c)| u[(r, n - 1 - c)]);
+    Ok((vals, vecs))
+}
+
+fn lanczos(m: MatRef<'_, f64>, k: usize) -> Option<(Array1<f64>, Array2<f64>)> {
+    let n = m.nrows();
+    let par = Par::Seq;
+    let params = PartialEigenParams {
+        min_dim: (2 * k).max(32).min(n),
+        max_dim: (4 * k).max(64).min(n),
+        ..Default::default()
+    };
+    // A fixed, deterministic start vector that is not the constant vector (the null vector of
+    // a centred kernel matrix).
+    let mut state = 0x9E37_79B9_7F4A_7C15u64;
+    let v0 = Col::<f64>::from_fn(n, |_| {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+    });
+    let norm = v0.norm_l2();
+    let v0 = v0 * faer::Scale(1.0 / norm);
+    let mut vecs = Mat::<f64>::zeros(n, k);
+    let mut vals = vec![0.0; k];
+    let mut buf = MemBuffer::new(partial_self_adjoint_eigen_scratch::<f64>(
+        &m, k, par, params,
+    ));
+    let info = partial_self_adjoint_eigen(
+        vecs.as_mut(),
+        &mut vals,
+        &m,
+        v0.as_ref(),
+        f64::EPSILON * 128.0,
+        par,
+        MemStack::new(&mut buf),
+        params,
+    );
+    if info.n_converged_eigen < k || vals.iter().any(|v| !v.is_finite()) {
+        return None;
+    }
+    let vals = Array1::from(vals);
+    let vecs = Array2::from_shape_fn((n, k), |(r, c)| vecs[(r, c)]);
+    Some((vals, vecs))
+}
+
+/// Flips each column so that its largest-magnitude entry (first on ties) is positive.
+pub(crate) fn fix_signs(vecs: &mut Array2<f64>) {
+    for mut col in vecs.columns_mut() {
+        let mut best = 0.0f64;
+        for &v in col.iter() {
+            if v.abs() > best.abs() {
+                best = v;
+            }
+        }
+        if best < 0.0 {
+            col.mapv_inplace(|v| -v);
+        }
+    }
+}

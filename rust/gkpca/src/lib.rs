@@ -1,0 +1,44 @@
+//! # gkpca
+//!
+//! The engine of gkpca: de-noising human motion capture with (greedy) kernel PCA, after
+//! Tangkuampien & Suter (ICPR 2006). Pure Rust, no Python: use it from any Rust program.
+//!
+//! - [`kernel`]: Gaussian, linear and polynomial kernels; kernel blocks as GEMM work.
+//! - [`kpca`]: kernel PCA fit, projection and the expansion over the training images.
+//! - [`preimage`]: the fixed-point pre-image of Mika et al. (1999), parallel over poses.
+//! - [`pca`]: linear PCA, the baseline de-noiser.
+//! - [`eigen`]: top-k eigenpairs (dense or Lanczos) with faer.
+//! - [`error`]: the error type; bad input never panics.
+//!
+//! # Example
+//! ```
+//! use gkpca::{EigenSolver, KernelPca, KernelSpec, KpcaOptions, PreimageOptions};
+//! use ndarray::Array2;
+//! let x = Array2::from_shape_fn((40, 2), |(i, j)| {
+//!     let t = i as f64 / 6.0;
+//!     if j == 0 { t.cos() } else { t.sin() }
+//! });
+//! let opts = KpcaOptions { n_components: 4, eigen_solver: EigenSolver::Auto };
+//! let model = KernelPca::fit(x.view(), KernelSpec::gaussian(0.8).unwrap(), opts).unwrap();
+//! let out = gkpca::preimage::denoise(&model, x.view(), &PreimageOptions::default()).unwrap();
+//! assert_eq!(out.poses.shape(), x.shape());
+//! ```
+
+pub mod eigen;
+pub mod error;
+pub mod fastexp;
+pub mod kernel;
+pub mod kpca;
+pub mod pca;
+pub mod preimage;
+pub mod validate;
+
+pub use eigen::EigenSolver;
+pub use error::{GkpcaError, Result};
+pub use kernel::{Kernel, KernelSpec};
+pub use kpca::{KernelPca, KpcaOptions};
+pub use pca::Pca;
+pub use preimage::{Denoised, PreimageInit, PreimageOptions, Projector};
+pub mod greedy;
+pub mod parallel;
+pub mod select;

@@ -19,7 +19,8 @@ build: $(STAMP)
 	$(VENV)/bin/maturin develop --release --quiet
 
 demo: build
-	$(VPY) -m gkpca demo
+	mkdir -p out
+	$(VPY) -m gkpca demo -o out/demo.gif
 
 test-rust:
 	cargo test --workspace --release

@@ -27,17 +27,21 @@ import json, resource, sys, time
 import numpy as np
 import gkpca
 
-n, d, m, selection, threads = int(sys.argv[1]), int(sys.argv[2]), int(sys.argv[3]), sys.argv[4], sys.argv[5]
+n, d, m = (int(v) for v in sys.argv[1:4])
+selection, threads = sys.argv[4], sys.argv[5]
 rng = np.random.default_rng(0)
 t = rng.uniform(0, 2 * np.pi, size=(n, 1))
 phases = np.hstack([np.sin(k * t + rng.uniform(0, 6)) for k in range(1, 4)] +
                    [np.cos(k * t) for k in range(1, 4)])
-X = np.ascontiguousarray(np.tanh(phases @ rng.normal(size=(6, d))) + 0.05 * rng.normal(size=(n, d)))
+X = np.tanh(phases @ rng.normal(size=(6, d))) + 0.05 * rng.normal(size=(n, d))
+X = np.ascontiguousarray(X)
 sigma = gkpca.median_distance(X)
 rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
 n_jobs = None if threads == "all" else int(threads)
 t0 = time.perf_counter()
-s = gkpca.greedy_select(X, sigma=sigma, n_basis=m, selection=selection, random_state=0, n_jobs=n_jobs)
+s = gkpca.greedy_select(
+    X, sigma=sigma, n_basis=m, selection=selection, random_state=0, n_jobs=n_jobs
+)
 dt = time.perf_counter() - t0
 peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
 print(json.dumps({"n": n, "d": d, "m": int(len(s.indices)), "seconds": dt, "peak_rss": peak,
@@ -66,9 +70,13 @@ def main() -> None:
     args = ap.parse_args()
     print(
         f"# greedy_select, selection={args.selection}, d={args.d}, M={args.m}, "
-        f"threads={args.threads} ({os.cpu_count()} cpus), {platform.processor() or platform.machine()}"
+        f"threads={args.threads} ({os.cpu_count()} cpus), "
+        f"{platform.processor() or platform.machine()}"
     )
-    head = f"{'N':>9} {'M':>5} {'time s':>9} {'peak GiB':>9} {'before GiB':>10} {'8NM GiB':>8} {'mean res':>10} {'max res':>10}"
+    head = (
+        f"{'N':>9} {'M':>5} {'time s':>9} {'peak GiB':>9} {'before GiB':>10} "
+        f"{'8NM GiB':>8} {'mean res':>10} {'max res':>10}"
+    )
     print(head)
     rows = []
     for n in args.sizes:

@@ -112,7 +112,12 @@ def test_greedy_matches_numpy_oracle_on_random_data(X, sigma, seed):
 def test_selection_invariants_and_eq9(X, sigma, selection, seed):
     n = X.shape[0]
     s = greedy_select(
-        X, sigma=sigma, fraction=1.0, tol=1e-6, selection=selection, lookahead=3,
+        X,
+        sigma=sigma,
+        fraction=1.0,
+        tol=1e-6,
+        selection=selection,
+        lookahead=3,
         random_state=seed,
     )
     m = len(s.indices)
@@ -152,7 +157,9 @@ def test_stopping_rules(n, seed, selection, fraction, tol):
     assert len(f.indices) == min(max(1, int(np.floor(fraction * n + 0.5))), M)  # halves up
     np.testing.assert_array_equal(f.indices, full.indices[: len(f.indices)])
     k = max(1, M // 2)
-    b = greedy_select(X, sigma=1.0, n_basis=k, fraction=0.01, selection=selection, random_state=seed)
+    b = greedy_select(
+        X, sigma=1.0, n_basis=k, fraction=0.01, selection=selection, random_state=seed
+    )
     assert len(b.indices) == k and b.stop == "count"  # n_basis overrides fraction
     for name, curve in (("tol", full.residual_max), ("tol_mean", full.residual_mean)):
         s = greedy_select(
@@ -179,8 +186,14 @@ def test_deterministic_and_thread_count_independent():
     for selection in SELECTIONS:
         runs = [
             greedy_select(
-                X, sigma=2.0, n_basis=60, selection=selection, lookahead=3, random_state=5,
-                n_jobs=j, return_factor=True,
+                X,
+                sigma=2.0,
+                n_basis=60,
+                selection=selection,
+                lookahead=3,
+                random_state=5,
+                n_jobs=j,
+                return_factor=True,
             )
             for j in (1, 2, 1)
         ]
@@ -198,9 +211,9 @@ def test_seeded_variants_reproduce():
         c = greedy_select(X, sigma=1.0, n_basis=20, selection=selection, random_state=2)
         np.testing.assert_array_equal(a.indices, b.indices)
         assert not np.array_equal(a.indices, c.indices)
-        np.random.seed(11)
+        np.random.seed(11)  # noqa: NPY002 (random_state=None uses the global generator)
         d = greedy_select(X, sigma=1.0, n_basis=20, selection=selection)
-        np.random.seed(11)
+        np.random.seed(11)  # noqa: NPY002 (random_state=None uses the global generator)
         e = greedy_select(X, sigma=1.0, n_basis=20, selection=selection)
         np.testing.assert_array_equal(d.indices, e.indices)
 
@@ -209,8 +222,9 @@ def test_rpcholesky_first_pivot_follows_the_diagonal():
     X = np.array([[1.0], [2.0], [0.0], [3.0]])
     picks = np.array(
         [
-            greedy_select(X, kernel="linear", n_basis=1, selection="rpcholesky", random_state=s)
-            .indices[0]
+            greedy_select(
+                X, kernel="linear", n_basis=1, selection="rpcholesky", random_state=s
+            ).indices[0]
             for s in range(3000)
         ]
     )
@@ -230,9 +244,7 @@ def test_full_lookahead_minimises_the_next_mean_residual():
     assert not np.array_equal(g.indices, s.indices)
     for t in range(5):
         prev = list(s.indices[:t])
-        means = {
-            j: exact_residuals(K, prev + [j]).mean() for j in range(16) if j not in prev
-        }
+        means = {j: exact_residuals(K, prev + [j]).mean() for j in range(16) if j not in prev}
         assert s.residual_mean[t] <= min(means.values()) + 1e-10
 
 
@@ -300,14 +312,20 @@ def test_estimator_api_and_attributes():
     default = GreedyKernelPCADenoiser().fit(X)
     # min(32, M) = 30 requested; the centred 30 x 30 kernel matrix has rank 29.
     assert default.n_components_ == 29
-    assert repr(GreedyKernelPCADenoiser(basis="nystrom")) == "GreedyKernelPCADenoiser(basis='nystrom')"
+    assert (
+        repr(GreedyKernelPCADenoiser(basis="nystrom")) == "GreedyKernelPCADenoiser(basis='nystrom')"
+    )
 
 
 @pytest.mark.parametrize("selection", SELECTIONS)
 def test_subset_equals_kpca_trained_on_the_selected_frames(selection):
     X = np.random.default_rng(4).normal(size=(120, 3))
     est = GreedyKernelPCADenoiser(
-        n_components=6, sigma=1.2, fraction=0.25, selection=selection, random_state=1,
+        n_components=6,
+        sigma=1.2,
+        fraction=0.25,
+        selection=selection,
+        random_state=1,
         eigen_solver="dense",
     ).fit(X)
     ref = KernelPCADenoiser(n_components=6, sigma=1.2, eigen_solver="dense").fit(
@@ -347,7 +365,11 @@ def test_nystrom_with_every_frame_reproduces_kpca():
 def test_nystrom_is_kpca_of_the_nystrom_kernel(n, seed, sigma, fraction):
     X = np.random.default_rng(seed).normal(size=(n, 2))
     est = GreedyKernelPCADenoiser(
-        n_components=1, sigma=sigma, fraction=fraction, tol=1e-6, basis="nystrom",
+        n_components=1,
+        sigma=sigma,
+        fraction=fraction,
+        tol=1e-6,
+        basis="nystrom",
         eigen_solver="dense",
     ).fit(X)
     K = gauss_kernel(X, X, sigma)
@@ -366,8 +388,9 @@ def test_nystrom_is_kpca_of_the_nystrom_kernel(n, seed, sigma, fraction):
 @pytest.mark.parametrize("basis", ["subset", "nystrom"])
 def test_save_load_and_pickle_round_trip(tmp_path, basis):
     X = np.random.default_rng(1).normal(size=(80, 3))
-    est = GreedyKernelPCADenoiser(n_components=4, basis=basis, selection="rpcholesky",
-                                  random_state=3).fit(X)
+    est = GreedyKernelPCADenoiser(
+        n_components=4, basis=basis, selection="rpcholesky", random_state=3
+    ).fit(X)
     p = tmp_path / "m.gkpca"
     est.save(str(p))
     for back in (gkpca.load(str(p)), pickle.loads(pickle.dumps(est))):

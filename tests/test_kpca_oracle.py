@@ -250,7 +250,9 @@ def test_default_sigma_is_median_pairwise_distance():
 # pre-images
 # --------------------------------------------------------------------------------------------
 @pytest.mark.parametrize("init", ["input", "nearest"])
-@pytest.mark.parametrize(("kern", "n", "d", "k", "seed"), [c for c in CASES if c[0]["kernel"] == "gaussian"])
+@pytest.mark.parametrize(
+    ("kern", "n", "d", "k", "seed"), [c for c in CASES if c[0]["kernel"] == "gaussian"]
+)
 def test_fixed_point_iterates_match_numpy(kern, n, d, k, seed, init):
     """With tol=0 the iteration runs exactly max_iter steps: compare the iterate itself."""
     rng, X, oracle, est = _fit_pair(kern, n, d, k, seed)
@@ -266,7 +268,9 @@ def test_fixed_point_iterates_match_numpy(kern, n, d, k, seed, init):
 
 @pytest.mark.parametrize("tol", [1e-7, 1e-4])
 @pytest.mark.parametrize("init", ["input", "nearest"])
-@pytest.mark.parametrize(("kern", "n", "d", "k", "seed"), [c for c in CASES if c[0]["kernel"] == "gaussian"])
+@pytest.mark.parametrize(
+    ("kern", "n", "d", "k", "seed"), [c for c in CASES if c[0]["kernel"] == "gaussian"]
+)
 def test_preimage_matches_numpy_with_stopping_rule(kern, n, d, k, seed, init, tol):
     rng, X, oracle, est = _fit_pair(kern, n, d, k, seed)
     Y = np.vstack([X[rng.permutation(n)[:30]] + 0.2 * rng.normal(size=(30, d)), X[:3]])
@@ -397,13 +401,19 @@ def test_kernel_block_matches_naive(kern, blocks):
 
 @pytest.mark.parametrize("kern", KERNELS, ids=lambda k: str(k))
 @settings(deadline=None)
-@given(X=st.integers(1, 6).flatmap(lambda d: hnp.arrays(np.float64, st.tuples(small, st.just(d)), elements=coords)))
+@given(
+    X=st.integers(1, 6).flatmap(
+        lambda d: hnp.arrays(np.float64, st.tuples(small, st.just(d)), elements=coords)
+    )
+)
 def test_gram_symmetric_psd_and_naive(kern, X):
     K = _core.gram(X, **kern)
     n = X.shape[0]
     assert K.shape == (n, n)
     np.testing.assert_array_equal(K, K.T)  # exactly symmetric
-    np.testing.assert_allclose(K, naive_kernel(X, X, **kern), rtol=1e-12, atol=_kernel_tol(kern, X, X))
+    np.testing.assert_allclose(
+        K, naive_kernel(X, X, **kern), rtol=1e-12, atol=_kernel_tol(kern, X, X)
+    )
     if kern["kernel"] == "gaussian":
         assert np.all(np.diag(K) == 1.0)  # exact unit diagonal
     scale = max(1.0, float(np.abs(K).max()))
@@ -418,12 +428,16 @@ def test_gram_and_block_across_tiles(kern):
     Y = rng.normal(size=(131, 5))
     K = _core.gram(X, **kern)
     np.testing.assert_array_equal(K, K.T)
-    np.testing.assert_allclose(K, naive_kernel(X, X, **kern), rtol=1e-12, atol=_kernel_tol(kern, X, X))
+    np.testing.assert_allclose(
+        K, naive_kernel(X, X, **kern), rtol=1e-12, atol=_kernel_tol(kern, X, X)
+    )
     if kern["kernel"] == "gaussian":
         assert np.all(np.diag(K) == 1.0)
     assert np.linalg.eigvalsh(K).min() >= -1e-10 * 150 * max(1.0, float(np.abs(K).max()))
     KB = _core.kernel_block(Y, X, **kern)
-    np.testing.assert_allclose(KB, naive_kernel(Y, X, **kern), rtol=1e-12, atol=_kernel_tol(kern, Y, X))
+    np.testing.assert_allclose(
+        KB, naive_kernel(Y, X, **kern), rtol=1e-12, atol=_kernel_tol(kern, Y, X)
+    )
     # the symmetric path agrees with the general block on the same data
     np.testing.assert_allclose(_core.kernel_block(X, X, **kern), K, rtol=1e-14, atol=1e-14)
 

@@ -123,11 +123,13 @@ class PCADenoiser(_Persistent):
 
     def transform(self, X: ArrayLike) -> NDArray[np.float64]:
         """Coordinates of the poses on the principal axes."""
-        return self._model.transform(self._check_input(X))
+        A = self._check_input(X)  # first: raises NotFittedError before _model is read
+        return self._model.transform(A)
 
     def denoise(self, X: ArrayLike) -> NDArray[np.float64]:
         """Reconstruct the poses from their top principal coordinates (same shape as ``X``)."""
-        return self._model.denoise(self._check_input(X))
+        A = self._check_input(X)  # first: raises NotFittedError before _model is read
+        return self._model.denoise(A)
 
     def _state_arrays(self) -> dict[str, NDArray[Any]]:
         return {

@@ -96,7 +96,7 @@ def _seed(random_state: Any) -> int:
     """A 64-bit seed: an int as given; ``None`` draws one from NumPy's global generator (so
     ``np.random.seed`` makes it reproducible); a ``np.random.Generator`` draws from it."""
     if random_state is None:
-        return int(np.random.randint(0, 2**63 - 1, dtype=np.int64))
+        return int(np.random.randint(0, 2**63 - 1, dtype=np.int64))  # noqa: NPY002 (global, as sklearn)
     if isinstance(random_state, np.random.Generator):
         return int(random_state.integers(0, 2**63 - 1))
     if isinstance(random_state, np.random.RandomState):
@@ -140,7 +140,8 @@ def greedy_select(
         Select at most this many frames (``1 <= n_basis <= n_frames``); overrides ``fraction``.
     fraction : float or None, default=0.3
         Select at most ``round(fraction * n_frames)`` frames, halves rounded up, at least 1
-        (``0 < fraction <= 1``).
+        (``0 < fraction <= 1``). With ``n_basis`` and ``fraction`` both ``None``, up to
+        every frame.
     tol : float or None
         Stop once the largest residual is at most ``tol``.
     tol_mean : float or None
@@ -261,8 +262,8 @@ class GreedyKernelPCADenoiser(KernelPCADenoiser):
     >>> X = np.c_[np.cos(t), np.sin(t)]
     >>> noisy = X + np.random.default_rng(0).normal(scale=0.1, size=X.shape)
     >>> est = GreedyKernelPCADenoiser(n_components=8, sigma=0.5).fit(X)
-    >>> est.basis_indices_.shape
-    (90,)
+    >>> len(est.basis_indices_), est.stop_  # a circle spans few feature-space directions
+    (39, 'exhausted')
     >>> Z = est.denoise(noisy)
     >>> bool(np.mean((Z - X) ** 2) < np.mean((noisy - X) ** 2))
     True
@@ -294,7 +295,7 @@ class GreedyKernelPCADenoiser(KernelPCADenoiser):
         self.sigma = sigma
         self.fraction = fraction
         self.n_basis = n_basis
-        self.tol = tol
+        self.tol = tol  # type: ignore[assignment]  # selection tolerance here, may be None
         self.tol_mean = tol_mean
         self.selection = selection
         self.basis = basis
@@ -322,7 +323,11 @@ class GreedyKernelPCADenoiser(KernelPCADenoiser):
         """Select the basis frames among ``X`` (n_frames × n_values) and fit the axes."""
         A = check_array(X)
         n = A.shape[0]
-        k = None if self.n_components is None else check_int(self.n_components, "n_components", 1, n)
+        k = (
+            None
+            if self.n_components is None
+            else check_int(self.n_components, "n_components", 1, n)
+        )
         basis = check_choice(self.basis, "basis", BASES)
         kw = self._kernel_kwargs(A)
         self._preimage_kwargs()
@@ -365,6 +370,7 @@ class GreedyKernelPCADenoiser(KernelPCADenoiser):
         self.stop_ = model.stop
         self.n_components_ = int(model.n_components)
         self.n_basis_ = int(model.n_basis)
+        self.basis_ = str(model.basis)
         self.n_features_in_ = int(self.X_fit_.shape[1])
 
     def expansion(self, X: ArrayLike) -> NDArray[np.float64]:
@@ -387,7 +393,7 @@ class GreedyKernelPCADenoiser(KernelPCADenoiser):
     def _state_scalars(self) -> dict[str, Any]:
         return {
             "kernel_params": self.kernel_params_,
-            "basis": self._model.basis,
+            "basis": self.basis_,
             "stop": self.stop_,
             "seed": self.seed_,
         }

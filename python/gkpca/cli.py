@@ -295,12 +295,21 @@ def cmd_demo(args: argparse.Namespace) -> int:
     out = _check_output(args.output, [args.input, args.asf])
     mocap = _mocap()
     if args.input:
-        clean = _load_motion(args.input, args.asf, _drop_option(args.drop_reference_frame))
+        motion = _load_motion(args.input, args.asf, _drop_option(args.drop_reference_frame))
         if args.frames:
-            clean = clean[: args.frames]
+            motion = motion[: args.frames]
+        # A held-out protocol on one file: train on the first 60% of frames, test on the rest.
+        cut = max(1, int(round(0.6 * motion.n_frames)))
+        train, clean = motion[:cut], motion[cut:]
+        if clean.n_frames == 0:
+            raise CommandError(f"{args.input}: too few frames to hold out a test part")
     else:
-        clean = mocap.procedural.generate(args.motion, n_frames=args.frames or 480, seed=args.seed)
+        # Train on one procedural trial, de-noise another (a different seed).
+        n = args.frames or 480
+        train = mocap.procedural.generate(args.motion, n_frames=n, seed=args.seed)
+        clean = mocap.procedural.generate(args.motion, n_frames=n, seed=args.seed + 1)
     X = clean.poses
+    X_train = train.poses
     rng = np.random.default_rng(args.seed)
     noisy = X + rng.normal(0.0, args.std, X.shape)
     rows = [("noisy input", "-", "-", _mse(noisy, X), 0.0)]
@@ -316,20 +325,26 @@ def cmd_demo(args: argparse.Namespace) -> int:
                 bar.advance()
                 continue
             t0 = time.perf_counter()
-            est.fit(X)
+            est.fit(X_train)
             Z = est.denoise(noisy)
             dt = time.perf_counter() - t0
             results[label] = Z
             basis = getattr(est, "basis_indices_", None)
-            n_train = len(X) if basis is None else len(basis)
+            n_train = len(X_train) if basis is None else len(basis)
             rows.append(
                 (label, str(getattr(est, "n_components_", k)), str(n_train), _mse(Z, X), dt)
             )
             bar.advance()
-    source = args.input or f"procedural {args.motion} (seed {args.seed})"
+    if args.input:
+        source = f"{args.input}: trained on frames 1-{train.n_frames}, tested on the rest"
+    else:
+        source = (
+            f"procedural {args.motion}: trained on seed {args.seed}, "
+            f"tested on seed {args.seed + 1}"
+        )
     print(
-        f"motion: {source}, {clean.n_frames} frames, {X.shape[1]} pose values; "
-        f"noise std {args.std:g}"
+        f"motion: {source}; {train.n_frames} training and {clean.n_frames} test frames, "
+        f"{X.shape[1]} pose values; noise std {args.std:g}"
     )
     print(f"{'method':<12} {'components':>10} {'training':>9} {'mse':>10} {'seconds':>8}")
     for name, comp, ntrain, mse, dt in rows:

@@ -2,15 +2,18 @@
 //! or a partial (restarted Lanczos / Krylov–Schur) solver when k is much smaller than n.
 
 use faer::{
-    Col, Mat, MatRef, Par,
+    Accum, Col, Mat, MatMut, MatRef, Par,
     diag::Diag,
-    dyn_stack::{MemBuffer, MemStack},
+    dyn_stack::{MemBuffer, MemStack, StackReq},
     linalg::evd::{ComputeEigenvectors, self_adjoint_evd, self_adjoint_evd_scratch},
+    linalg::matmul::matmul,
+    matrix_free::LinOp,
     matrix_free::eigen::{
         PartialEigenParams, partial_self_adjoint_eigen, partial_self_adjoint_eigen_scratch,
     },
 };
 use ndarray::{Array1, Array2, ArrayView2};
+use rayon::prelude::*;
 
 use crate::error::{GkpcaError, Result, invalid};
 
@@ -142,8 +145,77 @@ fn dense(m: MatRef<'_, f64>, k: usize) -> Result<(Array1<f64>, Array2<f64>)> {
     Ok((vals, vecs))
 }
 
+/// A symmetric matrix as a Krylov operator whose products run in parallel over fixed row
+/// blocks (each block one sequential GEMM), so results do not depend on the thread count.
+#[derive(Debug)]
+struct BlockedSym<'a> {
+    m: MatRef<'a, f64>,
+    count: std::sync::atomic::AtomicUsize,
+}
+
+const MATVEC_ROWS: usize = 256;
+
+impl LinOp<f64> for BlockedSym<'_> {
+    fn apply_scratch(&self, _rhs_ncols: usize, _par: Par) -> StackReq {
+        StackReq::EMPTY
+    }
+    fn nrows(&self) -> usize {
+        self.m.nrows()
+    }
+    fn ncols(&self) -> usize {
+        self.m.ncols()
+    }
+    fn apply(
+        &self,
+        mut out: MatMut<'_, f64>,
+        rhs: MatRef<'_, f64>,
+        _par: Par,
+        _stack: &mut MemStack,
+    ) {
+        self.count
+            .fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        let n = self.m.nrows();
+        let c = rhs.ncols();
+        let blocks: Vec<Mat<f64>> = (0..n.div_ceil(MATVEC_ROWS))
+            .into_par_iter()
+            .map(|b| {
+                let r0 = b * MATVEC_ROWS;
+                let r1 = (r0 + MATVEC_ROWS).min(n);
+                let mut o = Mat::<f64>::zeros(r1 - r0, c);
+                matmul(
+                    o.as_mut(),
+                    Accum::Replace,
+                    self.m.subrows(r0, r1 - r0),
+                    rhs,
+                    1.0,
+                    Par::Seq,
+                );
+                o
+            })
+            .collect();
+        for (b, o) in blocks.iter().enumerate() {
+            out.as_mut()
+                .subrows_mut(b * MATVEC_ROWS, o.nrows())
+                .copy_from(o);
+        }
+    }
+    fn conj_apply(
+        &self,
+        out: MatMut<'_, f64>,
+        rhs: MatRef<'_, f64>,
+        par: Par,
+        stack: &mut MemStack,
+    ) {
+        self.apply(out, rhs, par, stack)
+    }
+}
+
 fn lanczos(m: MatRef<'_, f64>, k: usize) -> Option<(Array1<f64>, Array2<f64>)> {
     let n = m.nrows();
+    let op = BlockedSym {
+        m,
+        count: Default::default(),
+    };
     let par = Par::Seq;
     let params = PartialEigenParams {
         min_dim: (2 * k).max(32).min(n),
@@ -169,13 +241,19 @@ fn lanczos(m: MatRef<'_, f64>, k: usize) -> Option<(Array1<f64>, Array2<f64>)> {
     let info = partial_self_adjoint_eigen(
         vecs.as_mut(),
         &mut vals,
-        &m,
+        &op,
         v0.as_ref(),
         f64::EPSILON * 128.0,
         par,
         MemStack::new(&mut buf),
         params,
     );
+    if std::env::var_os("GKPCA_DEBUG_LANCZOS").is_some() {
+        eprintln!(
+            "lanczos: n={n} k={k} products={}",
+            op.count.load(std::sync::atomic::Ordering::Relaxed)
+        );
+    }
     if info.n_converged_eigen < k || vals.iter().any(|v| !v.is_finite()) {
         return None;
     }

@@ -413,11 +413,11 @@ impl GreedyKpca {
     fn check_k(&self, k: Option<usize>) -> Result<usize> {
         match k {
             None => Ok(self.n_components()),
-            Some(k) if k >= 1 && k <= self.n_components() => Ok(k),
+            Some(k) if k <= self.n_components() => Ok(k),
             Some(k) => Err(invalid(
                 "n_components",
                 format!(
-                    "must be in 1..={} (the axes kept at fit), got {k}",
+                    "must be in 0..={} (the axes kept at fit; 0 projects onto the mean), got {k}",
                     self.n_components()
                 ),
             )),

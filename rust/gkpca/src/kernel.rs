@@ -29,18 +29,18 @@ pub trait Kernel: Send + Sync {
     fn name(&self) -> &'static str;
 
     /// The kernel value from the dot product `dot = x·y` and the squared norms of `x` and `y`.
-    fn from_dot(&self, dot: f64, sq_x: f64, sq_y: f64) -> f64;
+    fn eval_dot(&self, dot: f64, sq_x: f64, sq_y: f64) -> f64;
 
     /// `k(x, y)` for two vectors of equal length.
     fn eval(&self, x: &[f64], y: &[f64]) -> f64 {
         let dot = dot(x, y);
-        self.from_dot(dot, dot_self(x), dot_self(y))
+        self.eval_dot(dot, dot_self(x), dot_self(y))
     }
 
     /// `k(x, x)`.
     fn self_eval(&self, x: &[f64]) -> f64 {
         let s = dot_self(x);
-        self.from_dot(s, s, s)
+        self.eval_dot(s, s, s)
     }
 }
 
@@ -172,7 +172,7 @@ impl Kernel for KernelSpec {
     }
 
     #[inline]
-    fn from_dot(&self, dot: f64, sq_x: f64, sq_y: f64) -> f64 {
+    fn eval_dot(&self, dot: f64, sq_x: f64, sq_y: f64) -> f64 {
         match *self {
             KernelSpec::Gaussian { sigma } => {
                 let d2 = (sq_x + sq_y - 2.0 * dot).max(0.0);
@@ -251,7 +251,7 @@ pub(crate) fn block_seq<K: Kernel + ?Sized>(kernel: &K, a: Rows<'_>, b: Rows<'_>
     for (i, row) in out.chunks_exact_mut(b.n).enumerate() {
         let sa = a.sq[i];
         for (v, &sb) in row.iter_mut().zip(b.sq) {
-            *v = kernel.from_dot(*v, sa, sb);
+            *v = kernel.eval_dot(*v, sa, sb);
         }
     }
 }

@@ -75,8 +75,9 @@ pub struct Projection {
 impl KernelPca {
     /// Fits kernel PCA on the rows of `x` (N poses × d values).
     ///
-    /// Eigenvalues at or below `EIGEN_RTOL · λ_max` are dropped, so the model may keep fewer
-    /// than `n_components` axes ([`KernelPca::n_components`] tells).
+    /// Eigenvalues at or below `EIGEN_RTOL · max(λ_max, max_ij |K_ij|)` are dropped (the second
+    /// term for rounding noise when every pose is alike), so the model may keep fewer than
+    /// `n_components` axes ([`KernelPca::n_components`] tells).
     ///
     /// # Errors
     /// Empty or non-finite `x`, `n_components` outside `1..=N`, an invalid kernel.
@@ -109,14 +110,16 @@ impl KernelPca {
             &kernel,
             kernel::rows(&xv, sq.as_slice().expect("contiguous")),
         );
+        // Scale of the uncentred kernel matrix: rounding in K and in the centring perturbs the
+        // eigenvalues by about N·ε·max|K|, so when every eigenvalue is that small (e.g. identical
+        // poses) they are all noise and must not be kept relative to λ_max alone.
+        let k_scale = k.iter().fold(0.0f64, |a, &v| a.max(v.abs()));
         let (col_mean, k_mean) = center_in_place(&mut k);
         let (vals, vecs) = top_eigenpairs(k.view(), opts.n_components, opts.eigen_solver)?;
         drop(k);
         let lmax = vals.iter().cloned().fold(0.0f64, f64::max);
-        let keep = vals
-            .iter()
-            .take_while(|&&l| l > EIGEN_RTOL * lmax && l > 0.0)
-            .count();
+        let floor = EIGEN_RTOL * lmax.max(k_scale);
+        let keep = vals.iter().take_while(|&&l| l > floor && l > 0.0).count();
         let eigenvalues = vals.slice(ndarray::s![..keep]).to_owned();
         let mut alpha = vecs.slice(ndarray::s![.., ..keep]).to_owned();
         for (mut col, &l) in alpha.columns_mut().into_iter().zip(eigenvalues.iter()) {

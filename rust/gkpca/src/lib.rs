@@ -9,6 +9,7 @@
 //! - [`pca`]: linear PCA, the baseline de-noiser.
 //! - [`eigen`]: top-k eigenpairs (dense or Lanczos) with faer.
 //! - [`error`]: the error type; bad input never panics.
+//! - [`model`]: model files shared with the Python package ([`Model`]); [`npy`]: `.npy` matrices.
 //!
 //! # Example
 //! ```
@@ -29,6 +30,8 @@ pub mod error;
 pub mod fastexp;
 pub mod kernel;
 pub mod kpca;
+pub mod model;
+pub mod npy;
 pub mod pca;
 pub mod preimage;
 pub mod validate;
@@ -37,6 +40,7 @@ pub use eigen::EigenSolver;
 pub use error::{GkpcaError, Result};
 pub use kernel::{Kernel, KernelSpec};
 pub use kpca::{KernelPca, KpcaOptions};
+pub use model::Model;
 pub use pca::Pca;
 pub use preimage::{Denoised, PreimageInit, PreimageOptions, Projector};
 pub mod greedy;

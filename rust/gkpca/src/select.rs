@@ -448,7 +448,7 @@ impl State {
             .for_each(|(c, dc)| {
                 for (i, v) in dc.iter_mut().enumerate() {
                     let r = c * prob.chunk + i;
-                    *v = prob.kern.from_dot(x.sq[r], x.sq[r], x.sq[r]);
+                    *v = prob.kern.eval_dot(x.sq[r], x.sq[r], x.sq[r]);
                 }
             });
         if let Some((i, v)) = d.iter().enumerate().find(|(_, v)| !v.is_finite()) {
@@ -663,7 +663,7 @@ fn new_column(
             for (i, v) in o.iter_mut().enumerate() {
                 let r = r0 + i;
                 let xr = &prob.x.data[r * dim..(r + 1) * dim];
-                *v = prob.kern.from_dot(kernel::dot(xr, xp), prob.x.sq[r], sqp);
+                *v = prob.kern.eval_dot(kernel::dot(xr, xp), prob.x.sq[r], sqp);
             }
             let columns = (0..t)
                 .map(|j| &cols[j * n + r0..j * n + r0 + len])

@@ -386,7 +386,10 @@ fn bad_input_is_an_error() {
         Err(GkpcaError::ShapeMismatch { .. })
     ));
     assert!(m.transform_k(x.view(), Some(3)).is_err());
-    assert!(m.transform_k(x.view(), Some(0)).is_err());
+    assert_eq!(m.transform_k(x.view(), Some(0)).unwrap().shape(), &[20, 0]);
+    // No axes: every pose projects onto the (span-projected) mean.
+    let g0 = m.gamma(x.view(), Some(0)).unwrap();
+    assert!(g0.rows().into_iter().all(|r| r == m.mean_coef()));
     // A selection that does not belong to x.
     let sel = select(data(10, 2, 1).view(), &k, &SelectOptions::default()).unwrap();
     assert!(

@@ -80,6 +80,29 @@ def write_atomic(path: str | os.PathLike[str], data: bytes) -> None:
         raise
 
 
+def _json_params(est: Any) -> dict[str, Any]:
+    """``get_params()`` as JSON values: NumPy scalars become Python numbers, and a
+    ``random_state`` that is a generator is replaced by the seed the fit drew from it
+    (``seed_``), which reproduces the fit."""
+    out: dict[str, Any] = {}
+    for key, value in est.get_params().items():
+        if isinstance(value, np.generic):
+            value = value.item()
+        if key == "random_state" and not (value is None or isinstance(value, int)):
+            value = int(est.seed_)
+        if not (value is None or isinstance(value, (bool, int, float, str))):
+            raise InputError(
+                f"cannot save {type(est).__name__}: parameter {key}={value!r} is not a number, "
+                "string or None"
+            )
+        out[key] = value
+    return out
+
+
+def _reject_constant(name: str) -> Any:
+    raise ValueError(f"non-finite number {name} in the header")
+
+
 def dumps(est: Any) -> bytes:
     """Serialise a fitted estimator to the bytes of a model file."""
     name = type(est).__name__
@@ -105,7 +128,7 @@ def dumps(est: Any) -> bytes:
         "format": "gkpca-model",
         "gkpca_version": __version__,
         "estimator": name,
-        "params": est.get_params(),
+        "params": _json_params(est),
         "scalars": est._state_scalars(),
         "arrays": meta,
         "data_nbytes": len(data),
@@ -150,11 +173,15 @@ def loads(blob: bytes, source: str = "<bytes>") -> Any:
     if hlen > _MAX_HEADER or _PREFIX.size + hlen > len(blob):
         raise fail(f"truncated or corrupt header (length {hlen}, file {len(blob)} bytes)")
     try:
-        header = json.loads(blob[_PREFIX.size : _PREFIX.size + hlen].decode())
-    except (UnicodeDecodeError, json.JSONDecodeError) as e:
+        header = json.loads(
+            blob[_PREFIX.size : _PREFIX.size + hlen].decode(), parse_constant=_reject_constant
+        )
+    except (UnicodeDecodeError, ValueError) as e:
         raise fail(f"header is not valid JSON ({e})") from None
     if not isinstance(header, dict):
         raise fail("header is not a JSON object")
+    if header.get("format") != "gkpca-model":
+        raise fail(f"header field 'format' is {header.get('format')!r}, not 'gkpca-model'")
     data = blob[_PREFIX.size + hlen :]
     try:
         nbytes = int(header["data_nbytes"])

@@ -97,7 +97,24 @@ pub fn top_eigenpairs(
     if k == 0 {
         return Ok((Array1::zeros(0), Array2::zeros((n, 0))));
     }
-    let a = a.as_standard_layout();
+    let mut a = a.as_standard_layout();
+    if !a.iter().all(|v| v.is_finite()) {
+        return Err(GkpcaError::Numerical {
+            stage: "eigendecomposition",
+            reason: "the matrix holds non-finite values".into(),
+        });
+    }
+    // Rescale by an exact power of two when the entries are far from 1, so that tiny
+    // (subnormal) or huge entries do not stall the solver; eigenvalues are scaled back.
+    let amax = a.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    let shift = if amax > 0.0 && !(1e-100..=1e100).contains(&amax) {
+        -(amax.log2().floor() as i32)
+    } else {
+        0
+    };
+    if shift != 0 {
+        a = a.mapv(|v| scale_pow2(v, shift)).into();
+    }
     // Symmetric, so the row-major buffer read as column-major is the same matrix.
     let m = MatRef::from_column_major_slice(a.as_slice().expect("contiguous"), n, n);
     let (mut vals, mut vecs) = match solver.resolve(n, k) {
@@ -110,10 +127,20 @@ pub fn top_eigenpairs(
     // Sort descending (Lanczos returns by magnitude).
     let mut order: Vec<usize> = (0..vals.len()).collect();
     order.sort_by(|&i, &j| vals[j].total_cmp(&vals[i]).then(i.cmp(&j)));
-    vals = order.iter().map(|&i| vals[i]).collect();
+    vals = order.iter().map(|&i| scale_pow2(vals[i], -shift)).collect();
     vecs = Array2::from_shape_fn((n, k), |(r, c)| vecs[[r, order[c]]]);
     fix_signs(&mut vecs);
     Ok((vals, vecs))
+}
+
+/// `v · 2^e`, exact while the result is normal, for exponents beyond one `f64`'s range.
+fn scale_pow2(mut v: f64, mut e: i32) -> f64 {
+    while e != 0 {
+        let step = e.clamp(-1000, 1000);
+        v *= 2f64.powi(step);
+        e -= step;
+    }
+    v
 }
 
 fn dense(m: MatRef<'_, f64>, k: usize) -> Result<(Array1<f64>, Array2<f64>)> {

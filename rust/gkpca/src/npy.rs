@@ -166,6 +166,7 @@ pub fn write(path: impl AsRef<Path>, a: ArrayView2<'_, f64>) -> Result<()> {
     write_atomic(path.as_ref(), &to_bytes(a))
 }
 
+#[derive(Debug)]
 struct Header {
     big_endian: bool,
     fortran: bool,

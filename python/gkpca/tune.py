@@ -1,0 +1,567 @@
+"""Tuning a de-noiser on its training motion only, the way the seed tunes sigma and k.
+
+:func:`tune` adds Gaussian noise of a given standard deviation to held-out contiguous blocks
+of the training motion, de-noises each block with a model fitted on the rest of the motion,
+scores the seed's cost ``C = 1/N sum_i |x_i - x^_i|^2`` against the clean block, and refits
+the best setting on the whole motion. No test data is involved at any point.
+
+Speed: the candidates that differ only in ``n_components`` share one fit per held-out block
+(the largest k is fitted; smaller k use the leading axes of the same eigendecomposition, and
+for GKPCA the same greedy selection), and several noise levels can share every fit
+(:func:`tune_levels`).
+
+Examples
+--------
+>>> import numpy as np
+>>> from gkpca import PCADenoiser
+>>> from gkpca.tune import tune
+>>> rng = np.random.default_rng(0)
+>>> X = rng.normal(size=(300, 3)) @ rng.normal(size=(3, 10))  # rank 3
+>>> best = tune(PCADenoiser(), X, noise_std=0.3, random_state=0)
+>>> best.best_params_
+{'n_components': 3}
+"""
+
+from __future__ import annotations
+
+import itertools
+import numbers
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ._base import BaseDenoiser, check_array, check_float, check_int, median_distance
+from ._estimators import DEFAULT_COMPONENTS, KernelPCADenoiser, PCADenoiser
+from ._greedy import GreedyKernelPCADenoiser, greedy_select
+from .exceptions import InputError
+
+__all__ = ["tune", "tune_levels", "default_param_grid", "SIGMA_FACTORS", "K_LADDER"]
+
+#: Default sigma grid, as multiples of the median pairwise distance of the training poses.
+SIGMA_FACTORS: tuple[float, ...] = tuple(float(2.0**e) for e in np.arange(-2.0, 2.01, 0.5))
+
+#: Default ``n_components`` values (those above the training-set bound are dropped).
+K_LADDER: tuple[int, ...] = (1, 2, 3, 4, 6, 8, 12, 16, 24, 32, 48, 64, 96, 128, 192, 256, 384, 512)
+
+# Parameters whose meaning the fast path knows. An estimator with any other parameter (for
+# instance a future ``window`` or ``preimage``) is tuned by plain refitting per candidate,
+# unless it provides ``_denoise_prefix(X, n_components)``: de-noising with the first
+# ``n_components`` axes of the fitted model (the hook the fast path uses).
+_KPCA_PARAMS = frozenset(
+    "n_components sigma kernel degree gamma coef0 max_iter tol init eigen_solver n_jobs".split()
+)
+_GKPCA_PARAMS = frozenset(
+    "n_components sigma fraction n_basis tol tol_mean selection basis random_state lookahead "
+    "kernel degree gamma coef0 max_iter preimage_tol init eigen_solver n_jobs".split()
+)
+
+Progress = Callable[[int, int], None]
+
+
+# ------------------------------------------------------------------------------- grids
+def _expand_grid(param_grid: Any, valid: Sequence[str]) -> list[dict[str, Any]]:
+    """scikit-learn's ParameterGrid: a dict (or list of dicts) of value lists -> candidates,
+    keys sorted, the last key varying fastest."""
+    grids = [param_grid] if isinstance(param_grid, Mapping) else param_grid
+    if isinstance(grids, (str, bytes)) or not isinstance(grids, Sequence) or not grids:
+        raise InputError(
+            f"param_grid must be a dict or a non-empty list of dicts, got {param_grid!r}"
+        )
+    out: list[dict[str, Any]] = []
+    for g in grids:
+        if not isinstance(g, Mapping):
+            raise InputError(f"param_grid entries must be dicts, got {g!r}")
+        for key, values in g.items():
+            if key not in valid:
+                raise InputError(
+                    f"param_grid names {key!r}, not a parameter of the estimator; "
+                    f"valid: {sorted(valid)}"
+                )
+            if isinstance(values, (str, bytes)) or not isinstance(values, (Sequence, np.ndarray)):
+                raise InputError(f"param_grid[{key!r}] must be a list of values, got {values!r}")
+            if len(values) == 0:
+                raise InputError(f"param_grid[{key!r}] is empty")
+        keys = sorted(g)
+        for combo in itertools.product(*(list(g[k]) for k in keys)):
+            out.append({k: _plain(v) for k, v in zip(keys, combo, strict=True)})
+    return out
+
+
+def _plain(v: Any) -> Any:
+    """NumPy scalars to Python scalars (so parameters print and compare plainly)."""
+    if isinstance(v, np.generic):
+        return v.item()
+    return v
+
+
+def _fold_capacity(est: BaseDenoiser, n_train: int, n_features: int) -> int:
+    """The largest ``n_components`` a model fitted on ``n_train`` poses can have (predicted)."""
+    if isinstance(est, PCADenoiser):
+        return min(n_train, n_features)
+    if isinstance(est, GreedyKernelPCADenoiser):
+        if est.n_basis is not None:
+            return min(int(est.n_basis), n_train)
+        if est.fraction is not None:
+            return max(1, min(n_train, int(np.floor(float(est.fraction) * n_train + 0.5))))
+        return n_train
+    return n_train
+
+
+def default_param_grid(
+    estimator: BaseDenoiser, X: ArrayLike, n_splits: int = 3
+) -> dict[str, list[Any]]:
+    """The grid :func:`tune` searches when ``param_grid`` is None.
+
+    PCA: ``n_components`` over :data:`K_LADDER` up to ``min(n_train, n_values)``. Gaussian
+    KPCA and GKPCA: ``sigma`` over :data:`SIGMA_FACTORS` (0.25 to 4) times the median
+    pairwise distance of ``X``, and ``n_components`` over :data:`K_LADDER` up to the number of
+    poses (GKPCA: basis frames) a model fitted on one tuning split can hold. ``n_train`` is the
+    size of the smallest training split (``X`` without one held-out block).
+
+    Parameters
+    ----------
+    estimator : PCADenoiser, KernelPCADenoiser or GreedyKernelPCADenoiser
+    X : array_like of shape (n_frames, n_values)
+        The training motion.
+    n_splits : int, default=3
+
+    Returns
+    -------
+    dict of lists
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from gkpca import KernelPCADenoiser
+    >>> X = np.random.default_rng(0).normal(size=(60, 4))
+    >>> g = default_param_grid(KernelPCADenoiser(), X)
+    >>> len(g["sigma"]), max(g["n_components"])
+    (9, 32)
+    """
+    A = check_array(X)
+    n_splits = check_int(n_splits, "n_splits", 2, max(2, A.shape[0] // 2))
+    n_train = A.shape[0] - int(np.ceil(A.shape[0] / n_splits))
+    cap = _fold_capacity(estimator, n_train, A.shape[1])
+    ks = [k for k in K_LADDER if k <= cap]
+    if isinstance(estimator, PCADenoiser):
+        if cap not in ks:
+            ks.append(cap)
+        return {"n_components": ks}
+    if isinstance(estimator, KernelPCADenoiser):  # GKPCA is a subclass
+        kernel = estimator.kernel
+        if kernel in ("gaussian", "rbf"):
+            med = median_distance(A)
+            return {"sigma": [f * med for f in SIGMA_FACTORS], "n_components": ks}
+        return {"n_components": ks}
+    raise InputError(
+        f"no default param_grid for {type(estimator).__name__}; pass param_grid explicitly"
+    )
+
+
+# ------------------------------------------------------------------------------- folds
+def _blocks(n: int, n_splits: int, gap: int) -> list[tuple[NDArray[np.int64], NDArray[np.int64]]]:
+    """Contiguous held-out blocks and the training frames of each (``gap`` frames each side
+    of the block are left out of its training set)."""
+    out = []
+    for block in np.array_split(np.arange(n, dtype=np.int64), n_splits):
+        lo, hi = int(block[0]), int(block[-1]) + 1
+        keep = np.ones(n, dtype=bool)
+        keep[max(0, lo - gap) : min(n, hi + gap)] = False
+        out.append((np.flatnonzero(keep).astype(np.int64), block))
+    return out
+
+
+def _eval_rows(block: NDArray[np.int64], max_eval_frames: int | None) -> NDArray[np.int64]:
+    if max_eval_frames is None or block.size <= max_eval_frames:
+        return block
+    pick = np.linspace(0, block.size - 1, max_eval_frames).round().astype(np.int64)
+    return block[np.unique(pick)]
+
+
+# ------------------------------------------------------------------------------- models
+def _clone(est: BaseDenoiser, **params: Any) -> BaseDenoiser:
+    new = type(est)(**est.get_params())
+    new.set_params(**params)
+    return new
+
+
+def _prefix_denoiser(est: BaseDenoiser) -> Callable[[Any, NDArray[np.float64], int], Any] | None:
+    """A function ``(fitted, X, k) -> de-noised X`` using the first k axes of ``fitted``, or
+    None when this estimator has no fast path."""
+    hook = getattr(type(est), "_denoise_prefix", None)
+    if hook is not None:
+        return lambda m, A, k: m._denoise_prefix(A, k)
+    names = set(est.get_params())
+    if type(est) is PCADenoiser:
+
+        def pca(m: Any, A: NDArray[np.float64], k: int) -> NDArray[np.float64]:
+            C = m.components_[:k]
+            return m.mean_ + ((A - m.mean_) @ C.T) @ C
+
+        return pca
+    if isinstance(est, GreedyKernelPCADenoiser) and names <= _GKPCA_PARAMS:
+        pass
+    elif type(est) is KernelPCADenoiser and names <= _KPCA_PARAMS:
+        pass
+    else:
+        return None
+
+    def kernel(m: Any, A: NDArray[np.float64], k: int) -> NDArray[np.float64]:
+        Z, _ = m._model.denoise(A, n_components=k, **m._preimage_kwargs())
+        return Z
+
+    return kernel
+
+
+def _resolve_k(k: Any, cap: int) -> int:
+    """A candidate's ``n_components`` (None: the estimator default) clipped to ``cap``."""
+    if k is None:
+        return min(DEFAULT_COMPONENTS, cap)
+    return min(check_int(k, "n_components", 1), cap)
+
+
+def _fit_fold(est: BaseDenoiser, params: dict[str, Any], A: NDArray[np.float64], k: int) -> Any:
+    """Fit ``est`` with ``params`` and ``n_components=k`` on ``A``; for GKPCA, when the
+    selection stops before k frames (tolerances, exhausted span), refit with k = M."""
+    model = _clone(est, **params, n_components=k)
+    try:
+        return model.fit(A)
+    except InputError:
+        if not isinstance(model, GreedyKernelPCADenoiser):
+            raise
+        kw = model.get_params()
+        sel = greedy_select(
+            A,
+            kw["sigma"],
+            n_basis=kw["n_basis"],
+            fraction=kw["fraction"],
+            tol=kw["tol"],
+            tol_mean=kw["tol_mean"],
+            selection=kw["selection"],
+            lookahead=kw["lookahead"],
+            random_state=kw["random_state"],
+            kernel=kw["kernel"],
+            degree=kw["degree"],
+            gamma=kw["gamma"],
+            coef0=kw["coef0"],
+        )
+        if sel.indices.size >= k:
+            raise
+        return model.set_params(n_components=int(sel.indices.size)).fit(A)
+
+
+def _same_value(a: Any, b: Any) -> bool:
+    try:
+        return bool(np.all(a == b)) and type(a) is type(b)
+    except Exception:
+        return a is b
+
+
+def _groups(candidates: list[dict[str, Any]]) -> list[tuple[dict[str, Any], list[int]]]:
+    """Candidates grouped by everything but ``n_components``."""
+    groups: list[tuple[dict[str, Any], list[int]]] = []
+    for i, c in enumerate(candidates):
+        rest = {k: v for k, v in c.items() if k != "n_components"}
+        for g, members in groups:
+            if g.keys() == rest.keys() and all(_same_value(g[k], rest[k]) for k in g):
+                members.append(i)
+                break
+        else:
+            groups.append((rest, [i]))
+    return groups
+
+
+# ------------------------------------------------------------------------------- search
+def _check_common(
+    estimator: Any, X: ArrayLike, n_splits: Any, gap: Any, max_eval_frames: Any
+) -> tuple[NDArray[np.float64], int, int, int | None]:
+    if not isinstance(estimator, BaseDenoiser):
+        raise InputError(
+            f"estimator must be a gkpca de-noiser (PCADenoiser, KernelPCADenoiser, "
+            f"GreedyKernelPCADenoiser, ...), got {type(estimator).__name__}"
+        )
+    A = check_array(X)
+    n = A.shape[0]
+    gap = check_int(gap, "gap", 0)
+    if n < 4:
+        raise InputError(f"X has {n} frames; tuning needs at least 4 (shape {A.shape})")
+    n_splits = check_int(n_splits, "n_splits", 2, n // 2)
+    if n - int(np.ceil(n / n_splits)) - 2 * gap < 2:
+        raise InputError(
+            f"gap={gap} leaves fewer than 2 training frames per split for X of {n} frames "
+            f"and n_splits={n_splits}"
+        )
+    mef = None if max_eval_frames is None else check_int(max_eval_frames, "max_eval_frames", 1)
+    return A, n_splits, gap, mef
+
+
+def _noise_levels(noise_std: Any) -> list[float]:
+    levels = [noise_std] if isinstance(noise_std, numbers.Real) else list(noise_std)
+    if not levels:
+        raise InputError("noise_stds is empty")
+    return [check_float(s, "noise_std") for s in levels]
+
+
+def _search(
+    estimator: BaseDenoiser,
+    A: NDArray[np.float64],
+    levels: list[float],
+    candidates: list[dict[str, Any]],
+    n_splits: int,
+    rng: np.random.Generator,
+    gap: int,
+    max_eval_frames: int | None,
+    progress: Progress | None,
+) -> NDArray[np.float64]:
+    """MSE of every (noise level, candidate, split): array (L, C, S)."""
+    folds = _blocks(A.shape[0], n_splits, gap)
+    evals = [_eval_rows(block, max_eval_frames) for _, block in folds]
+    # one standard normal draw per split, scaled per level: every candidate and level sees
+    # the same noise (common random numbers make the comparison sharper)
+    unit = [rng.standard_normal((rows.size, A.shape[1])) for rows in evals]
+    mse = np.full((len(levels), len(candidates), n_splits), np.nan)
+    fast = _prefix_denoiser(estimator)
+    if fast is None:
+        groups = [(c, [i]) for i, c in enumerate(candidates)]
+    else:
+        groups = _groups(candidates)
+    default_k = estimator.get_params().get("n_components")
+    total, done = len(groups) * n_splits, 0
+    for (train, _), rows, z, s in zip(folds, evals, unit, range(n_splits), strict=True):
+        A_train, clean = A[train], A[rows]
+        noisy = [clean + std * z for std in levels]
+        for rest, members in groups:
+            cap = _fold_capacity(_clone(estimator, **rest), train.size, A.shape[1])
+            if fast is None:
+                (i,) = members
+                params = dict(candidates[i])
+                k = params.get("n_components", default_k)
+                if k is not None and "n_components" in estimator.get_params():
+                    params["n_components"] = _resolve_k(k, cap)
+                model = _clone(estimator, **params).fit(A_train)
+                for li, Y in enumerate(noisy):
+                    mse[li, i, s] = _mse(clean, model.denoise(Y))
+            else:
+                ks = [
+                    _resolve_k(candidates[i].get("n_components", default_k), cap) for i in members
+                ]
+                model = _fit_fold(estimator, rest, A_train, max(ks))
+                have = int(model.n_components_)
+                cache: dict[tuple[int, int], float] = {}
+                for i, k in zip(members, ks, strict=True):
+                    ke = min(k, have)
+                    for li, Y in enumerate(noisy):
+                        if (li, ke) not in cache:
+                            cache[(li, ke)] = _mse(clean, fast(model, Y, ke))
+                        mse[li, i, s] = cache[(li, ke)]
+            done += 1
+            if progress is not None:
+                progress(done, total)
+    return mse
+
+
+def _mse(A: NDArray[np.float64], B: NDArray[np.float64]) -> float:
+    return float(np.mean(np.sum((A - B) ** 2, axis=1)))
+
+
+def _results(
+    candidates: list[dict[str, Any]], mse: NDArray[np.float64]
+) -> tuple[dict[str, Any], int]:
+    """scikit-learn style ``cv_results_`` (scores are -MSE) and the best candidate's index."""
+    scores = -mse  # (C, S)
+    names = sorted({k for c in candidates for k in c})
+    res: dict[str, Any] = {"params": [dict(c) for c in candidates]}
+    for name in names:
+        col = np.ma.MaskedArray(np.empty(len(candidates), dtype=object), mask=True)
+        for i, c in enumerate(candidates):
+            if name in c:
+                col[i] = c[name]
+        res[f"param_{name}"] = col
+    for s in range(scores.shape[1]):
+        res[f"split{s}_test_score"] = scores[:, s].copy()
+    mean = scores.mean(axis=1)
+    res["mean_test_score"] = mean
+    res["std_test_score"] = scores.std(axis=1)
+    order = np.argsort(-mean, kind="stable")
+    rank = np.empty(len(candidates), dtype=np.int32)
+    rank[order] = np.arange(1, len(candidates) + 1)
+    for i in range(1, len(order)):  # ties share the lower rank, as in scikit-learn
+        if mean[order[i]] == mean[order[i - 1]]:
+            rank[order[i]] = rank[order[i - 1]]
+    res["rank_test_score"] = rank
+    return res, int(order[0])
+
+
+def _refit(
+    estimator: BaseDenoiser,
+    A: NDArray[np.float64],
+    params: dict[str, Any],
+    res: dict[str, Any],
+    best: int,
+    noise_std: float,
+    n_splits: int,
+) -> BaseDenoiser:
+    k = params.get("n_components", estimator.get_params().get("n_components"))
+    if k is None:
+        model = _clone(estimator, **params).fit(A)
+    else:
+        cap = _fold_capacity(_clone(estimator, **params), A.shape[0], A.shape[1])
+        rest = {p: v for p, v in params.items() if p != "n_components"}
+        model = _fit_fold(estimator, rest, A, _resolve_k(k, cap))
+    model.best_params_ = dict(res["params"][best])
+    model.best_index_ = best
+    model.best_score_ = float(res["mean_test_score"][best])
+    model.cv_results_ = res
+    model.n_splits_ = n_splits
+    model.noise_std_ = noise_std
+    return model
+
+
+def tune_levels(
+    estimator: BaseDenoiser,
+    X: ArrayLike,
+    noise_stds: Sequence[float],
+    param_grid: Any = None,
+    n_splits: int = 3,
+    random_state: Any = None,
+    *,
+    gap: int = 0,
+    max_eval_frames: int | None = None,
+    refit: bool = True,
+    progress: Progress | None = None,
+) -> list[Any]:
+    """:func:`tune` for several noise levels at once, sharing every fit between them.
+
+    Parameters
+    ----------
+    estimator, X, param_grid, n_splits, random_state, gap, max_eval_frames :
+        As in :func:`tune`.
+    noise_stds : sequence of float
+        Noise standard deviations (``>= 0``), one search each. The held-out blocks see the
+        same standard normal draw, scaled per level.
+    refit : bool, default=True
+        Refit the best setting of each level on all of ``X``. With ``False`` the entries are
+        the bare ``(best_params, cv_results)`` pairs.
+    progress : callable or None
+        Called as ``progress(done, total)`` after each shared fit.
+
+    Returns
+    -------
+    list
+        One fitted estimator per level (with ``best_params_``, ``best_score_``,
+        ``cv_results_``), or ``(best_params, cv_results)`` pairs when ``refit=False``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from gkpca import PCADenoiser
+    >>> X = np.random.default_rng(0).normal(size=(200, 2)) @ np.ones((2, 6))
+    >>> [m.best_params_["n_components"] for m in tune_levels(PCADenoiser(), X, [0.1, 0.2],
+    ...                                                         random_state=0)]
+    [1, 1]
+    """
+    A, n_splits, gap, mef = _check_common(estimator, X, n_splits, gap, max_eval_frames)
+    levels = _noise_levels(noise_stds)
+    grid = default_param_grid(estimator, A, n_splits) if param_grid is None else param_grid
+    candidates = _expand_grid(grid, list(estimator.get_params()))
+    rng = np.random.default_rng(random_state)
+    mse = _search(estimator, A, levels, candidates, n_splits, rng, gap, mef, progress)
+    out: list[Any] = []
+    for li, std in enumerate(levels):
+        res, best = _results(candidates, mse[li])
+        res["noise_std"] = std
+        if refit:
+            out.append(_refit(estimator, A, candidates[best], res, best, std, n_splits))
+        else:
+            out.append((dict(candidates[best]), res))
+    return out
+
+
+def tune(
+    estimator: BaseDenoiser,
+    X: ArrayLike,
+    noise_std: float,
+    param_grid: Any = None,
+    n_splits: int = 3,
+    random_state: Any = None,
+    *,
+    gap: int = 0,
+    max_eval_frames: int | None = None,
+) -> BaseDenoiser:
+    """Tune a de-noiser on its training motion only; return the best setting refitted on ``X``.
+
+    The motion ``X`` is cut into ``n_splits`` contiguous blocks of frames. For each block, a
+    copy of ``estimator`` with the candidate parameters is fitted on the other frames, the
+    block gets Gaussian noise of standard deviation ``noise_std``, and is de-noised; the
+    candidate's score is minus the mean squared pose error ``1/N sum_i |x_i - x^_i|^2``
+    averaged over blocks. The best candidate is refitted on all of ``X``.
+
+    Parameters
+    ----------
+    estimator : PCADenoiser, KernelPCADenoiser, GreedyKernelPCADenoiser or another gkpca
+        de-noiser
+        Parameters the grid does not name keep the values set on it. It is not modified.
+    X : array_like of shape (n_frames, n_values)
+        The clean training motion, frames in time order.
+    noise_std : float
+        Standard deviation of the synthetic pose-space noise (``>= 0``).
+    param_grid : dict, list of dicts or None
+        scikit-learn's form: parameter names to lists of values; a list of dicts searches
+        each grid. ``None``: :func:`default_param_grid` (sigma 0.25-4 × the median pairwise
+        distance and k up to several hundred, bounded by the training size).
+    n_splits : int, default=3
+        Number of held-out blocks (``2 <= n_splits <= n_frames // 2``).
+    random_state : int, numpy Generator or None
+        Seed of the synthetic noise.
+    gap : int, default=0
+        Frames left out of the training set on each side of a held-out block (neighbouring
+        frames of a motion are nearly equal; a gap makes the held-out block more like a new
+        trial).
+    max_eval_frames : int or None
+        De-noise at most this many evenly spaced frames of each block (faster on long motions).
+
+    Returns
+    -------
+    estimator
+        A new estimator of the same class with the best parameters, fitted on ``X``, with
+
+        - ``best_params_`` : dict, the best candidate,
+        - ``best_score_`` : float, its mean score (-MSE),
+        - ``best_index_`` : int, its index in ``cv_results_["params"]``,
+        - ``cv_results_`` : dict of arrays as in scikit-learn (``params``, ``param_<name>``,
+          ``split<i>_test_score``, ``mean_test_score``, ``std_test_score``,
+          ``rank_test_score``),
+        - ``noise_std_``, ``n_splits_``.
+
+    Notes
+    -----
+    ``n_components`` values above what a split's model can hold (its training frames; for
+    GKPCA its basis frames) are clipped to it for that split. Candidates differing only in
+    ``n_components`` share one fit per split: the largest k is fitted and the smaller ones use
+    its leading axes (the same eigendecomposition and, for GKPCA, the same selection).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from gkpca import KernelPCADenoiser
+    >>> t = np.linspace(0, 8 * np.pi, 400)
+    >>> X = np.c_[np.cos(t), np.sin(t), 0.5 * np.cos(2 * t)]
+    >>> best = tune(KernelPCADenoiser(), X, noise_std=0.1,
+    ...             param_grid={"sigma": [0.3, 1.0], "n_components": [2, 8]}, random_state=0)
+    >>> sorted(best.best_params_), best.best_score_ < 0
+    (['n_components', 'sigma'], True)
+    >>> best.cv_results_["mean_test_score"].shape
+    (4,)
+    """
+    return tune_levels(
+        estimator,
+        X,
+        _noise_levels(noise_std),
+        param_grid,
+        n_splits,
+        random_state,
+        gap=gap,
+        max_eval_frames=max_eval_frames,
+    )[0]

@@ -14,6 +14,8 @@ __all__ = [
     "PcaModel",
     "kernel_block",
     "gram",
+    "GreedyKpcaModel",
+    "greedy_select",
 ]
 
 class InputError(ValueError): ...

@@ -363,6 +363,22 @@ def cmd_demo(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_reproduce(args: argparse.Namespace) -> int:
+    from dataclasses import replace
+
+    from . import experiments
+
+    if args.data is not None and not Path(args.data).is_dir():
+        raise CommandError(f"--data {args.data} is not a folder")
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise CommandError(f"--out {args.out} exists and is not a folder")
+    config = replace(experiments.Config(), seed=args.seed)
+    report = experiments.run(out, args.data, config, progress=not args.quiet)
+    print(report.files["md"])
+    return 0
+
+
 # --------------------------------------------------------------------------- parser
 def _add_input_options(p: argparse.ArgumentParser) -> None:
     p.add_argument(
@@ -570,6 +586,24 @@ def build_parser() -> argparse.ArgumentParser:
     _add_input_options(p)
     _add_picture_options(p)
     p.set_defaults(func=cmd_demo)
+
+    p = sub.add_parser(
+        "reproduce",
+        help="run the seed's experiments (Figure 2, Figure 3, fraction sweep)",
+        description="Tune PCA, KPCA and GKPCA on training motion only, then write the seed's "
+        "Figure 2 and 3, a fraction sweep, results.md and results.csv (see gkpca.experiments).",
+    )
+    p.add_argument(
+        "--data",
+        metavar="DIR",
+        help="folder with the CMU files 35_01.bvh, 35_02.bvh, 13_17.amc, 13.asf "
+        "(default: the procedural motions)",
+    )
+    p.add_argument(
+        "--out", default="gkpca-reproduce", metavar="DIR", help="output folder (created)"
+    )
+    p.add_argument("--seed", type=int, default=0, help="base random seed (default 0)")
+    p.set_defaults(func=cmd_reproduce)
     return parser
 
 

@@ -1,14 +1,14 @@
 //! Bindings of the reduced-set selection (`greedy_select`) and the GKPCA model
 //! (`GreedyKpcaModel`). Conversion, GIL release and error mapping only.
 
+use gkpca::EigenSolver;
 use gkpca::greedy::{Basis, GreedyKpca, SelectionRecord};
 use gkpca::select::{SelectOptions, Selection, StopReason, select};
-use gkpca::{EigenSolver, preimage};
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
-use crate::{PyRes, compute, denoised_to_py, kernel_spec, owned1, owned2, preimage_options};
+use crate::{PyRes, compute, kernel_model_pymethods, kernel_spec, owned1, owned2};
 
 #[allow(clippy::too_many_arguments)]
 fn select_options(
@@ -77,8 +77,7 @@ struct PyGreedyKpca {
     inner: GreedyKpca,
 }
 
-#[pymethods]
-impl PyGreedyKpca {
+kernel_model_pymethods!(PyGreedyKpca, {
     /// Selects basis frames among the rows of `x` and fits the axes. `n_components=None`
     /// keeps `min(default_components, M)` axes.
     #[staticmethod]
@@ -166,93 +165,14 @@ impl PyGreedyKpca {
         Ok(PyGreedyKpca { inner })
     }
 
-    /// Coordinates on the first `n_components` axes.
-    #[pyo3(signature = (x, n_components=None, n_jobs=None))]
-    fn transform<'py>(
-        &self,
-        py: Python<'py>,
-        x: PyReadonlyArray2<'py, f64>,
-        n_components: Option<usize>,
-        n_jobs: Option<usize>,
-    ) -> PyRes<Bound<'py, PyArray2<f64>>> {
-        let x = owned2(&x);
-        let b = compute(py, n_jobs, || {
-            self.inner.transform_k(x.view(), n_components)
-        })?;
-        Ok(b.into_pyarray(py))
-    }
-
-    /// Expansion coefficients γ of the projected points over the basis frames.
-    #[pyo3(signature = (x, n_components=None, n_jobs=None))]
-    fn gamma<'py>(
-        &self,
-        py: Python<'py>,
-        x: PyReadonlyArray2<'py, f64>,
-        n_components: Option<usize>,
-        n_jobs: Option<usize>,
-    ) -> PyRes<Bound<'py, PyArray2<f64>>> {
-        let x = owned2(&x);
-        let g = compute(py, n_jobs, || self.inner.gamma(x.view(), n_components))?;
-        Ok(g.into_pyarray(py))
-    }
-
-    /// Feature-space reconstruction error |Φ(x) - PΦ(x)|² per row.
-    #[pyo3(signature = (x, n_components=None, n_jobs=None))]
-    fn feature_space_error<'py>(
-        &self,
-        py: Python<'py>,
-        x: PyReadonlyArray2<'py, f64>,
-        n_components: Option<usize>,
-        n_jobs: Option<usize>,
-    ) -> PyRes<Bound<'py, PyArray1<f64>>> {
-        let x = owned2(&x);
-        let e = compute(py, n_jobs, || {
-            self.inner.feature_space_error(x.view(), n_components)
-        })?;
-        Ok(e.into_pyarray(py))
-    }
-
-    /// De-noises the rows of `x`; returns (poses, diagnostics).
-    #[pyo3(signature = (x, max_iter=500, tol=1e-7, init="input", n_components=None, n_jobs=None))]
-    #[allow(clippy::too_many_arguments, clippy::type_complexity)]
-    fn denoise<'py>(
-        &self,
-        py: Python<'py>,
-        x: PyReadonlyArray2<'py, f64>,
-        max_iter: usize,
-        tol: f64,
-        init: &str,
-        n_components: Option<usize>,
-        n_jobs: Option<usize>,
-    ) -> PyResult<(Bound<'py, PyArray2<f64>>, Bound<'py, PyDict>)> {
-        let opts = preimage_options(max_iter, tol, init, n_components)?;
-        let x = owned2(&x);
-        let d = compute(py, n_jobs, || {
-            preimage::denoise(&self.inner, x.view(), &opts)
-        })?;
-        denoised_to_py(py, d)
-    }
-
     /// The basis frames, M × d, in selection order.
     #[getter]
     fn x_basis<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
         self.inner.basis_x().to_owned().into_pyarray(py)
     }
     #[getter]
-    fn alpha<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
-        self.inner.alpha().to_owned().into_pyarray(py)
-    }
-    #[getter]
-    fn eigenvalues<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        self.inner.eigenvalues().to_owned().into_pyarray(py)
-    }
-    #[getter]
     fn mean_coef<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
         self.inner.mean_coef().to_owned().into_pyarray(py)
-    }
-    #[getter]
-    fn n_components(&self) -> usize {
-        self.inner.n_components()
     }
     #[getter]
     fn n_basis(&self) -> usize {
@@ -286,7 +206,7 @@ impl PyGreedyKpca {
     fn stop(&self) -> Option<&'static str> {
         self.inner.selection().map(|r| r.stop.name())
     }
-}
+});
 
 /// Adds the greedy KPCA functions and classes to the module.
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {

@@ -5,7 +5,7 @@
 
 use gkpca::{
     EigenSolver, GkpcaError, KernelPca, KernelSpec, KpcaOptions, Pca, PreimageInit,
-    PreimageOptions, parallel::with_threads, preimage,
+    PreimageOptions, parallel::with_threads,
 };
 use ndarray::{Array1, Array2};
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2};
@@ -149,14 +149,106 @@ pub(crate) fn preimage_options(
     })
 }
 
+/// Generates the `#[pymethods]` block of a kernel model class: the class's own items
+/// (`$own`) plus the methods every kernel model shares (projection, expansion, feature-space
+/// error, de-noising and the common getters), all delegating to the engine.
+macro_rules! kernel_model_pymethods {
+    ($ty:ty, { $($own:tt)* }) => {
+        #[pymethods]
+        impl $ty {
+            $($own)*
+
+        /// Coordinates on the first `n_components` axes.
+        #[pyo3(signature = (x, n_components=None, n_jobs=None))]
+        fn transform<'py>(
+            &self,
+            py: Python<'py>,
+            x: PyReadonlyArray2<'py, f64>,
+            n_components: Option<usize>,
+            n_jobs: Option<usize>,
+        ) -> PyRes<Bound<'py, PyArray2<f64>>> {
+            let x = crate::owned2(&x);
+            let b = crate::compute(py, n_jobs, || {
+                self.inner.transform_k(x.view(), n_components)
+            })?;
+            Ok(b.into_pyarray(py))
+        }
+
+        /// Expansion coefficients γ of the projected points over the training images.
+        #[pyo3(signature = (x, n_components=None, n_jobs=None))]
+        fn gamma<'py>(
+            &self,
+            py: Python<'py>,
+            x: PyReadonlyArray2<'py, f64>,
+            n_components: Option<usize>,
+            n_jobs: Option<usize>,
+        ) -> PyRes<Bound<'py, PyArray2<f64>>> {
+            let x = crate::owned2(&x);
+            let g = crate::compute(py, n_jobs, || self.inner.gamma(x.view(), n_components))?;
+            Ok(g.into_pyarray(py))
+        }
+
+        /// Feature-space reconstruction error |Φ(x) - PΦ(x)|² per row.
+        #[pyo3(signature = (x, n_components=None, n_jobs=None))]
+        fn feature_space_error<'py>(
+            &self,
+            py: Python<'py>,
+            x: PyReadonlyArray2<'py, f64>,
+            n_components: Option<usize>,
+            n_jobs: Option<usize>,
+        ) -> PyRes<Bound<'py, PyArray1<f64>>> {
+            let x = crate::owned2(&x);
+            let e = crate::compute(py, n_jobs, || {
+                self.inner.feature_space_error(x.view(), n_components)
+            })?;
+            Ok(e.into_pyarray(py))
+        }
+
+        /// De-noises the rows of `x`; returns (poses, diagnostics).
+        #[pyo3(signature = (x, max_iter=500, tol=1e-7, init="input", n_components=None, n_jobs=None))]
+        #[allow(clippy::too_many_arguments, clippy::type_complexity)]
+        fn denoise<'py>(
+            &self,
+            py: Python<'py>,
+            x: PyReadonlyArray2<'py, f64>,
+            max_iter: usize,
+            tol: f64,
+            init: &str,
+            n_components: Option<usize>,
+            n_jobs: Option<usize>,
+        ) -> PyResult<(Bound<'py, PyArray2<f64>>, Bound<'py, PyDict>)> {
+            let opts = crate::preimage_options(max_iter, tol, init, n_components)?;
+            let x = crate::owned2(&x);
+            let d = crate::compute(py, n_jobs, || {
+                gkpca::preimage::denoise(&self.inner, x.view(), &opts)
+            })?;
+            crate::denoised_to_py(py, d)
+        }
+
+        #[getter]
+        fn alpha<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
+            self.inner.alpha().to_owned().into_pyarray(py)
+        }
+        #[getter]
+        fn eigenvalues<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+            self.inner.eigenvalues().to_owned().into_pyarray(py)
+        }
+        #[getter]
+        fn n_components(&self) -> usize {
+            self.inner.n_components()
+        }
+        }
+    };
+}
+pub(crate) use kernel_model_pymethods;
+
 /// A fitted kernel PCA model (engine object behind `gkpca.KernelPCADenoiser`).
 #[pyclass(module = "gkpca._core", name = "KernelPcaModel", frozen)]
 struct PyKernelPca {
     inner: KernelPca,
 }
 
-#[pymethods]
-impl PyKernelPca {
+kernel_model_pymethods!(PyKernelPca, {
     /// Fits kernel PCA on the rows of `x`.
     #[staticmethod]
     #[pyo3(signature = (x, n_components, kernel="gaussian", sigma=1.0, degree=3, gamma=1.0, coef0=1.0, eigen_solver="auto", n_jobs=None))]
@@ -211,84 +303,9 @@ impl PyKernelPca {
         Ok(PyKernelPca { inner })
     }
 
-    /// Coordinates on the first `n_components` axes.
-    #[pyo3(signature = (x, n_components=None, n_jobs=None))]
-    fn transform<'py>(
-        &self,
-        py: Python<'py>,
-        x: PyReadonlyArray2<'py, f64>,
-        n_components: Option<usize>,
-        n_jobs: Option<usize>,
-    ) -> PyRes<Bound<'py, PyArray2<f64>>> {
-        let x = owned2(&x);
-        let b = compute(py, n_jobs, || {
-            self.inner.transform_k(x.view(), n_components)
-        })?;
-        Ok(b.into_pyarray(py))
-    }
-
-    /// Expansion coefficients γ of the projected points over the training images.
-    #[pyo3(signature = (x, n_components=None, n_jobs=None))]
-    fn gamma<'py>(
-        &self,
-        py: Python<'py>,
-        x: PyReadonlyArray2<'py, f64>,
-        n_components: Option<usize>,
-        n_jobs: Option<usize>,
-    ) -> PyRes<Bound<'py, PyArray2<f64>>> {
-        let x = owned2(&x);
-        let g = compute(py, n_jobs, || self.inner.gamma(x.view(), n_components))?;
-        Ok(g.into_pyarray(py))
-    }
-
-    /// Feature-space reconstruction error |Φ(x) - PΦ(x)|² per row.
-    #[pyo3(signature = (x, n_components=None, n_jobs=None))]
-    fn feature_space_error<'py>(
-        &self,
-        py: Python<'py>,
-        x: PyReadonlyArray2<'py, f64>,
-        n_components: Option<usize>,
-        n_jobs: Option<usize>,
-    ) -> PyRes<Bound<'py, PyArray1<f64>>> {
-        let x = owned2(&x);
-        let e = compute(py, n_jobs, || {
-            self.inner.feature_space_error(x.view(), n_components)
-        })?;
-        Ok(e.into_pyarray(py))
-    }
-
-    /// De-noises the rows of `x`; returns (poses, diagnostics).
-    #[pyo3(signature = (x, max_iter=500, tol=1e-7, init="input", n_components=None, n_jobs=None))]
-    #[allow(clippy::too_many_arguments, clippy::type_complexity)]
-    fn denoise<'py>(
-        &self,
-        py: Python<'py>,
-        x: PyReadonlyArray2<'py, f64>,
-        max_iter: usize,
-        tol: f64,
-        init: &str,
-        n_components: Option<usize>,
-        n_jobs: Option<usize>,
-    ) -> PyResult<(Bound<'py, PyArray2<f64>>, Bound<'py, PyDict>)> {
-        let opts = preimage_options(max_iter, tol, init, n_components)?;
-        let x = owned2(&x);
-        let d = compute(py, n_jobs, || {
-            preimage::denoise(&self.inner, x.view(), &opts)
-        })?;
-        denoised_to_py(py, d)
-    }
-
     #[getter]
     fn x_train<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
         self.inner.x_train().to_owned().into_pyarray(py)
-    }
-    #[getter]
-    fn alpha<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
-        self.inner.alpha().to_owned().into_pyarray(py)
-    }
-    #[getter]
-    fn eigenvalues<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        self.inner.eigenvalues().to_owned().into_pyarray(py)
     }
     #[getter]
     fn col_mean<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
@@ -298,11 +315,7 @@ impl PyKernelPca {
     fn k_mean(&self) -> f64 {
         self.inner.k_mean()
     }
-    #[getter]
-    fn n_components(&self) -> usize {
-        self.inner.n_components()
-    }
-}
+});
 
 /// A fitted linear PCA model (engine object behind `gkpca.PCADenoiser`).
 #[pyclass(module = "gkpca._core", name = "PcaModel", frozen)]

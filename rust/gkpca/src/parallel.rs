@@ -1,10 +1,26 @@
 //! Running work on a chosen number of threads without global side effects.
 
+use std::sync::OnceLock;
+
 use crate::error::{GkpcaError, Result, invalid};
+
+/// The process that first ran [`with_threads`] with `None` (and so may have started rayon's
+/// global pool).
+static GLOBAL_POOL_PID: OnceLock<u32> = OnceLock::new();
+
+fn global_pool_usable() -> bool {
+    let pid = std::process::id();
+    *GLOBAL_POOL_PID.get_or_init(|| pid) == pid
+}
 
 /// Runs `f` on a dedicated rayon pool of `n_jobs` threads (`None`: rayon's current pool;
 /// `Some(0)` is rejected). Every parallel loop of the engine inside `f` uses that pool, and the
-/// engine's results do not depend on the number of threads.
+/// engine's results do not depend on the number of threads. The dedicated pool ends with the
+/// call: nothing global changes.
+///
+/// Safe after `fork`: in a child forked after the parent used rayon's global pool through this
+/// function, `None` runs on a new pool of `available_parallelism` threads for the call (the
+/// global pool's threads are not copied by `fork`).
 ///
 /// # Example
 /// ```
@@ -13,7 +29,14 @@ use crate::error::{GkpcaError, Result, invalid};
 /// ```
 pub fn with_threads<T: Send>(n_jobs: Option<usize>, f: impl FnOnce() -> T + Send) -> Result<T> {
     match n_jobs {
-        None => Ok(f()),
+        // In a process forked after rayon's global pool started, that pool's threads do not
+        // exist (fork copies only the calling thread) and work sent to it would never run: such
+        // a child gets a pool of its own for the call instead.
+        None if rayon::current_thread_index().is_some() || global_pool_usable() => Ok(f()),
+        None => {
+            let n = std::thread::available_parallelism().map_or(1, |n| n.get());
+            with_threads(Some(n), f)
+        }
         Some(0) => Err(invalid("n_jobs", "must be >= 1 (or None for all cores)")),
         Some(n) => {
             let pool = rayon::ThreadPoolBuilder::new()

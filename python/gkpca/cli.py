@@ -373,7 +373,8 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise CommandError(f"--out {args.out} exists and is not a folder")
-    config = replace(experiments.Config(), seed=args.seed)
+    base = experiments.QUICK if args.quick else experiments.Config()
+    config = replace(base, seed=args.seed)
     report = experiments.run(out, args.data, config, progress=not args.quiet)
     print(report.files["md"])
     return 0
@@ -603,6 +604,11 @@ def build_parser() -> argparse.ArgumentParser:
         "--out", default="gkpca-reproduce", metavar="DIR", help="output folder (created)"
     )
     p.add_argument("--seed", type=int, default=0, help="base random seed (default 0)")
+    p.add_argument(
+        "--quick",
+        action="store_true",
+        help="a small smoke run (seconds; coarse grids, few levels): not the seed's numbers",
+    )
     p.set_defaults(func=cmd_reproduce)
     return parser
 

@@ -125,9 +125,7 @@ impl KernelPca {
         for (mut col, &l) in alpha.columns_mut().into_iter().zip(eigenvalues.iter()) {
             col.mapv_inplace(|v| v / l.sqrt());
         }
-        let alpha_sum = alpha.sum_axis(Axis(0));
-        let alpha_m = alpha.t().dot(&col_mean);
-        Ok(KernelPca {
+        Ok(Self::assemble(
             kernel,
             x,
             sq,
@@ -135,9 +133,7 @@ impl KernelPca {
             eigenvalues,
             col_mean,
             k_mean,
-            alpha_sum,
-            alpha_m,
-        })
+        ))
     }
 
     /// Rebuilds a model from its parts (as stored in a model file), checking their consistency.
@@ -203,9 +199,31 @@ impl KernelPca {
         }
         let x = x.as_standard_layout().into_owned();
         let sq = kernel::row_sq_norms(x.view());
+        Ok(Self::assemble(
+            kernel,
+            x,
+            sq,
+            alpha,
+            eigenvalues,
+            col_mean,
+            k_mean,
+        ))
+    }
+
+    /// Completes a model from its stored parts with the derived sums `s = Σ_i α_i` and
+    /// `c = αᵀ m`.
+    fn assemble(
+        kernel: KernelSpec,
+        x: Array2<f64>,
+        sq: Array1<f64>,
+        alpha: Array2<f64>,
+        eigenvalues: Array1<f64>,
+        col_mean: Array1<f64>,
+        k_mean: f64,
+    ) -> Self {
         let alpha_sum = alpha.sum_axis(Axis(0));
         let alpha_m = alpha.t().dot(&col_mean);
-        Ok(KernelPca {
+        KernelPca {
             kernel,
             x,
             sq,
@@ -215,7 +233,7 @@ impl KernelPca {
             k_mean,
             alpha_sum,
             alpha_m,
-        })
+        }
     }
 
     /// The kernel.

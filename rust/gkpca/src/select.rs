@@ -24,6 +24,8 @@ use crate::error::{GkpcaError, Result, invalid};
 use crate::kernel::{self, Kernel, KernelSpec, Rows};
 use crate::validate::check_matrix;
 
+mod blocked;
+
 /// Relative residual below which a frame counts as already in the span of the selected images.
 pub const RANK_RTOL: f64 = 1e-12;
 
@@ -283,6 +285,19 @@ pub(crate) fn select_impl(
     opts: &SelectOptions,
     chunk: usize,
 ) -> Result<Selected> {
+    select_with(x, kernel, opts, chunk, true)
+}
+
+/// [`select_impl`] choosing between the blocked greedy (`blocked`, the default) and the
+/// step-by-step greedy; both give bit-identical results, the blocked one faster. The other
+/// rules are always step by step.
+pub(crate) fn select_with(
+    x: ArrayView2<'_, f64>,
+    kernel: &KernelSpec,
+    opts: &SelectOptions,
+    chunk: usize,
+    blocked: bool,
+) -> Result<Selected> {
     check_matrix("x", x)?;
     let kernel = kernel.validated()?;
     let n = x.nrows();
@@ -296,6 +311,8 @@ pub(crate) fn select_impl(
         chunk: chunk.max(1),
     };
     let mut st = State::new(&prob, m_cap)?;
+    let mut block = (blocked && opts.selection == Selection::Greedy)
+        .then(|| blocked::Blocked::new(m_cap));
     let mut rng = SplitMix64::new(opts.seed);
     let mut perm: Vec<usize> = Vec::new();
     let mut perm_pos = 0;
@@ -340,7 +357,10 @@ pub(crate) fn select_impl(
             out.stop = StopReason::Exhausted;
             break;
         };
-        st.commit(&prob, p);
+        match block.as_mut() {
+            Some(b) => b.commit(&mut st, &prob, p),
+            None => st.commit(&prob, p),
+        }
         let total = st.total();
         let mean = total.sum / n as f64;
         out.indices.push(p);
@@ -673,21 +693,37 @@ fn new_column(
                     *v -= cv * g;
                 }
             }
-            let mut s = Stats::EMPTY;
-            for (i, (v, dv)) in o.iter_mut().zip(dc.iter_mut()).enumerate() {
-                let r = r0 + i;
-                if selected[r] {
-                    *v = if r == pivot { sdp } else { 0.0 };
-                    *dv = 0.0;
-                } else {
-                    *v /= sdp;
-                    *dv = (*dv - *v * *v).max(0.0);
-                }
-                s.push(r, *dv, selected[r], rank_tol);
-            }
-            s
+            finish_column(o, dc, r0, pivot, sdp, selected, rank_tol)
         })
         .collect()
+}
+
+/// The last part of a step on the rows `r0..r0 + o.len()`: `o` holds the orthogonalised kernel
+/// column of `pivot` (already marked in `selected`), which becomes the factor column (`√d_p` at
+/// the pivot, 0 at the other selected frames); the residuals `dc` are updated. Returns the
+/// chunk's statistics.
+fn finish_column(
+    o: &mut [f64],
+    dc: &mut [f64],
+    r0: usize,
+    pivot: usize,
+    sdp: f64,
+    selected: &[bool],
+    rank_tol: f64,
+) -> Stats {
+    let mut s = Stats::EMPTY;
+    for (i, (v, dv)) in o.iter_mut().zip(dc.iter_mut()).enumerate() {
+        let r = r0 + i;
+        if selected[r] {
+            *v = if r == pivot { sdp } else { 0.0 };
+            *dv = 0.0;
+        } else {
+            *v /= sdp;
+            *dv = (*dv - *v * *v).max(0.0);
+        }
+        s.push(r, *dv, selected[r], rank_tol);
+    }
+    s
 }
 
 /// SplitMix64 (Steele, Lea & Flood 2014): a small, fast, seedable generator.

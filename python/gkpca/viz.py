@@ -13,13 +13,14 @@ from __future__ import annotations
 import os
 import re
 import shutil
-import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
+
+from ._fsutil import save_atomic
 
 if TYPE_CHECKING:
     from .mocap import Motion
@@ -191,7 +192,7 @@ def plot_strip(
                     ax.set_ylabel(names[r], fontsize=9)
         fig.tight_layout()
         out = Path(path)
-        _save_atomic(lambda p: fig.savefig(p, dpi=dpi, format=out.suffix.lstrip(".") or "png"), out)
+        save_atomic(lambda p: fig.savefig(p, dpi=dpi, format=out.suffix.lstrip(".") or "png"), out)
     finally:
         plt.close(fig)
     return out
@@ -281,7 +282,7 @@ def animate(
         anim = FuncAnimation(fig, update, frames=len(frames), blit=False)
         rate = max(1, round(fps))
         writer = PillowWriter(fps=rate) if suffix == ".gif" else FFMpegWriter(fps=rate)
-        _save_atomic(lambda p: anim.save(str(p), writer=writer, dpi=dpi), out)
+        save_atomic(lambda p: anim.save(str(p), writer=writer, dpi=dpi), out)
     finally:
         plt.close(fig)
     return out
@@ -318,22 +319,3 @@ def render(
     if Path(path).suffix.lower() in (".gif", ".mp4"):
         return animate(motions, path, labels, **kwargs)
     return plot_strip(motions, path, labels, **kwargs)
-
-
-def _save_atomic(write: Any, out: Path) -> None:
-    """Call ``write(tmp_path)`` for a temp file beside ``out``, then rename it onto ``out``."""
-    from .mocap.bvh import default_mode
-
-    directory = out.parent if str(out.parent) else Path(".")
-    fd, tmp = tempfile.mkstemp(prefix=f".{out.stem}.", suffix=out.suffix, dir=directory)
-    os.close(fd)
-    try:
-        write(Path(tmp))
-        os.chmod(tmp, default_mode())
-        os.replace(tmp, out)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise

@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import math
 import os
-import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 from typing import TYPE_CHECKING, Literal
@@ -26,6 +25,7 @@ from typing import TYPE_CHECKING, Literal
 import numpy as np
 from numpy.typing import NDArray
 
+from .._fsutil import write_atomic
 from .errors import MocapFormatError
 from .rotations import euler_to_matrix
 from .skeleton import POSITION_CHANNELS, ROTATION_CHANNELS, Skeleton
@@ -523,28 +523,3 @@ def write_bvh(motion: Motion, path: str | os.PathLike[str]) -> None:
     _check_order(motion)
     text = "\n".join(format_bvh(motion)) + "\n"
     write_atomic(path, text)
-
-
-def default_mode() -> int:
-    """Permission bits of a new file under the current umask (``mkstemp`` uses 0o600)."""
-    mask = os.umask(0o022)
-    os.umask(mask)
-    return 0o666 & ~mask
-
-
-def write_atomic(path: str | os.PathLike[str], text: str | bytes) -> None:
-    """Write ``text`` to ``path`` via a temp file in the same directory and ``os.replace``."""
-    target = Path(path)
-    directory = target.parent if str(target.parent) else Path(".")
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=directory)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(text.encode("utf-8") if isinstance(text, str) else text)
-        os.chmod(tmp, default_mode())
-        os.replace(tmp, target)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise

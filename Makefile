@@ -20,7 +20,7 @@ build: $(STAMP)
 
 demo: build
 	mkdir -p out
-	$(VPY) -m gkpca demo -o out/demo.gif
+	$(VPY) -m gkpca demo -o out/demo.gif $(ARGS)
 
 test-rust:
 	cargo test --workspace --release

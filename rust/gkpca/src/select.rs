@@ -277,6 +277,36 @@ pub fn select(
     select_impl(x, kernel, opts, CHUNK)
 }
 
+/// [`select`] with the blocking of greedy selection chosen: `blocked = true` is what
+/// [`select`] does; `false` runs the step-by-step reference, which reads the whole factor at
+/// every step. Both give bit-identical indices, factor and residuals (only the time differs);
+/// rules other than greedy are always step by step.
+///
+/// # Errors
+/// As [`select`].
+///
+/// # Example
+/// ```
+/// use gkpca::select::{select_blocking, SelectOptions};
+/// use gkpca::KernelSpec;
+/// use ndarray::Array2;
+/// let x = Array2::from_shape_fn((300, 3), |(i, j)| ((i * (j + 5)) % 11) as f64 / 4.0);
+/// let k = KernelSpec::gaussian(0.8).unwrap();
+/// let opts = SelectOptions { n_basis: Some(40), ..Default::default() };
+/// let a = select_blocking(x.view(), &k, &opts, true).unwrap();
+/// let b = select_blocking(x.view(), &k, &opts, false).unwrap();
+/// assert_eq!(a.indices, b.indices);
+/// assert_eq!(a.factor, b.factor);
+/// ```
+pub fn select_blocking(
+    x: ArrayView2<'_, f64>,
+    kernel: &KernelSpec,
+    opts: &SelectOptions,
+    blocked: bool,
+) -> Result<Selected> {
+    select_with(x, kernel, opts, CHUNK, blocked)
+}
+
 /// [`select`] with an explicit row-chunk size (tests use small chunks to exercise the
 /// parallel partition).
 pub(crate) fn select_impl(

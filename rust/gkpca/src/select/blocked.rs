@@ -14,8 +14,8 @@
 
 use rayon::prelude::*;
 
-use super::{Problem, State, Stats, finish_column};
-use crate::kernel::{self, Kernel, KernelSpec};
+use super::{Problem, State, finish_column};
+use crate::kernel::{Kernel, KernelSpec};
 
 /// Smallest and largest number of candidates per block.
 const B_MIN: usize = 16;
@@ -325,6 +325,7 @@ fn fill_generic<const MR: usize, const NR: usize>(a: &Args<'_>, r0: usize, out: 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::kernel;
 
     /// Every SIMD path and the scalar entry give the same bits as `kernel::dot` + `eval_dot`
     /// followed by the step-by-step subtraction.

@@ -17,7 +17,7 @@ import gkpca
 from gkpca import GreedyKernelPCADenoiser, InputError, KernelPCADenoiser, PCADenoiser
 from gkpca import experiments as ex
 from gkpca.cli import main
-from gkpca.tune import tune_levels
+from gkpca.tuning import tune_levels
 
 FILES = ("figure2.png", "figure3.png", "fraction.png", "results.csv", "results.md")
 
@@ -43,7 +43,7 @@ def test_every_file_is_written(smoke):
         assert p.is_file() and p.stat().st_size > 500, name
     for name in FILES[:3]:
         assert (out / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    assert not list(out.glob(".*tmp")) and not list(out.glob(".*.png"))  # no temp files left
+    assert not [p for p in out.iterdir() if p.name.startswith(".")]  # no temp files left
 
 
 def test_noisy_input_error_is_d_times_variance(smoke):
@@ -72,7 +72,8 @@ def test_tables_agree_and_hold_every_method(smoke):
             assert f"| {float(c[meth]['mse']):.4g} |" in md  # the Markdown shows the CSV's numbers
             assert _num(c[meth], "seconds") > 0
         g = c["GKPCA"]
-        assert int(g["n_basis"]) == int(np.floor(0.3 * int(g["n_train"]) + 0.5))
+        # at most 30% of the training frames (fewer when the selection exhausts the span)
+        assert 1 <= int(g["n_basis"]) <= int(np.floor(0.3 * int(g["n_train"]) + 0.5))
         assert int(g["n_components"]) <= int(g["n_basis"])
     # the claim counts in the report follow from the CSV
     misses = [k for k, c in cells.items() if not _num(c["KPCA"], "mse") < _num(c["PCA"], "mse")]

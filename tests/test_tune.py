@@ -9,7 +9,7 @@ from hypothesis import strategies as st
 
 import gkpca
 from gkpca import GreedyKernelPCADenoiser, InputError, KernelPCADenoiser, PCADenoiser
-from gkpca.tune import K_LADDER, SIGMA_FACTORS, default_param_grid, tune, tune_levels
+from gkpca.tuning import K_LADDER, SIGMA_FACTORS, default_param_grid, tune, tune_levels
 
 
 def low_rank(n: int, rank: int, d: int, seed: int) -> np.ndarray:
@@ -61,7 +61,9 @@ def test_kernel_grid_winner_is_the_argmax_and_from_the_grid():
 
 # --------------------------------------------------------------------------- fast path
 class SlowKPCA(KernelPCADenoiser):
-    """A KPCA with an extra parameter: tune cannot use its shared-fit path."""
+    """A KPCA with an extra parameter and no prefix hook: tune refits it per candidate."""
+
+    _denoise_prefix = None
 
     def __init__(self, n_components=None, sigma=None, extra=0, n_jobs=None):
         super().__init__(n_components=n_components, sigma=sigma, n_jobs=n_jobs)
@@ -69,12 +71,16 @@ class SlowKPCA(KernelPCADenoiser):
 
 
 class SlowGKPCA(GreedyKernelPCADenoiser):
+    _denoise_prefix = None
+
     def __init__(self, n_components=None, sigma=None, fraction=0.3, extra=0):
         super().__init__(n_components=n_components, sigma=sigma, fraction=fraction)
         self.extra = extra
 
 
 class SlowPCA(PCADenoiser):
+    _denoise_prefix = None
+
     def __init__(self, n_components=None, extra=0):
         super().__init__(n_components=n_components)
         self.extra = extra
@@ -122,7 +128,9 @@ def test_several_levels_share_fits_but_equal_single_runs():
 
 # --------------------------------------------------------------------------- training data only
 class Spy(PCADenoiser):
-    """Records every array passed to fit and denoise."""
+    """Records every array passed to fit and denoise (no prefix hook: the generic path)."""
+
+    _denoise_prefix = None
 
     log: list[tuple[str, np.ndarray]] = []
 
@@ -247,9 +255,7 @@ def test_default_grids_are_wide():
     med = gkpca.median_distance(X)
     g = default_param_grid(KernelPCADenoiser(), X)
     np.testing.assert_allclose(np.array(g["sigma"]) / med, SIGMA_FACTORS)
-    assert min(g["sigma"]) == pytest.approx(0.25 * med) and max(g["sigma"]) == pytest.approx(
-        4 * med
-    )
+    assert min(g["sigma"]) <= 0.25 * med and max(g["sigma"]) >= 4 * med
     assert max(g["n_components"]) == 512 and g["n_components"] == list(K_LADDER)
     gg = default_param_grid(GreedyKernelPCADenoiser(), X)
     assert max(gg["n_components"]) <= 300 and max(gg["n_components"]) >= 256  # M = 0.3 * 1000
@@ -263,7 +269,7 @@ def test_default_grid_is_searched():
     best = tune(KernelPCADenoiser(), X, 0.3, random_state=0)
     med = gkpca.median_distance(X)
     assert np.min(np.abs(best.best_params_["sigma"] / med - np.array(SIGMA_FACTORS))) < 1e-12
-    assert len(best.cv_results_["params"]) == 9 * len(
+    assert len(best.cv_results_["params"]) == len(SIGMA_FACTORS) * len(
         default_param_grid(KernelPCADenoiser(), X)["n_components"]
     )
 
@@ -302,10 +308,10 @@ def test_bad_data_and_estimator():
 
 
 def test_module_and_attribute_access():
-    import gkpca.tune as mod
+    import gkpca.tuning as mod
 
-    assert callable(mod.tune)
-    assert gkpca.tune is mod or gkpca.tune is mod.tune
+    assert gkpca.tune is mod.tune
+    assert gkpca.tune_levels is mod.tune_levels
 
 
 # --------------------------------------------------------------------------- scikit-learn
@@ -326,3 +332,23 @@ def test_score_works_with_grid_search_cv_for_gkpca():
     assert search.score(noisy, clean) == pytest.approx(
         -gkpca.mean_squared_error(clean, est.denoise(noisy))
     )
+
+
+def test_windowed_estimators_are_evaluated_on_contiguous_runs():
+    if "window" not in PCADenoiser().get_params():
+        pytest.skip("this build has no temporal windows")
+    from gkpca.tuning import _eval_rows
+
+    block = np.arange(10, 50)
+    assert np.array_equal(_eval_rows(block, 8, contiguous=True), np.arange(26, 34))
+    assert np.ptp(np.diff(_eval_rows(block, 8))) <= 1 and _eval_rows(block, 8).size == 8
+    X = low_rank(120, 2, 5, 0)
+    best = tune(
+        PCADenoiser(window=3),
+        X,
+        0.3,
+        {"n_components": [1, 2, 4]},
+        random_state=0,
+        max_eval_frames=20,
+    )
+    assert best.window == 3 and best.best_params_["n_components"] in (1, 2, 4)

@@ -22,6 +22,7 @@ from ._base import DenoiseInfo, check_array, mean_squared_error, median_distance
 from ._estimators import KernelPCADenoiser, PCADenoiser
 from ._greedy import GreedyKernelPCADenoiser, GreedySelection, greedy_select
 from ._io import load, save
+from .tuning import tune, tune_levels
 from .exceptions import InputError, NotFittedError, NumericalError
 
 __version__ = "0.1.0"
@@ -41,12 +42,14 @@ __all__ = [
     "mean_squared_error",
     "median_distance",
     "save",
+    "tune",
+    "tune_levels",
 ]
 
 
 def __getattr__(name: str) -> Any:
     # Submodules with heavier imports load on first use.
-    if name in ("mocap", "viz", "cli", "experiments", "tune"):
+    if name in ("mocap", "viz", "cli", "experiments"):
         import importlib
 
         return importlib.import_module(f".{name}", __name__)

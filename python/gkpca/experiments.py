@@ -15,7 +15,7 @@ sweep, with every setting tuned on training data only.
   the seeds, the machine and the protocol.
 
 Protocol. Noise levels are multiples of the mean per-coordinate standard deviation of the
-training poses. Each method is tuned with :func:`gkpca.tune.tune_levels` on the training
+training poses. Each method is tuned with :func:`gkpca.tuning.tune_levels` on the training
 trial alone (held-out contiguous blocks, synthetic noise at the level being tested), then
 refitted on the whole training trial and applied once to the test poses. The error is the
 seed's ``C = 1/N sum_i |x_i - x^_i|^2``.
@@ -43,7 +43,6 @@ import io
 import os
 import platform
 import sys
-import tempfile
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -55,9 +54,10 @@ from numpy.typing import NDArray
 
 from ._base import mean_squared_error, median_distance
 from ._estimators import KernelPCADenoiser, PCADenoiser
+from ._fsutil import write_atomic
 from ._greedy import GreedyKernelPCADenoiser
 from .exceptions import InputError
-from .tune import tune_levels
+from .tuning import _fit_fold, tune_levels
 
 __all__ = [
     "Config",
@@ -127,10 +127,10 @@ class Config:
     timing_repeats : int
         Timings keep the fastest of this many runs.
     n_splits, gap, max_eval_frames :
-        Tuning (see :func:`gkpca.tune.tune`).
+        Tuning (see :func:`gkpca.tune`).
     sigma_factors, k_values : tuple or None
         Tuning grid (sigma as multiples of the median pairwise distance); None: the defaults
-        of :func:`gkpca.tune.default_param_grid`.
+        of :func:`gkpca.tuning.default_param_grid`.
     max_train_frames : int
         Longer training trials (CMU boxing) are subsampled evenly in time, test segments with
         the same stride, so that at most this many training frames remain.
@@ -147,7 +147,7 @@ class Config:
     gkpca_fraction: float = 0.3
     cost_sizes: tuple[int, ...] = (25, 50, 100, 200, 300, 400, 500, 600, 900, 1200, 1800, 2400)
     cost_test_frames: int = 200
-    timing_repeats: int = 3
+    timing_repeats: int = 5
     n_splits: int = 3
     gap: int = 0
     max_eval_frames: int | None = 200
@@ -332,7 +332,7 @@ def _derive(seed: int, *keys: int) -> int:
 def _grid(est: Any, X: NDArray[np.float64], config: Config) -> dict[str, list[Any]] | None:
     if config.sigma_factors is None and config.k_values is None:
         return None
-    from .tune import default_param_grid
+    from .tuning import default_param_grid
 
     grid = default_param_grid(est, X, config.n_splits)
     if config.k_values is not None:
@@ -345,19 +345,29 @@ def _grid(est: Any, X: NDArray[np.float64], config: Config) -> dict[str, list[An
     return grid
 
 
-def _timed_denoise(est: Any, X: NDArray[np.float64], repeats: int) -> tuple[Any, float, float]:
-    """De-noise on one thread; the fastest of ``repeats`` runs; mean fixed-point iterations."""
-    old = est.get_params().get("n_jobs")
-    if "n_jobs" in est.get_params():
+def _timed_denoise(
+    est: Any, X: NDArray[np.float64], repeats: int, min_time: float = 0.05
+) -> tuple[Any, float, float]:
+    """De-noise on one thread. A timing repeats the call until ``min_time`` seconds have
+    passed (short calls are dominated by jitter on a shared machine) and divides; the fastest
+    of ``repeats`` timings is kept. Also returns the mean fixed-point iteration count."""
+    params = est.get_params()
+    old = params.get("n_jobs")
+    if "n_jobs" in params:
         est.set_params(n_jobs=1)
     best, Z = np.inf, None
     try:
         for _ in range(max(1, repeats)):
-            t0 = time.perf_counter()
-            Z = est.denoise(X)
-            best = min(best, time.perf_counter() - t0)
+            count, t0 = 0, time.perf_counter()
+            while True:
+                Z = est.denoise(X)
+                count += 1
+                elapsed = time.perf_counter() - t0
+                if elapsed >= min_time:
+                    break
+            best = min(best, elapsed / count)
     finally:
-        if "n_jobs" in est.get_params():
+        if "n_jobs" in params:
             est.set_params(n_jobs=old)
     info = getattr(est, "denoise_info_", None)
     iters = float(np.mean(info.n_iter)) if info is not None else float("nan")
@@ -642,15 +652,17 @@ def _figure3_cost(
     for n in sizes:
         X = C[:n]
         for name in ("KPCA", "GKPCA"):
+            t0 = time.perf_counter()
             if name == "KPCA":
-                est: Any = KernelPCADenoiser(n_components=min(k, n), sigma=sigma)
+                est: Any = KernelPCADenoiser(n_components=min(k, n), sigma=sigma).fit(X)
             else:
                 m = max(1, int(np.floor(config.gkpca_fraction * n + 0.5)))
-                est = GreedyKernelPCADenoiser(
-                    n_components=min(k, m), sigma=sigma, fraction=config.gkpca_fraction
+                est = _fit_fold(
+                    GreedyKernelPCADenoiser(sigma=sigma, fraction=config.gkpca_fraction),
+                    {},
+                    X,
+                    min(k, m),
                 )
-            t0 = time.perf_counter()
-            est.fit(X)
             fit_s = time.perf_counter() - t0
             Z, sec, iters = _timed_denoise(est, noisy, config.timing_repeats)
             rows.append(
@@ -713,8 +725,9 @@ def _fraction_sweep(
     n = trial.train.shape[0]
     for f in config.fractions:
         m = max(1, int(np.floor(f * n + 0.5)))
-        est = GreedyKernelPCADenoiser(n_components=min(k, m), sigma=sigma, fraction=f)
-        est.fit(trial.train)
+        est = _fit_fold(
+            GreedyKernelPCADenoiser(sigma=sigma, fraction=f), {}, trial.train, min(k, m)
+        )
         Z, sec, iters = _timed_denoise(est, noisy, config.timing_repeats)
         rows.append(
             {
@@ -762,22 +775,10 @@ def _checks(rows: list[dict[str, Any]]) -> dict[str, Any]:
 
 
 # ------------------------------------------------------------------------------- output
-def _write_atomic(path: Path, data: bytes) -> None:
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
 def _save_figure(fig: Any, path: Path) -> None:
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=110)
-    _write_atomic(path, buf.getvalue())
+    write_atomic(path, buf.getvalue())
 
 
 def _fmt(v: Any) -> str:
@@ -801,6 +802,7 @@ def _plots(rows: list[dict[str, Any]], out: Path, motions: list[str]) -> dict[st
 
     plt = _pyplot()
     colours = {"noisy": "0.6", "PCA": "tab:orange", "KPCA": "tab:blue", "GKPCA": "tab:red"}
+    styles = {"noisy": "--", "PCA": "o-", "KPCA": "s-", "GKPCA": "^--"}
     files = {}
     # Figure 2
     fig, axes = plt.subplots(len(motions), 2, figsize=(10, 3.6 * len(motions)), squeeze=False)
@@ -819,13 +821,12 @@ def _plots(rows: list[dict[str, Any]], out: Path, motions: list[str]) -> dict[st
                 if pts:
                     x, y = np.array(pts).T
                     label = "GKPCA (30%)" if meth == "GKPCA" else meth
-                    ax.plot(
-                        x, y, "o-" if meth != "noisy" else "--", color=colours[meth], label=label
-                    )
+                    ax.plot(x, y, styles[meth], color=colours[meth], label=label, ms=5)
             ax.set_title(f"{m}, {proto}")
+            ax.set_yscale("log")
             ax.set_xlabel("pose-space noise std (x mean coordinate sd)")
-            ax.set_ylabel("mse - pose space")
-            ax.grid(alpha=0.3)
+            ax.set_ylabel("mse - pose space (log scale)")
+            ax.grid(alpha=0.3, which="both")
             ax.legend(fontsize=8)
     fig.tight_layout()
     files["figure2"] = out / "figure2.png"
@@ -842,7 +843,7 @@ def _plots(rows: list[dict[str, Any]], out: Path, motions: list[str]) -> dict[st
         )
         if pts:
             x, y = np.array(pts).T
-            ax.plot(x, y, "o-", color=colours[meth], label=meth)
+            ax.plot(x, y, styles[meth], color=colours[meth], label=meth)
     ax.set_xlabel("mse - feature space")
     ax.set_ylabel("mse - pose space")
     ax.set_title("feature-space noise vs pose-space error (walking, test trial)")
@@ -901,7 +902,7 @@ def _plots(rows: list[dict[str, Any]], out: Path, motions: list[str]) -> dict[st
     return files
 
 
-def _md_table(header: Sequence[str], body: list[Sequence[Any]]) -> list[str]:
+def _md_table(header: Sequence[str], body: Sequence[Sequence[Any]]) -> list[str]:
     lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
     lines += ["| " + " | ".join(str(c) for c in row) + " |" for row in body]
     return lines
@@ -1195,8 +1196,8 @@ def run(
     files = _plots(rows, out, [t.motion for t in trials])
     elapsed = time.perf_counter() - t_start
     files["csv"] = out / "results.csv"
-    _write_atomic(files["csv"], _csv(rows))
+    write_atomic(files["csv"], _csv(rows))
     files["md"] = out / "results.md"
-    _write_atomic(files["md"], _markdown(rows, checks, trials, config, source, elapsed, extra))
+    write_atomic(files["md"], _markdown(rows, checks, trials, config, source, elapsed, extra))
     log(f"done in {elapsed:.0f} s: {', '.join(p.name for p in files.values())}")
     return Report(rows, files, checks, elapsed, config)

@@ -14,7 +14,7 @@ Examples
 --------
 >>> import numpy as np
 >>> from gkpca import PCADenoiser
->>> from gkpca.tune import tune
+>>> from gkpca import tune
 >>> rng = np.random.default_rng(0)
 >>> X = rng.normal(size=(300, 3)) @ rng.normal(size=(3, 10))  # rank 3
 >>> best = tune(PCADenoiser(), X, noise_std=0.3, random_state=0)
@@ -39,8 +39,11 @@ from .exceptions import InputError
 
 __all__ = ["tune", "tune_levels", "default_param_grid", "SIGMA_FACTORS", "K_LADDER"]
 
-#: Default sigma grid, as multiples of the median pairwise distance of the training poses.
-SIGMA_FACTORS: tuple[float, ...] = tuple(float(2.0**e) for e in np.arange(-2.0, 2.01, 0.5))
+#: Default sigma grid, as multiples of the median pairwise distance of the training poses:
+#: steps of sqrt(2) from 0.25 to 4, plus 8 (real motion tunes to both ends of 0.25-4: boxing
+#: at low noise near 4, walking at high noise near 0.25; below 0.25 the fixed point needs
+#: many more iterations, and CMU walking at 1.5 sd noise did not pick 0.125 when offered).
+SIGMA_FACTORS: tuple[float, ...] = tuple(float(2.0**e) for e in np.arange(-2.0, 2.01, 0.5)) + (8.0,)
 
 #: Default ``n_components`` values (those above the training-set bound are dropped).
 K_LADDER: tuple[int, ...] = (1, 2, 3, 4, 6, 8, 12, 16, 24, 32, 48, 64, 96, 128, 192, 256, 384, 512)
@@ -115,7 +118,7 @@ def default_param_grid(
     """The grid :func:`tune` searches when ``param_grid`` is None.
 
     PCA: ``n_components`` over :data:`K_LADDER` up to ``min(n_train, n_values)``. Gaussian
-    KPCA and GKPCA: ``sigma`` over :data:`SIGMA_FACTORS` (0.25 to 4) times the median
+    KPCA and GKPCA: ``sigma`` over :data:`SIGMA_FACTORS` (0.25 to 8) times the median
     pairwise distance of ``X``, and ``n_components`` over :data:`K_LADDER` up to the number of
     poses (GKPCA: basis frames) a model fitted on one tuning split can hold. ``n_train`` is the
     size of the smallest training split (``X`` without one held-out block).
@@ -138,7 +141,7 @@ def default_param_grid(
     >>> X = np.random.default_rng(0).normal(size=(60, 4))
     >>> g = default_param_grid(KernelPCADenoiser(), X)
     >>> len(g["sigma"]), max(g["n_components"])
-    (9, 32)
+    (10, 32)
     """
     A = check_array(X)
     n_splits = check_int(n_splits, "n_splits", 2, max(2, A.shape[0] // 2))
@@ -173,15 +176,22 @@ def _blocks(n: int, n_splits: int, gap: int) -> list[tuple[NDArray[np.int64], ND
     return out
 
 
-def _eval_rows(block: NDArray[np.int64], max_eval_frames: int | None) -> NDArray[np.int64]:
+def _eval_rows(
+    block: NDArray[np.int64], max_eval_frames: int | None, contiguous: bool = False
+) -> NDArray[np.int64]:
+    """The frames of a block that are de-noised: all, or ``max_eval_frames`` evenly spaced
+    ones (a centred contiguous run for estimators that de-noise windows of frames)."""
     if max_eval_frames is None or block.size <= max_eval_frames:
         return block
+    if contiguous:
+        lo = (block.size - max_eval_frames) // 2
+        return block[lo : lo + max_eval_frames]
     pick = np.linspace(0, block.size - 1, max_eval_frames).round().astype(np.int64)
     return block[np.unique(pick)]
 
 
 # ------------------------------------------------------------------------------- models
-def _clone(est: BaseDenoiser, **params: Any) -> BaseDenoiser:
+def _clone(est: BaseDenoiser, **params: Any) -> Any:
     new = type(est)(**est.get_params())
     new.set_params(**params)
     return new
@@ -194,7 +204,7 @@ def _prefix_denoiser(est: BaseDenoiser) -> Callable[[Any, NDArray[np.float64], i
     if hook is not None:
         return lambda m, A, k: m._denoise_prefix(A, k)
     names = set(est.get_params())
-    if type(est) is PCADenoiser:
+    if type(est) is PCADenoiser and names <= {"n_components"}:
 
         def pca(m: Any, A: NDArray[np.float64], k: int) -> NDArray[np.float64]:
             C = m.components_[:k]
@@ -249,7 +259,8 @@ def _fit_fold(est: BaseDenoiser, params: dict[str, Any], A: NDArray[np.float64],
         )
         if sel.indices.size >= k:
             raise
-        return model.set_params(n_components=int(sel.indices.size)).fit(A)
+        model.set_params(n_components=int(sel.indices.size))
+        return model.fit(A)
 
 
 def _same_value(a: Any, b: Any) -> bool:
@@ -317,7 +328,9 @@ def _search(
 ) -> NDArray[np.float64]:
     """MSE of every (noise level, candidate, split): array (L, C, S)."""
     folds = _blocks(A.shape[0], n_splits, gap)
-    evals = [_eval_rows(block, max_eval_frames) for _, block in folds]
+    window = estimator.get_params().get("window", 1)
+    contiguous = window not in (None, 1)
+    evals = [_eval_rows(block, max_eval_frames, contiguous) for _, block in folds]
     # one standard normal draw per split, scaled per level: every candidate and level sees
     # the same noise (common random numbers make the comparison sharper)
     unit = [rng.standard_normal((rows.size, A.shape[1])) for rows in evals]
@@ -331,7 +344,9 @@ def _search(
     total, done = len(groups) * n_splits, 0
     for (train, _), rows, z, s in zip(folds, evals, unit, range(n_splits), strict=True):
         A_train, clean = A[train], A[rows]
-        noisy = [clean + std * z for std in levels]
+        # every level in one de-noising call (fewer, larger batches for the engine)
+        stacked = np.concatenate([clean + std * z for std in levels])
+        m = clean.shape[0]
         for rest, members in groups:
             cap = _fold_capacity(_clone(estimator, **rest), train.size, A.shape[1])
             if fast is None:
@@ -341,21 +356,24 @@ def _search(
                 if k is not None and "n_components" in estimator.get_params():
                     params["n_components"] = _resolve_k(k, cap)
                 model = _clone(estimator, **params).fit(A_train)
-                for li, Y in enumerate(noisy):
-                    mse[li, i, s] = _mse(clean, model.denoise(Y))
+                Z = model.denoise(stacked)
+                for li in range(len(levels)):
+                    mse[li, i, s] = _mse(clean, Z[li * m : (li + 1) * m])
             else:
                 ks = [
                     _resolve_k(candidates[i].get("n_components", default_k), cap) for i in members
                 ]
                 model = _fit_fold(estimator, rest, A_train, max(ks))
                 have = int(model.n_components_)
-                cache: dict[tuple[int, int], float] = {}
+                cache: dict[int, list[float]] = {}
                 for i, k in zip(members, ks, strict=True):
                     ke = min(k, have)
-                    for li, Y in enumerate(noisy):
-                        if (li, ke) not in cache:
-                            cache[(li, ke)] = _mse(clean, fast(model, Y, ke))
-                        mse[li, i, s] = cache[(li, ke)]
+                    if ke not in cache:
+                        Z = fast(model, stacked, ke)
+                        cache[ke] = [
+                            _mse(clean, Z[li * m : (li + 1) * m]) for li in range(len(levels))
+                        ]
+                    mse[:, i, s] = cache[ke]
             done += 1
             if progress is not None:
                 progress(done, total)
@@ -509,7 +527,7 @@ def tune(
         Standard deviation of the synthetic pose-space noise (``>= 0``).
     param_grid : dict, list of dicts or None
         scikit-learn's form: parameter names to lists of values; a list of dicts searches
-        each grid. ``None``: :func:`default_param_grid` (sigma 0.25-4 × the median pairwise
+        each grid. ``None``: :func:`default_param_grid` (sigma 0.25-8 × the median pairwise
         distance and k up to several hundred, bounded by the training size).
     n_splits : int, default=3
         Number of held-out blocks (``2 <= n_splits <= n_frames // 2``).
@@ -520,7 +538,8 @@ def tune(
         frames of a motion are nearly equal; a gap makes the held-out block more like a new
         trial).
     max_eval_frames : int or None
-        De-noise at most this many evenly spaced frames of each block (faster on long motions).
+        De-noise at most this many evenly spaced frames of each block (faster on long
+        motions); a centred contiguous run of them for an estimator with ``window > 1``.
 
     Returns
     -------

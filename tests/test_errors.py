@@ -461,13 +461,14 @@ def test_get_params_set_params():
     assert set(p) == {
         "n_components", "sigma", "kernel", "degree", "gamma", "coef0",
         "max_iter", "tol", "init", "eigen_solver", "n_jobs",
+        "preimage", "preimage_lambda", "n_neighbors", "preimage_sigma", "preimage_alpha", "window",
     }  # fmt: skip
     assert p["n_components"] == 5 and p["sigma"] == 2.0 and p["n_jobs"] == 1
     assert est.set_params(n_components=3, tol=1e-3) is est
     assert est.n_components == 3 and est.tol == 1e-3
     with pytest.raises(InputError, match="bogus"):
         est.set_params(bogus=1)
-    assert PCADenoiser(n_components=2).get_params() == {"n_components": 2}
+    assert PCADenoiser(n_components=2).get_params() == {"n_components": 2, "window": 1}
     # __init__ only stores: invalid values are accepted until fit
     KernelPCADenoiser(n_components=-5, sigma=-1, kernel="nope")
     assert "sigma=2.0" in repr(KernelPCADenoiser(sigma=2.0))
@@ -483,7 +484,7 @@ def test_sklearn_clone():
     assert not hasattr(c, "alphas_")
     c.fit(X)
     assert np.array_equal(c.denoise(Y), est.denoise(Y))
-    assert clone(PCADenoiser(n_components=2)).get_params() == {"n_components": 2}
+    assert clone(PCADenoiser(n_components=2)).get_params() == {"n_components": 2, "window": 1}
 
 
 @pytest.mark.parametrize("make", [lambda: PCADenoiser(), lambda: KernelPCADenoiser(sigma=3.0)])

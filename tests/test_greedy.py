@@ -425,3 +425,46 @@ def test_selection_order_on_real_cmu_frames(cmu_dir):
     assert len(s.indices) == int(np.floor(0.3 * n + 0.5))
     m = np.arange(1, len(s.indices) + 1)
     assert (s.residual_mean <= (n - m) / n * s.residual_max * (1 + 1e-12)).all()
+
+
+# -- blocked selection ---------------------------------------------------------------------------
+def _both(X, **kw):
+    from gkpca import _core
+
+    a = _core.greedy_select(X, return_factor=True, blocked=True, **kw)
+    b = _core.greedy_select(X, return_factor=True, blocked=False, **kw)
+    return a, b
+
+
+def _assert_identical(a, b):
+    np.testing.assert_array_equal(a["indices"], b["indices"])
+    np.testing.assert_array_equal(a["factor"], b["factor"])
+    np.testing.assert_array_equal(a["residuals"], b["residuals"])
+    np.testing.assert_array_equal(a["residual_max"], b["residual_max"])
+    np.testing.assert_array_equal(a["residual_mean"], b["residual_mean"])
+
+
+def test_blocked_greedy_equals_step_by_step_on_near_ties():
+    # A lattice with many exactly or nearly equal distances, duplicates and tiny jitter: the
+    # residuals tie (or nearly tie) at almost every step, so any difference in rounding
+    # between the blocked and the step-by-step update would change the order.
+    g = np.arange(12, dtype=float)
+    lattice = np.array(np.meshgrid(g, g, g[:3])).reshape(3, -1).T
+    rng = np.random.default_rng(5)
+    X = np.vstack([lattice, lattice[:50], lattice[:200] + 1e-9 * rng.normal(size=(200, 3))])
+    for sigma, m, n_jobs in [(1.5, 300, None), (3.0, 250, 1), (0.7, 400, 3)]:
+        a, b = _both(X, sigma=sigma, n_basis=m, n_jobs=n_jobs)
+        _assert_identical(a, b)
+    a, b = _both(X, kernel="linear", n_basis=3)
+    _assert_identical(a, b)
+
+
+def test_blocked_greedy_equals_step_by_step_on_real_cmu_frames(cmu_dir):
+    from gkpca import mocap
+
+    P = np.ascontiguousarray(mocap.load(cmu_dir / "13_17.amc").poses)
+    sigma = gkpca.median_distance(P)
+    a, b = _both(P, sigma=sigma, fraction=0.3)
+    _assert_identical(a, b)
+    a, b = _both(P, sigma=0.2 * sigma, n_basis=1200, tol=1e-3)
+    _assert_identical(a, b)

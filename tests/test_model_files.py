@@ -286,3 +286,27 @@ def test_numpy_scalar_params_are_saved_and_others_refused(tmp_path):
     with pytest.raises(InputError, match="sigma"):
         est.save(tmp_path / "bad.gkpca")
     assert not (tmp_path / "bad.gkpca").exists()
+
+
+@pytest.mark.parametrize(
+    ("make", "setting"),
+    [
+        (lambda: PCADenoiser(n_components=3), {"window": 3}),
+        (lambda: KernelPCADenoiser(n_components=6), {"window": 2}),
+        (lambda: KernelPCADenoiser(n_components=6), {"preimage": "kwok-tsang"}),
+        (lambda: KernelPCADenoiser(n_components=6), {"preimage_lambda": 0.1}),
+    ],
+)
+def test_settings_rust_does_not_implement_are_refused(bins, tmp_path, make, setting):
+    """The Rust ``Model`` de-noises single frames with the plain fixed point: a model saved
+    with other settings must fail there by name, never give a different answer."""
+    est = make()
+    (key,) = setting
+    if key not in est.get_params():
+        pytest.skip(f"{type(est).__name__} has no parameter {key} in this checkout")
+    est.set_params(**setting).fit(X_TRAIN)
+    est.save(tmp_path / "m.gkpca")
+    np.save(tmp_path / "in.npy", X_NOISY)
+    r = run_denoise(bins, tmp_path / "m.gkpca", tmp_path / "in.npy", tmp_path / "out.npy")
+    assert r.returncode == 1 and key in r.stderr and "Python package" in r.stderr, r.stderr
+    assert not (tmp_path / "out.npy").exists()

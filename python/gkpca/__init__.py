@@ -22,8 +22,8 @@ from ._base import DenoiseInfo, check_array, mean_squared_error, median_distance
 from ._estimators import KernelPCADenoiser, PCADenoiser
 from ._greedy import GreedyKernelPCADenoiser, GreedySelection, greedy_select
 from ._io import load, save
-from .tuning import tune, tune_levels
 from .exceptions import InputError, NotFittedError, NumericalError
+from .tuning import tune, tune_levels
 
 __version__ = "0.1.0"
 

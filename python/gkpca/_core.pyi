@@ -16,6 +16,8 @@ __all__ = [
     "gram",
     "GreedyKpcaModel",
     "greedy_select",
+    "BasisCoordinates",
+    "LearnedPreimageModel",
 ]
 
 class InputError(ValueError): ...
@@ -71,7 +73,9 @@ class KernelPcaModel:
     def transform(
         self, x: _F64, n_components: int | None = None, n_jobs: int | None = None
     ) -> _F64: ...
-    def gamma(self, x: _F64, n_components: int | None = None, n_jobs: int | None = None) -> _F64: ...
+    def gamma(
+        self, x: _F64, n_components: int | None = None, n_jobs: int | None = None
+    ) -> _F64: ...
     def feature_space_error(
         self, x: _F64, n_components: int | None = None, n_jobs: int | None = None
     ) -> _F64: ...
@@ -82,6 +86,31 @@ class KernelPcaModel:
         tol: float = 1e-07,
         init: str = "input",
         n_components: int | None = None,
+        n_jobs: int | None = None,
+    ) -> tuple[_F64, dict[str, Any]]: ...
+    def basis_coordinates(
+        self, n_components: int | None = None, n_jobs: int | None = None
+    ) -> BasisCoordinates: ...
+    def learn_preimage(
+        self,
+        sigma: float | None = None,
+        alpha: float = 0.0001,
+        n_components: int | None = None,
+        coords: BasisCoordinates | None = None,
+        n_jobs: int | None = None,
+    ) -> LearnedPreimageModel: ...
+    def denoise_with(
+        self,
+        x: _F64,
+        preimage: str = "fixed-point",
+        max_iter: int = 500,
+        tol: float = 1e-07,
+        init: str = "input",
+        lam: float = 0.0,
+        n_neighbors: int = 10,
+        n_components: int | None = None,
+        learned: LearnedPreimageModel | None = None,
+        coords: BasisCoordinates | None = None,
         n_jobs: int | None = None,
     ) -> tuple[_F64, dict[str, Any]]: ...
     @property
@@ -131,6 +160,7 @@ def greedy_select(
     seed: int = 0,
     return_factor: bool = False,
     n_jobs: int | None = None,
+    blocked: bool = True,
 ) -> dict[str, Any]: ...
 
 @final
@@ -173,8 +203,12 @@ class GreedyKpcaModel:
         gamma: float = 1.0,
         coef0: float = 1.0,
     ) -> GreedyKpcaModel: ...
-    def transform(self, x: _F64, n_components: int | None = None, n_jobs: int | None = None) -> _F64: ...
-    def gamma(self, x: _F64, n_components: int | None = None, n_jobs: int | None = None) -> _F64: ...
+    def transform(
+        self, x: _F64, n_components: int | None = None, n_jobs: int | None = None
+    ) -> _F64: ...
+    def gamma(
+        self, x: _F64, n_components: int | None = None, n_jobs: int | None = None
+    ) -> _F64: ...
     def feature_space_error(
         self, x: _F64, n_components: int | None = None, n_jobs: int | None = None
     ) -> _F64: ...
@@ -185,6 +219,31 @@ class GreedyKpcaModel:
         tol: float = 1e-07,
         init: str = "input",
         n_components: int | None = None,
+        n_jobs: int | None = None,
+    ) -> tuple[_F64, dict[str, Any]]: ...
+    def basis_coordinates(
+        self, n_components: int | None = None, n_jobs: int | None = None
+    ) -> BasisCoordinates: ...
+    def learn_preimage(
+        self,
+        sigma: float | None = None,
+        alpha: float = 0.0001,
+        n_components: int | None = None,
+        coords: BasisCoordinates | None = None,
+        n_jobs: int | None = None,
+    ) -> LearnedPreimageModel: ...
+    def denoise_with(
+        self,
+        x: _F64,
+        preimage: str = "fixed-point",
+        max_iter: int = 500,
+        tol: float = 1e-07,
+        init: str = "input",
+        lam: float = 0.0,
+        n_neighbors: int = 10,
+        n_components: int | None = None,
+        learned: LearnedPreimageModel | None = None,
+        coords: BasisCoordinates | None = None,
         n_jobs: int | None = None,
     ) -> tuple[_F64, dict[str, Any]]: ...
     @property
@@ -209,4 +268,37 @@ class GreedyKpcaModel:
     def residual_max(self) -> _F64 | None: ...
     @property
     def stop(self) -> str | None: ...
+
 # ---- end greedy KPCA --------------------------------------------------------------------------
+
+# ---- further pre-images (rust/gkpca-python/src/preimages.rs) --------------------------------
+@final
+class BasisCoordinates:
+    @property
+    def beta(self) -> _F64: ...
+    @property
+    def residual(self) -> _F64: ...
+    @property
+    def n_components(self) -> int: ...
+
+@final
+class LearnedPreimageModel:
+    @staticmethod
+    def from_parts(
+        beta: _F64, coef: _F64, mean: _F64, sigma: float, alpha: float
+    ) -> LearnedPreimageModel: ...
+    def predict(self, beta: _F64) -> _F64: ...
+    @property
+    def beta(self) -> _F64: ...
+    @property
+    def coef(self) -> _F64: ...
+    @property
+    def mean(self) -> _F64: ...
+    @property
+    def sigma(self) -> float: ...
+    @property
+    def alpha(self) -> float: ...
+    @property
+    def n_components(self) -> int: ...
+
+# ---- end further pre-images -------------------------------------------------------------------

@@ -1,5 +1,5 @@
-"""The de-noisers: linear PCA (the baseline) and Gaussian-kernel KPCA with the fixed-point
-pre-image (the seed's de-noiser)."""
+"""The de-noisers: linear PCA (the baseline) and Gaussian-kernel KPCA with a choice of
+pre-images (the seed's fixed point by default), both optionally over temporal windows."""
 
 from __future__ import annotations
 
@@ -19,12 +19,15 @@ from ._base import (
     check_n_jobs,
     median_distance,
 )
+from ._windows import check_length, check_window, denoise_windowed, stack_windows
+from .exceptions import InputError
 
 #: Components kept when ``n_components=None``: ``min(DEFAULT_COMPONENTS, n_samples)``.
 DEFAULT_COMPONENTS = 32
 
 KERNELS = ("gaussian", "rbf", "linear", "polynomial", "poly")
-INITS = ("input", "nearest")
+INITS = ("input", "nearest", "kwok-tsang")
+PREIMAGES = ("fixed-point", "learned", "kwok-tsang")
 EIGEN_SOLVERS = ("auto", "dense", "lanczos", "arpack")
 
 
@@ -53,6 +56,44 @@ class _Persistent(BaseDenoiser):
         if "arrays" in state:
             self._restore(state["scalars"], state["arrays"])
 
+    # -- temporal windows ---------------------------------------------------------------------
+    def _fit_rows(self, X: ArrayLike) -> tuple[NDArray[np.float64], int]:
+        """The training samples: the frames of ``X``, or its windows; and the window."""
+        A = check_array(X)
+        w = check_window(getattr(self, "window", 1))
+        check_length(A, w)
+        return stack_windows(A, w), w
+
+    def _fitted_window(self) -> int:
+        return int(getattr(self, "window_", 1))
+
+    def _set_window(self, w: int, width: int) -> None:
+        """Record the fitted window ``w`` for samples of ``width`` values."""
+        if w < 1 or width % w:
+            raise InputError(f"window={w} does not divide the model's {width} values per sample")
+        self.window_ = w
+
+    def _rows(self, X: ArrayLike, name: str = "X") -> NDArray[np.float64]:
+        """Checked input as the model's samples (its windows when ``window_ > 1``)."""
+        A = self._check_input(X, name)
+        w = self._fitted_window()
+        check_length(A, w, name)
+        return stack_windows(A, w)
+
+    def _denoise_frames(
+        self,
+        X: ArrayLike,
+        denoise_rows: Any,
+    ) -> tuple[NDArray[np.float64], list[Any]]:
+        """De-noise the frames of ``X`` with ``denoise_rows`` (samples -> (samples, info)),
+        window by window with the overlaps averaged when ``window_ > 1``."""
+        A = self._check_input(X)
+        w = self._fitted_window()
+        if w == 1:
+            Z, info = denoise_rows(A)
+            return Z, [info]
+        return denoise_windowed(A, w, denoise_rows)
+
     def save(self, path: str) -> None:
         """Write the fitted model to ``path`` (gkpca model format, written atomically).
 
@@ -77,15 +118,23 @@ class PCADenoiser(_Persistent):
     ----------
     n_components : int or None, default=None
         Number of principal axes; ``None`` means ``min(32, n_samples, n_features)``.
+    window : int, default=1
+        Temporal window: each sample is ``window`` consecutive frames (``window * d`` values);
+        the de-noised windows are averaged where they overlap, so ``denoise`` returns exactly
+        the input's frames (see :mod:`gkpca._windows`). Motions must have at least ``window``
+        frames.
 
     Attributes
     ----------
-    mean_ : ndarray of shape (n_features,)
-    components_ : ndarray of shape (n_components_, n_features)
+    mean_ : ndarray of shape (window_ * n_features_in_,)
+    components_ : ndarray of shape (n_components_, window_ * n_features_in_)
         Orthonormal axes, each with its largest-magnitude entry positive.
     explained_variance_ : ndarray of shape (n_components_,)
     n_components_ : int
     n_features_in_ : int
+        Values per frame ``d`` (what ``fit`` and ``denoise`` take), also with windows.
+    window_ : int
+        The window the model was fitted with.
 
     Examples
     --------
@@ -96,21 +145,31 @@ class PCADenoiser(_Persistent):
     >>> est = PCADenoiser(n_components=2).fit(X)
     >>> bool(np.allclose(est.denoise(X), X))
     True
+
+    Windows of 5 frames: the model sees 30 values per sample, users still pass 6 per frame.
+
+    >>> est = PCADenoiser(n_components=4, window=5).fit(X)
+    >>> est.components_.shape, est.n_features_in_, est.denoise(X).shape
+    ((4, 30), 6, (100, 6))
     """
 
-    def __init__(self, n_components: int | None = None) -> None:
+    def __init__(self, n_components: int | None = None, window: int = 1) -> None:
         self.n_components = n_components
+        self.window = window
 
     def fit(self, X: ArrayLike, y: object = None) -> PCADenoiser:
-        """Fit the principal axes on the training poses ``X`` (n_frames × n_values)."""
-        A = check_array(X)
+        """Fit the principal axes on the training poses ``X`` (n_frames × n_values), or on
+        their windows."""
+        A, w = self._fit_rows(X)
         kmax = min(A.shape)
         k = (
             min(DEFAULT_COMPONENTS, kmax)
             if self.n_components is None
             else check_int(self.n_components, "n_components", 1, kmax)
         )
-        self._set_model(_core.PcaModel.fit(A, k))
+        model = _core.PcaModel.fit(A, k)
+        self._set_window(w, A.shape[1])
+        self._set_model(model)
         return self
 
     def _set_model(self, model: _core.PcaModel) -> None:
@@ -119,17 +178,30 @@ class PCADenoiser(_Persistent):
         self.components_ = model.components
         self.explained_variance_ = model.explained_variance
         self.n_components_ = int(self.components_.shape[0])
-        self.n_features_in_ = int(self.mean_.shape[0])
+        self.n_features_in_ = int(self.mean_.shape[0]) // self._fitted_window()
 
     def transform(self, X: ArrayLike) -> NDArray[np.float64]:
-        """Coordinates of the poses on the principal axes."""
-        A = self._check_input(X)  # first: raises NotFittedError before _model is read
+        """Coordinates of the poses (of their windows, one row per window) on the axes."""
+        A = self._rows(X)  # first: raises NotFittedError before _model is read
         return self._model.transform(A)
 
     def denoise(self, X: ArrayLike) -> NDArray[np.float64]:
         """Reconstruct the poses from their top principal coordinates (same shape as ``X``)."""
-        A = self._check_input(X)  # first: raises NotFittedError before _model is read
-        return self._model.denoise(A)
+        Z, _ = self._denoise_frames(X, lambda W: (self._model.denoise(W), None))
+        return Z
+
+    def _denoise_prefix(self, X: ArrayLike, n_components: int) -> NDArray[np.float64]:
+        """``denoise`` with the first ``n_components`` axes only (the tuner's fast path)."""
+        self._check_fitted()
+        k = check_int(n_components, "n_components", 1, self.n_components_)
+        C = self.components_[:k]
+        mean = self.mean_
+
+        def rows(W: NDArray[np.float64]) -> tuple[NDArray[np.float64], None]:
+            return mean + ((W - mean) @ C.T) @ C, None
+
+        Z, _ = self._denoise_frames(X, rows)
+        return Z
 
     def _state_arrays(self) -> dict[str, NDArray[Any]]:
         return {
@@ -139,23 +211,23 @@ class PCADenoiser(_Persistent):
         }
 
     def _state_scalars(self) -> dict[str, Any]:
-        return {}
+        return {"window": self._fitted_window()}
 
     def _restore(self, scalars: dict[str, Any], arrays: dict[str, NDArray[Any]]) -> None:
-        self._set_model(
-            _core.PcaModel.from_parts(
-                arrays["mean"], arrays["components"], arrays["explained_variance"]
-            )
+        model = _core.PcaModel.from_parts(
+            arrays["mean"], arrays["components"], arrays["explained_variance"]
         )
+        self._set_window(int(scalars.get("window", 1)), int(np.shape(arrays["mean"])[0]))
+        self._set_model(model)
 
 
 class KernelPCADenoiser(_Persistent):
     """Kernel PCA de-noiser with the fixed-point pre-image (Mika et al. 1999), as in
-    Tangkuampien & Suter (2006).
+    Tangkuampien & Suter (2006), or another pre-image.
 
     A pose is projected onto the first ``n_components`` axes of kernel PCA in feature space,
-    and the projection is mapped back to pose space by the fixed-point iteration
-    ``z <- sum_i g_i k(z, x_i) x_i / sum_i g_i k(z, x_i)``.
+    and the projection is mapped back to pose space by the pre-image ``preimage``; the default
+    is the fixed-point iteration ``z <- sum_i g_i k(z, x_i) x_i / sum_i g_i k(z, x_i)``.
 
     Parameters
     ----------
@@ -173,17 +245,48 @@ class KernelPCADenoiser(_Persistent):
         Fixed-point iteration cap per pose.
     tol : float, default=1e-7
         Stop when a step is at most ``tol`` times the RMS spread of the training poses.
-    init : {"input", "nearest"}, default="input"
-        Start at the noisy pose or at the nearest training pose.
+    init : {"input", "nearest", "kwok-tsang"}, default="input"
+        Start of the fixed point: the noisy pose, the nearest training pose, or the
+        Kwok–Tsang pre-image (with ``n_neighbors``).
     eigen_solver : {"auto", "dense", "lanczos"}, default="auto"
         ``auto``: Lanczos when ``n_samples > 600`` and ``10 n_components < n_samples``.
     n_jobs : int or None, default=None
         Threads for fit and de-noise; ``None`` or -1: all cores. Results do not depend on it.
+    preimage : {"fixed-point", "learned", "kwok-tsang"}, default="fixed-point"
+        How the projection is mapped back to a pose:
+
+        - ``"fixed-point"``: the iteration above, with the input-space penalty
+          ``preimage_lambda |z - x|^2`` of Abrahamsen & Hansen (2011) when
+          ``preimage_lambda > 0``: ``z <- (sum_i g_i k_i x_i + lambda sigma^2 x) /
+          (sum_i g_i k_i + lambda sigma^2)``.
+        - ``"learned"``: kernel ridge regression from the feature-space coordinates back to
+          the poses (Bakir et al. 2004; what scikit-learn's ``inverse_transform`` does), learned
+          at fit on the training poses with its own Gaussian width ``preimage_sigma`` and ridge
+          ``preimage_alpha``; it regresses the centred poses and adds the mean back.
+        - ``"kwok-tsang"``: the non-iterative pre-image of Kwok & Tsang (2004) from the
+          ``n_neighbors`` training poses nearest in feature space (their feature distances turned
+          into pose distances through the Gaussian's inverse; neighbours where that log is
+          undefined are left out and the pose is flagged).
+    preimage_lambda : float, default=0.0
+        Weight ``lambda >= 0`` of the penalty ``lambda |z - x|^2`` (units ``1 / |x|^2``);
+        0 is the seed's iteration, a huge value returns the noisy pose.
+    n_neighbors : int, default=10
+        Neighbours of ``preimage="kwok-tsang"`` and of ``init="kwok-tsang"``.
+    preimage_sigma : float or None, default=None
+        Gaussian width of the learned pre-image's regression on the coordinates; ``None``: twice
+        the median distance between the training coordinates (stored in ``preimage_sigma_``).
+    preimage_alpha : float, default=1e-4
+        Ridge ``> 0`` of the learned pre-image (relative to the regression kernel's unit
+        diagonal).
+    window : int, default=1
+        Temporal window: each sample is ``window`` consecutive frames (``window * d`` values),
+        the de-noised windows are averaged where they overlap, and ``denoise`` returns exactly
+        the input's frames. Motions must have at least ``window`` frames.
 
     Attributes
     ----------
-    X_fit_ : ndarray of shape (n_samples, n_features)
-        Training poses.
+    X_fit_ : ndarray of shape (n_samples, window_ * n_features_in_)
+        Training poses (training windows when ``window_ > 1``).
     alphas_ : ndarray of shape (n_samples, n_components_)
         Expansion of each unit-norm axis over the centred training images.
     eigenvalues_ : ndarray of shape (n_components_,)
@@ -192,8 +295,14 @@ class KernelPCADenoiser(_Persistent):
     sigma_ : float
     n_components_ : int
     n_features_in_ : int
+        Values per frame ``d`` (what ``fit`` and ``denoise`` take), also with windows.
+    window_ : int
+        The window the model was fitted with.
+    preimage_sigma_ : float
+        Width of the learned pre-image (set once it is learned).
     denoise_info_ : DenoiseInfo
-        Diagnostics of the last ``denoise`` call (set by ``denoise``).
+        Diagnostics of the last ``denoise`` call (set by ``denoise``), one entry per sample
+        (per window when ``window_ > 1``).
 
     Examples
     --------
@@ -206,6 +315,15 @@ class KernelPCADenoiser(_Persistent):
     >>> Z = est.denoise(noisy)
     >>> bool(np.mean((Z - X) ** 2) < np.mean((noisy - X) ** 2))
     True
+
+    The learned pre-image, and windows of three frames:
+
+    >>> est = KernelPCADenoiser(n_components=8, sigma=0.5, preimage="learned").fit(X)
+    >>> bool(np.mean((est.denoise(noisy) - X) ** 2) < np.mean((noisy - X) ** 2))
+    True
+    >>> est = KernelPCADenoiser(n_components=8, window=3).fit(X)
+    >>> est.X_fit_.shape, est.denoise(noisy).shape
+    ((198, 6), (200, 2))
     """
 
     def __init__(
@@ -221,6 +339,12 @@ class KernelPCADenoiser(_Persistent):
         init: str = "input",
         eigen_solver: str = "auto",
         n_jobs: int | None = None,
+        preimage: str = "fixed-point",
+        preimage_lambda: float = 0.0,
+        n_neighbors: int = 10,
+        preimage_sigma: float | None = None,
+        preimage_alpha: float = 1e-4,
+        window: int = 1,
     ) -> None:
         self.n_components = n_components
         self.sigma = sigma
@@ -233,6 +357,12 @@ class KernelPCADenoiser(_Persistent):
         self.init = init
         self.eigen_solver = eigen_solver
         self.n_jobs = n_jobs
+        self.preimage = preimage
+        self.preimage_lambda = preimage_lambda
+        self.n_neighbors = n_neighbors
+        self.preimage_sigma = preimage_sigma
+        self.preimage_alpha = preimage_alpha
+        self.window = window
 
     # -- parameters ---------------------------------------------------------------------
     def _kernel_kwargs(self, X: NDArray[np.float64] | None) -> dict[str, Any]:
@@ -257,6 +387,125 @@ class KernelPCADenoiser(_Persistent):
             "n_jobs": check_n_jobs(self.n_jobs),
         }
 
+    def _method_kwargs(self) -> dict[str, Any]:
+        """The validated pre-image choice and its parameters."""
+        return {
+            "preimage": check_choice(self.preimage, "preimage", PREIMAGES),
+            "lam": check_float(self.preimage_lambda, "preimage_lambda"),
+            "n_neighbors": check_int(self.n_neighbors, "n_neighbors", 1),
+        }
+
+    def _learned_key(self) -> tuple[float | None, float]:
+        sigma = (
+            None
+            if self.preimage_sigma is None
+            else check_float(self.preimage_sigma, "preimage_sigma", positive=True)
+        )
+        return sigma, check_float(self.preimage_alpha, "preimage_alpha", positive=True)
+
+    def _preimage_cache(self) -> dict[str, Any]:
+        """Pre-image state derived from the current model (reset when the model changes)."""
+        cache: dict[str, Any] | None = getattr(self, "_pcache", None)
+        if cache is None or cache.get("model") is not self._model:
+            cache = {"model": self._model}
+            self._pcache = cache
+        return cache
+
+    def _coordinates(self, k: int | None = None) -> Any:
+        """The basis frames' coordinates on ``k`` axes (None: all; for the Kwok–Tsang
+        pre-image and the learned one), computed once per model."""
+        cache = self._preimage_cache()
+        key = ("coords", k)
+        if key not in cache:
+            cache[key] = self._model.basis_coordinates(k, n_jobs=check_n_jobs(self.n_jobs))
+        return cache[key]
+
+    def _learned(self, k: int | None = None) -> Any:
+        """The learned pre-image on ``k`` axes (None: all) for the current
+        ``preimage_sigma``/``preimage_alpha``, learned on the basis frames when missing or
+        when those changed since."""
+        key = ("learned", k, self._learned_key())
+        cache = self._preimage_cache()
+        if key not in cache:
+            for old in [c for c in cache if c[0] == "learned" and c[1] == k]:
+                del cache[old]
+            sigma, alpha = key[2]
+            cache[key] = self._model.learn_preimage(
+                sigma=sigma,
+                alpha=alpha,
+                n_components=k,
+                coords=self._coordinates(k),
+                n_jobs=check_n_jobs(self.n_jobs),
+            )
+        learned = cache[key]
+        if k is None:
+            self.preimage_sigma_ = float(learned.sigma)
+        return learned
+
+    def _denoise_samples(
+        self, A: NDArray[np.float64], k: int | None = None
+    ) -> tuple[NDArray[np.float64], Any]:
+        """De-noise samples of the model's width with the chosen pre-image, ``k`` axes."""
+        kw = self._preimage_kwargs()
+        mk = self._method_kwargs()
+        if mk["preimage"] == "fixed-point" and mk["lam"] == 0.0 and kw["init"] != "kwok-tsang":
+            return self._model.denoise(A, n_components=k, **kw)  # the seed's iteration
+        extra: dict[str, Any] = {}
+        if mk["preimage"] == "learned":
+            extra["learned"] = self._learned(k)
+        if mk["preimage"] == "kwok-tsang" or (
+            mk["preimage"] == "fixed-point" and kw["init"] == "kwok-tsang"
+        ):
+            extra["coords"] = self._coordinates(k)
+        return self._model.denoise_with(A, n_components=k, **mk, **kw, **extra)
+
+    def _denoise_prefix(self, X: ArrayLike, n_components: int) -> NDArray[np.float64]:
+        """``denoise`` with the first ``n_components`` axes only (the tuner's fast path: one
+        fit serves every smaller ``n_components``)."""
+        self._check_fitted()
+        k = check_int(n_components, "n_components", 1, self.n_components_)
+        Z, _ = self._denoise_frames(X, lambda W: self._denoise_samples(W, k))
+        return Z
+
+    def _prepare_preimage(self) -> None:
+        """Validate the pre-image parameters at fit, and learn the learned pre-image."""
+        mk = self._method_kwargs()
+        if mk["preimage"] == "learned":
+            self._learned()
+        else:
+            self._learned_key()
+
+    def _preimage_arrays(self) -> dict[str, NDArray[Any]]:
+        if self.preimage != "learned":
+            return {}
+        learned = self._learned()
+        return {
+            "preimage_beta": learned.beta,
+            "preimage_coef": learned.coef,
+            "preimage_mean": learned.mean,
+        }
+
+    def _preimage_scalars(self) -> dict[str, Any]:
+        out: dict[str, Any] = {"window": self._fitted_window()}
+        if self.preimage == "learned":
+            learned = self._learned()
+            out["preimage_sigma"] = float(learned.sigma)
+            out["preimage_alpha"] = float(learned.alpha)
+        return out
+
+    def _restore_preimage(self, scalars: dict[str, Any], arrays: dict[str, NDArray[Any]]) -> None:
+        if "preimage_coef" not in arrays:
+            return
+        learned = _core.LearnedPreimageModel.from_parts(
+            np.ascontiguousarray(arrays["preimage_beta"]),
+            np.ascontiguousarray(arrays["preimage_coef"]),
+            np.ascontiguousarray(arrays["preimage_mean"]),
+            float(scalars["preimage_sigma"]),
+            float(scalars["preimage_alpha"]),
+        )
+        self._preimage_cache()[("learned", None, self._learned_key())] = learned
+        self.preimage_sigma_ = float(learned.sigma)
+
     def _n_components(self, n: int) -> int:
         if self.n_components is None:
             return min(DEFAULT_COMPONENTS, n)
@@ -264,16 +513,21 @@ class KernelPCADenoiser(_Persistent):
 
     # -- fit ------------------------------------------------------------------------------
     def fit(self, X: ArrayLike, y: object = None) -> KernelPCADenoiser:
-        """Fit kernel PCA on the training poses ``X`` (n_frames × n_values)."""
-        A = check_array(X)
+        """Fit kernel PCA on the training poses ``X`` (n_frames × n_values), or on their
+        windows; learn the pre-image when ``preimage="learned"``."""
+        A, w = self._fit_rows(X)
         k = self._n_components(A.shape[0])
         kw = self._kernel_kwargs(A)
         self._preimage_kwargs()  # validate before the expensive part
+        self._method_kwargs()
+        self._learned_key()
         solver = check_choice(self.eigen_solver, "eigen_solver", EIGEN_SOLVERS)
         model = _core.KernelPcaModel.fit(
             A, k, eigen_solver=solver, n_jobs=check_n_jobs(self.n_jobs), **kw
         )
+        self._set_window(w, A.shape[1])
         self._set_model(model, kw)
+        self._prepare_preimage()
         return self
 
     def _set_model(self, model: _core.KernelPcaModel, kw: dict[str, Any]) -> None:
@@ -284,28 +538,34 @@ class KernelPCADenoiser(_Persistent):
         self.alphas_ = model.alpha
         self.eigenvalues_ = model.eigenvalues
         self.n_components_ = int(model.n_components)
-        self.n_features_in_ = int(self.X_fit_.shape[1])
+        self.n_features_in_ = int(self.X_fit_.shape[1]) // self._fitted_window()
 
     # -- use ------------------------------------------------------------------------------
     def transform(self, X: ArrayLike) -> NDArray[np.float64]:
-        """Coordinates ``beta`` of the poses on the feature-space axes (the seed's eq. 4)."""
-        A = self._check_input(X)
+        """Coordinates ``beta`` of the poses on the feature-space axes (the seed's eq. 4);
+        one row per window when ``window_ > 1``."""
+        A = self._rows(X)
         return self._model.transform(A, n_jobs=check_n_jobs(self.n_jobs))
 
     def expansion(self, X: ArrayLike) -> NDArray[np.float64]:
         """Coefficients ``gamma`` (n_poses × n_samples) of the projections over the training
-        images: ``P Phi(x) = sum_i gamma_i Phi(x_i)``, centring term included."""
-        A = self._check_input(X)
+        images: ``P Phi(x) = sum_i gamma_i Phi(x_i)``, centring term included (one row per
+        window when ``window_ > 1``)."""
+        A = self._rows(X)
         return self._model.gamma(A, n_jobs=check_n_jobs(self.n_jobs))
 
     def feature_space_error(self, X: ArrayLike, n_components: int | None = None) -> NDArray[Any]:
-        """``|Phi(x) - P Phi(x)|^2`` per pose, with the first ``n_components`` axes."""
-        A = self._check_input(X)
+        """``|Phi(x) - P Phi(x)|^2`` per pose (per window when ``window_ > 1``), with the
+        first ``n_components`` axes."""
+        A = self._rows(X)
         k = None if n_components is None else check_int(n_components, "n_components", 0)
         return self._model.feature_space_error(A, k, n_jobs=check_n_jobs(self.n_jobs))
 
     def denoise(self, X: ArrayLike, return_info: bool = False) -> Any:
-        """De-noise poses: project in feature space, then the fixed-point pre-image.
+        """De-noise poses: project in feature space, then the pre-image ``preimage``.
+
+        With ``window_ > 1`` every window of consecutive frames is de-noised and each frame
+        is the mean of its de-noised copies; the diagnostics are then per window.
 
         Parameters
         ----------
@@ -317,9 +577,8 @@ class KernelPCADenoiser(_Persistent):
         -------
         ndarray of the shape of ``X`` (and a DenoiseInfo if ``return_info``)
         """
-        A = self._check_input(X)
-        Z, raw = self._model.denoise(A, **self._preimage_kwargs())
-        info = DenoiseInfo(**raw)
+        Z, raws = self._denoise_frames(X, self._denoise_samples)
+        info = DenoiseInfo(**{key: np.concatenate([r[key] for r in raws]) for key in raws[0]})
         self.denoise_info_ = info
         return (Z, info) if return_info else Z
 
@@ -330,10 +589,15 @@ class KernelPCADenoiser(_Persistent):
             "alpha": self.alphas_,
             "eigenvalues": self.eigenvalues_,
             "col_mean": self._model.col_mean,
+            **self._preimage_arrays(),
         }
 
     def _state_scalars(self) -> dict[str, Any]:
-        return {"k_mean": float(self._model.k_mean), "kernel_params": self.kernel_params_}
+        return {
+            "k_mean": float(self._model.k_mean),
+            "kernel_params": self.kernel_params_,
+            **self._preimage_scalars(),
+        }
 
     def _restore(self, scalars: dict[str, Any], arrays: dict[str, NDArray[Any]]) -> None:
         kw = dict(scalars["kernel_params"])
@@ -345,4 +609,6 @@ class KernelPCADenoiser(_Persistent):
             float(scalars["k_mean"]),
             **kw,
         )
+        self._set_window(int(scalars.get("window", 1)), int(np.shape(arrays["x_train"])[1]))
         self._set_model(model, kw)
+        self._restore_preimage(scalars, arrays)

@@ -236,6 +236,11 @@ class GreedyKernelPCADenoiser(KernelPCADenoiser):
         As in :class:`KernelPCADenoiser`.
     preimage_tol : float, default=1e-7
         The pre-image step tolerance (``tol`` of :class:`KernelPCADenoiser`).
+    preimage, preimage_lambda, n_neighbors, preimage_sigma, preimage_alpha :
+        The pre-image, as in :class:`KernelPCADenoiser`; the learned pre-image is learned on
+        the M basis frames, and Kwok–Tsang's neighbours are basis frames.
+    window : int, default=1
+        Temporal window, as in :class:`KernelPCADenoiser` (the basis frames are then windows).
 
     Attributes
     ----------
@@ -245,13 +250,14 @@ class GreedyKernelPCADenoiser(KernelPCADenoiser):
         Mean and largest residual after each selection step.
     stop_ : str
         What stopped the selection (see :class:`GreedySelection`).
-    X_fit_ : ndarray of shape (M, n_features)
-        The basis frames (the poses the expansions run over).
+    X_fit_ : ndarray of shape (M, window_ * n_features_in_)
+        The basis frames (the poses, or windows, the expansions run over).
     alphas_ : ndarray of shape (M, n_components_)
         The axes expressed over the basis images: ``beta = alphas_^T k_B(x) - offset``.
     mean_coef_ : ndarray of shape (M,)
         Expansion of the mean over the basis images.
-    eigenvalues_, sigma_, n_components_, n_features_in_, denoise_info_ :
+    eigenvalues_, sigma_, n_components_, n_features_in_, window_, preimage_sigma_, \
+    denoise_info_ :
         As in :class:`KernelPCADenoiser`.
 
     Examples
@@ -290,6 +296,12 @@ class GreedyKernelPCADenoiser(KernelPCADenoiser):
         init: str = "input",
         eigen_solver: str = "auto",
         n_jobs: int | None = None,
+        preimage: str = "fixed-point",
+        preimage_lambda: float = 0.0,
+        n_neighbors: int = 10,
+        preimage_sigma: float | None = None,
+        preimage_alpha: float = 1e-4,
+        window: int = 1,
     ) -> None:
         self.n_components = n_components
         self.sigma = sigma
@@ -310,6 +322,12 @@ class GreedyKernelPCADenoiser(KernelPCADenoiser):
         self.init = init
         self.eigen_solver = eigen_solver
         self.n_jobs = n_jobs
+        self.preimage = preimage
+        self.preimage_lambda = preimage_lambda
+        self.n_neighbors = n_neighbors
+        self.preimage_sigma = preimage_sigma
+        self.preimage_alpha = preimage_alpha
+        self.window = window
 
     def _preimage_kwargs(self) -> dict[str, Any]:
         return {
@@ -320,8 +338,9 @@ class GreedyKernelPCADenoiser(KernelPCADenoiser):
         }
 
     def fit(self, X: ArrayLike, y: object = None) -> GreedyKernelPCADenoiser:
-        """Select the basis frames among ``X`` (n_frames × n_values) and fit the axes."""
-        A = check_array(X)
+        """Select the basis frames among ``X`` (n_frames × n_values), or among its windows,
+        and fit the axes; learn the pre-image when ``preimage="learned"``."""
+        A, w = self._fit_rows(X)
         n = A.shape[0]
         k = (
             None
@@ -331,6 +350,8 @@ class GreedyKernelPCADenoiser(KernelPCADenoiser):
         basis = check_choice(self.basis, "basis", BASES)
         kw = self._kernel_kwargs(A)
         self._preimage_kwargs()
+        self._method_kwargs()
+        self._learned_key()
         solver = check_choice(self.eigen_solver, "eigen_solver", EIGEN_SOLVERS)
         skw = _selection_kwargs(
             n,
@@ -353,7 +374,9 @@ class GreedyKernelPCADenoiser(KernelPCADenoiser):
             **skw,
         )
         self.seed_ = int(skw["seed"])
+        self._set_window(w, A.shape[1])
         self._set_model(model, kw)
+        self._prepare_preimage()
         return self
 
     def _set_model(self, model: Any, kw: dict[str, Any]) -> None:
@@ -371,7 +394,7 @@ class GreedyKernelPCADenoiser(KernelPCADenoiser):
         self.n_components_ = int(model.n_components)
         self.n_basis_ = int(model.n_basis)
         self.basis_ = str(model.basis)
-        self.n_features_in_ = int(self.X_fit_.shape[1])
+        self.n_features_in_ = int(self.X_fit_.shape[1]) // self._fitted_window()
 
     def expansion(self, X: ArrayLike) -> NDArray[np.float64]:
         """Coefficients ``gamma`` (n_poses × M) of the projections over the basis images
@@ -388,6 +411,7 @@ class GreedyKernelPCADenoiser(KernelPCADenoiser):
             "basis_indices": np.asarray(self.basis_indices_, dtype=np.int64),
             "residual_mean": self.residual_mean_,
             "residual_max": self.residual_max_,
+            **self._preimage_arrays(),
         }
 
     def _state_scalars(self) -> dict[str, Any]:
@@ -396,6 +420,7 @@ class GreedyKernelPCADenoiser(KernelPCADenoiser):
             "basis": self.basis_,
             "stop": self.stop_,
             "seed": self.seed_,
+            **self._preimage_scalars(),
         }
 
     def _restore(self, scalars: dict[str, Any], arrays: dict[str, NDArray[Any]]) -> None:
@@ -413,4 +438,6 @@ class GreedyKernelPCADenoiser(KernelPCADenoiser):
             **kw,
         )
         self.seed_ = int(scalars["seed"])
+        self._set_window(int(scalars.get("window", 1)), int(np.shape(arrays["x_basis"])[1]))
         self._set_model(model, kw)
+        self._restore_preimage(scalars, arrays)

@@ -10,12 +10,19 @@ Layout (all integers little-endian)::
     20+H    ...   data section: the arrays' raw bytes, each at its "offset" (relative to the
                   start of the data section, 8-byte aligned), C order, little-endian
 
-The header holds ``estimator`` (a class name from a fixed registry, never imported
-dynamically), ``params`` (``get_params()``), ``scalars`` (JSON values), ``arrays`` (name ->
+The header holds ``format`` (``"gkpca-model"``), ``gkpca_version`` (informative),
+``estimator`` (a class name from a fixed registry, never imported dynamically), ``params``
+(``get_params()`` as JSON values; a generator ``random_state`` is stored as the seed the fit
+drew from it), ``scalars`` (JSON values), ``arrays`` (name ->
 ``{"dtype": "<f8" | "<i8", "shape": [...], "offset": int}``), ``data_nbytes`` and
-``data_crc32`` (zlib CRC-32 of the data section). Loading checks the magic, the version, every
-shape, dtype and bound, the checksum and the finiteness of float arrays, and raises
-``InputError`` naming the file and the problem.
+``data_crc32`` (zlib CRC-32 of the data section). Loading checks the magic, the version (a
+newer one is refused), every shape, dtype and bound, the checksum and the finiteness of float
+arrays, and raises ``InputError`` naming the file and the problem. Readers ignore header keys
+and arrays they do not know; a change to the meaning of a file bumps ``FORMAT_VERSION``.
+
+The Rust crate reads and writes the same files (``gkpca::Model`` in
+``rust/gkpca/src/model.rs``; its README documents the format with the arrays of each
+estimator), so a model saved here de-noises identically in a native tool and back.
 """
 
 from __future__ import annotations
@@ -23,7 +30,6 @@ from __future__ import annotations
 import json
 import os
 import struct
-import tempfile
 import zlib
 from pathlib import Path
 from typing import Any
@@ -31,6 +37,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from ._fsutil import write_atomic
 from .exceptions import InputError
 
 MAGIC = b"GKPCAMDL"
@@ -54,30 +61,6 @@ def _registry() -> dict[str, type]:
     except ImportError:  # pragma: no cover - during development only
         pass
     return reg
-
-
-def write_atomic(path: str | os.PathLike[str], data: bytes) -> None:
-    """Write ``data`` to ``path`` through a temporary file in the same folder and a rename,
-    so that readers never see a partial file.
-
-    Examples
-    --------
-    >>> import tempfile, os
-    >>> p = os.path.join(tempfile.mkdtemp(), "x.bin")
-    >>> write_atomic(p, b"abc"); open(p, "rb").read()
-    b'abc'
-    """
-    target = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, target)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 def _json_params(est: Any) -> dict[str, Any]:

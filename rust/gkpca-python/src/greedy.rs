@@ -3,7 +3,7 @@
 
 use gkpca::EigenSolver;
 use gkpca::greedy::{Basis, GreedyKpca, SelectionRecord};
-use gkpca::select::{SelectOptions, Selection, StopReason, select};
+use gkpca::select::{SelectOptions, Selection, StopReason, select, select_blocking};
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
@@ -32,8 +32,9 @@ fn select_options(
 
 /// Reduced-set selection; returns a dict with `indices` (selection order), `residual_mean`,
 /// `residual_max` (per step), `residuals` (final, per frame), `stop` and, if asked, `factor`.
+/// `blocked=False` runs greedy step by step (the reference; bit-identical, slower).
 #[pyfunction]
-#[pyo3(signature = (x, kernel="gaussian", sigma=1.0, degree=3, gamma=1.0, coef0=1.0, selection="greedy", lookahead=10, n_basis=None, fraction=None, tol=None, tol_mean=None, seed=0, return_factor=false, n_jobs=None))]
+#[pyo3(signature = (x, kernel="gaussian", sigma=1.0, degree=3, gamma=1.0, coef0=1.0, selection="greedy", lookahead=10, n_basis=None, fraction=None, tol=None, tol_mean=None, seed=0, return_factor=false, n_jobs=None, blocked=true))]
 #[allow(clippy::too_many_arguments)]
 fn greedy_select<'py>(
     py: Python<'py>,
@@ -52,11 +53,14 @@ fn greedy_select<'py>(
     seed: u64,
     return_factor: bool,
     n_jobs: Option<usize>,
+    blocked: bool,
 ) -> PyResult<Bound<'py, PyDict>> {
     let spec = kernel_spec(kernel, sigma, degree, gamma, coef0)?;
     let opts = select_options(selection, lookahead, n_basis, fraction, tol, tol_mean, seed)?;
     let x = owned2(&x);
-    let s = compute(py, n_jobs, || select(x.view(), &spec, &opts))?;
+    let s = compute(py, n_jobs, || {
+        select_blocking(x.view(), &spec, &opts, blocked)
+    })?;
     let out = PyDict::new(py);
     let idx: Vec<i64> = s.indices.iter().map(|&i| i as i64).collect();
     out.set_item("indices", idx.into_pyarray(py))?;
@@ -122,6 +126,7 @@ kernel_model_pymethods!(PyGreedyKpca, {
     #[pyo3(signature = (x_basis, alpha, eigenvalues, mean_coef, basis="subset", indices=None, residual_mean=None, residual_max=None, stop="count", kernel="gaussian", sigma=1.0, degree=3, gamma=1.0, coef0=1.0))]
     #[allow(clippy::too_many_arguments)]
     fn from_parts(
+        py: Python<'_>,
         x_basis: PyReadonlyArray2<'_, f64>,
         alpha: PyReadonlyArray2<'_, f64>,
         eigenvalues: PyReadonlyArray1<'_, f64>,
@@ -153,15 +158,18 @@ kernel_model_pymethods!(PyGreedyKpca, {
             }
             _ => None,
         };
-        let inner = GreedyKpca::from_parts(
-            spec,
-            Basis::parse(basis)?,
+        let basis = Basis::parse(basis)?;
+        let (xb, al, ev, mc) = (
             owned2(&x_basis),
             owned2(&alpha),
             owned1(&eigenvalues),
             owned1(&mean_coef),
-            record,
-        )?;
+        );
+        // Computes K_B in parallel: through `compute`, like every engine call, so that it runs
+        // without the GIL and on a pool that exists after fork.
+        let inner = compute(py, None, move || {
+            GreedyKpca::from_parts(spec, basis, xb, al, ev, mc, record)
+        })?;
         Ok(PyGreedyKpca { inner })
     }
 

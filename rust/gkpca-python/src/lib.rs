@@ -14,6 +14,7 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
 mod greedy;
+mod preimages;
 
 pyo3::create_exception!(
     _core,
@@ -225,6 +226,59 @@ macro_rules! kernel_model_pymethods {
             crate::denoised_to_py(py, d)
         }
 
+        /// Coordinates of the basis frames on the first `n_components` axes, and their
+        /// feature-space residuals (for the Kwok–Tsang pre-image and start).
+        #[pyo3(signature = (n_components=None, n_jobs=None))]
+        fn basis_coordinates(
+            &self,
+            py: Python<'_>,
+            n_components: Option<usize>,
+            n_jobs: Option<usize>,
+        ) -> PyRes<crate::preimages::PyBasisCoordinates> {
+            crate::preimages::basis_coordinates(py, &self.inner, n_components, n_jobs)
+        }
+
+        /// Learns the kernel ridge regression pre-image on the basis frames.
+        #[pyo3(signature = (sigma=None, alpha=1e-4, n_components=None, coords=None, n_jobs=None))]
+        fn learn_preimage(
+            &self,
+            py: Python<'_>,
+            sigma: Option<f64>,
+            alpha: f64,
+            n_components: Option<usize>,
+            coords: Option<PyRef<'_, crate::preimages::PyBasisCoordinates>>,
+            n_jobs: Option<usize>,
+        ) -> PyRes<crate::preimages::PyLearnedPreimage> {
+            crate::preimages::learn_preimage(
+                py, &self.inner, sigma, alpha, n_components, coords.as_deref(), n_jobs,
+            )
+        }
+
+        /// De-noises the rows of `x` with the pre-image `preimage` ("fixed-point" with the
+        /// penalty `lam` and start `init`, "kwok-tsang", "learned"); returns (poses, diagnostics).
+        #[pyo3(signature = (x, preimage="fixed-point", max_iter=500, tol=1e-7, init="input", lam=0.0, n_neighbors=10, n_components=None, learned=None, coords=None, n_jobs=None))]
+        #[allow(clippy::too_many_arguments, clippy::type_complexity)]
+        fn denoise_with<'py>(
+            &self,
+            py: Python<'py>,
+            x: PyReadonlyArray2<'py, f64>,
+            preimage: &str,
+            max_iter: usize,
+            tol: f64,
+            init: &str,
+            lam: f64,
+            n_neighbors: usize,
+            n_components: Option<usize>,
+            learned: Option<PyRef<'py, crate::preimages::PyLearnedPreimage>>,
+            coords: Option<PyRef<'py, crate::preimages::PyBasisCoordinates>>,
+            n_jobs: Option<usize>,
+        ) -> PyResult<(Bound<'py, PyArray2<f64>>, Bound<'py, PyDict>)> {
+            crate::preimages::denoise_with(
+                py, &self.inner, x, preimage, max_iter, tol, init, lam, n_neighbors,
+                n_components, learned.as_deref(), coords.as_deref(), n_jobs,
+            )
+        }
+
         #[getter]
         fn alpha<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
             self.inner.alpha().to_owned().into_pyarray(py)
@@ -391,5 +445,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(kernel_block, m)?)?;
     m.add_function(wrap_pyfunction!(gram, m)?)?;
     greedy::register(m)?;
+    preimages::register(m)?;
     Ok(())
 }

@@ -44,6 +44,7 @@ fn run(model: &Path, input: &Path, output: &Path) -> Result<(), Box<dyn Error>> 
         .into());
     }
     let model = Model::load(model)?;
+    model.check_supported()?; // settings only the Python package implements fail by name
     let x = npy::read(input)?;
     if x.ncols() != model.n_features() {
         return Err(format!(

@@ -1,7 +1,7 @@
 //! Reduced-set kernel PCA (GKPCA): principal axes expressed over M selected basis frames, so
 //! projecting and de-noising a pose costs M kernel evaluations instead of N.
 //!
-//! Two ways to get the axes from a [`select`](crate::select::select)ion `J`:
+//! Two ways to get the axes from a [selection](crate::select::select) `J`:
 //!
 //! - [`Basis::Subset`]: kernel PCA trained on the selected frames alone (the seed: "a reduced
 //!   kernel matrix K_J").
@@ -445,7 +445,7 @@ impl GreedyKpca {
             .collect())
     }
 
-    fn expand_beta(
+    pub(crate) fn expand_beta(
         &self,
         x: ArrayView2<'_, f64>,
         sq: ArrayView1<'_, f64>,

@@ -31,6 +31,24 @@ pub trait Kernel: Send + Sync {
     /// The kernel value from the dot product `dot = x·y` and the squared norms of `x` and `y`.
     fn eval_dot(&self, dot: f64, sq_x: f64, sq_y: f64) -> f64;
 
+    /// Replaces each `dots[i] = x·y_i` by `k(x, y_i)` given `|x|²` and the `|y_i|²`; the same
+    /// values as [`Kernel::eval_dot`] element by element (implementations may vectorise).
+    ///
+    /// # Example
+    /// ```
+    /// use gkpca::{Kernel, KernelSpec};
+    /// let k = KernelSpec::gaussian(1.0).unwrap();
+    /// let mut v = [0.0, 1.0];
+    /// k.eval_dots(&mut v, 1.0, &[1.0, 1.0]);
+    /// assert_eq!(v[1], 1.0);
+    /// assert_eq!(v[0], k.eval_dot(0.0, 1.0, 1.0));
+    /// ```
+    fn eval_dots(&self, dots: &mut [f64], sq_x: f64, sq_y: &[f64]) {
+        for (v, &sy) in dots.iter_mut().zip(sq_y) {
+            *v = self.eval_dot(*v, sq_x, sy);
+        }
+    }
+
     /// `k(x, y)` for two vectors of equal length.
     fn eval(&self, x: &[f64], y: &[f64]) -> f64 {
         let dot = dot(x, y);
@@ -186,6 +204,25 @@ impl Kernel for KernelSpec {
             } => (gamma * dot + coef0).powi(degree as i32),
         }
     }
+
+    #[inline]
+    fn eval_dots(&self, dots: &mut [f64], sq_x: f64, sq_y: &[f64]) {
+        // One loop per kernel, so that the Gaussian's loop (branch-free exp) vectorises.
+        match *self {
+            KernelSpec::Gaussian { sigma } => {
+                for (v, &sy) in dots.iter_mut().zip(sq_y) {
+                    let d2 = (sq_x + sy - 2.0 * *v).max(0.0);
+                    *v = crate::fastexp::exp_nonpos(-d2 / (2.0 * sigma * sigma));
+                }
+            }
+            KernelSpec::Linear => {}
+            _ => {
+                for (v, &sy) in dots.iter_mut().zip(sq_y) {
+                    *v = self.eval_dot(*v, sq_x, sy);
+                }
+            }
+        }
+    }
 }
 
 #[inline]
@@ -249,10 +286,7 @@ pub(crate) fn block_seq<K: Kernel + ?Sized>(kernel: &K, a: Rows<'_>, b: Rows<'_>
         Par::Seq,
     );
     for (i, row) in out.chunks_exact_mut(b.n).enumerate() {
-        let sa = a.sq[i];
-        for (v, &sb) in row.iter_mut().zip(b.sq) {
-            *v = kernel.eval_dot(*v, sa, sb);
-        }
+        kernel.eval_dots(row, a.sq[i], b.sq);
     }
 }
 

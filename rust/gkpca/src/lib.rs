@@ -6,6 +6,8 @@
 //! - [`kernel`]: Gaussian, linear and polynomial kernels; kernel blocks as GEMM work.
 //! - [`kpca`]: kernel PCA fit, projection and the expansion over the training images.
 //! - [`preimage`]: the fixed-point pre-image of Mika et al. (1999), parallel over poses.
+//! - [`preimages`]: the Kwok–Tsang pre-image and the input-space regularised fixed point;
+//!   [`preimage_learned`]: the learned (kernel ridge regression) pre-image.
 //! - [`pca`]: linear PCA, the baseline de-noiser.
 //! - [`eigen`]: top-k eigenpairs (dense or Lanczos) with faer.
 //! - [`error`]: the error type; bad input never panics.
@@ -34,6 +36,8 @@ pub mod model;
 pub mod npy;
 pub mod pca;
 pub mod preimage;
+pub mod preimage_learned;
+pub mod preimages;
 pub mod validate;
 
 pub use eigen::EigenSolver;

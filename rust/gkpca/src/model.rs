@@ -381,9 +381,12 @@ impl Model {
         };
         let init = match p.get("init") {
             None => d.init,
-            Some(Value::String(s)) => {
-                PreimageInit::parse(s).map_err(|e| fmt_err(format!("parameter init: {e}")))?
-            }
+            Some(Value::String(s)) => PreimageInit::parse(s).map_err(|_| {
+                fmt_err(format!(
+                    "parameter init is {s:?}; gkpca::Model starts the pre-image at the \"input\" \
+                     or the \"nearest\" training pose only"
+                ))
+            })?,
             Some(v) => return Err(fmt_err(format!("parameter init must be a string, got {v}"))),
         };
         Ok(PreimageOptions {
@@ -392,6 +395,51 @@ impl Model {
             init,
             n_components: None,
         })
+    }
+
+    /// Checks that the stored parameters ask for what [`Model::denoise`] computes: one frame
+    /// per sample (`window` 1) and the plain fixed-point pre-image (`preimage`
+    /// "fixed-point", `preimage_lambda` 0). Python estimators may store other settings
+    /// (temporal windows, other pre-images) that this crate's `Model` does not implement;
+    /// de-noising such a model here fails instead of computing something else.
+    ///
+    /// # Example
+    /// ```
+    /// use ndarray::array;
+    /// let p = gkpca::Pca::fit(array![[0.0, 1.0], [1.0, 0.0], [2.0, 2.0]].view(), 1).unwrap();
+    /// let mut m = gkpca::Model::pca(p);
+    /// assert!(m.check_supported().is_ok());
+    /// m.params_mut().set("window", 5);
+    /// assert!(m.check_supported().unwrap_err().to_string().contains("window"));
+    /// ```
+    pub fn check_supported(&self) -> Result<()> {
+        let p = self.params();
+        let unsupported = |name: &'static str, v: &Value, what: &str| {
+            Err(GkpcaError::InvalidParameter {
+                name,
+                reason: format!(
+                    "the model was saved with {name}={v}; gkpca::Model de-noises {what} only                      (use the Python package for this model)"
+                ),
+            })
+        };
+        match p.get("window") {
+            None | Some(Value::Null) => {}
+            Some(v) if v.as_u64() == Some(1) => {}
+            Some(v) => return unsupported("window", v, "single frames (window=1)"),
+        }
+        match p.get("preimage") {
+            None | Some(Value::Null) => {}
+            Some(Value::String(s)) if s == "fixed-point" => {}
+            Some(v) => return unsupported("preimage", v, "with the fixed-point pre-image"),
+        }
+        match p.get("preimage_lambda") {
+            None | Some(Value::Null) => {}
+            Some(v) if v.as_f64() == Some(0.0) => {}
+            Some(v) => {
+                return unsupported("preimage_lambda", v, "without a pre-image penalty (0)");
+            }
+        }
+        Ok(())
     }
 
     /// The thread count stored in `n_jobs`: `None` (rayon's current pool) for `null` or -1,
@@ -435,6 +483,7 @@ impl Model {
     /// assert_eq!(z.poses.shape(), x.shape());
     /// ```
     pub fn denoise(&self, x: ArrayView2<'_, f64>) -> Result<Denoised> {
+        self.check_supported()?;
         let opts = self.preimage_options()?;
         self.denoise_with(x, &opts, self.n_jobs()?)
     }
@@ -690,8 +739,16 @@ impl Model {
             other => return Err(fmt_err(format!("unknown estimator {other:?}"))),
         };
         if !matches!(model, Model::Pca { .. }) {
-            model.preimage_options()?;
             model.n_jobs()?;
+            // Settings Python has and this crate does not (another `init`) are reported when
+            // de-noising, not here: the model itself is valid.
+            let known_init = match model.params().get("init") {
+                Some(Value::String(s)) => PreimageInit::parse(s).is_ok(),
+                _ => true,
+            };
+            if known_init {
+                model.preimage_options()?;
+            }
         }
         Ok(model)
     }
@@ -1129,3 +1186,8 @@ mod tests {
         assert_eq!(m.preimage_options().unwrap().init, PreimageInit::Nearest);
     }
 }
+
+/// The crate README's examples, compiled and run as doctests.
+#[doc = include_str!("../README.md")]
+#[cfg(doctest)]
+pub struct ReadmeDoctests;

@@ -341,8 +341,8 @@ pub(crate) fn select_with(
         chunk: chunk.max(1),
     };
     let mut st = State::new(&prob, m_cap)?;
-    let mut block = (blocked && opts.selection == Selection::Greedy)
-        .then(|| blocked::Blocked::new(m_cap));
+    let mut block =
+        (blocked && opts.selection == Selection::Greedy).then(|| blocked::Blocked::new(m_cap));
     let mut rng = SplitMix64::new(opts.seed);
     let mut perm: Vec<usize> = Vec::new();
     let mut perm_pos = 0;
@@ -1035,6 +1035,61 @@ mod tests {
         for (u, v) in a.residual_mean.iter().zip(&b.residual_mean) {
             assert!((u - v).abs() <= 1e-14);
         }
+    }
+
+    /// Blocked greedy equals step-by-step greedy bit for bit, on data with many exact and near
+    /// ties (a lattice, duplicates, 1e-9 jitter), for several widths, chunk sizes (row tails
+    /// of every length) and thread counts.
+    #[test]
+    fn blocked_greedy_equals_step_by_step() {
+        let mut rng = SplitMix64::new(3);
+        let mut rows = Vec::new();
+        for i in 0..9 {
+            for j in 0..9 {
+                for k in 0..3 {
+                    rows.push([i as f64, j as f64, k as f64]);
+                }
+            }
+        }
+        for r in 0..60 {
+            rows.push(rows[r]);
+        }
+        for r in 0..80 {
+            let mut v = rows[r];
+            v[0] += 1e-9 * (rng.next_f64() - 0.5);
+            rows.push(v);
+        }
+        let n = rows.len();
+        let x = Array2::from_shape_fn((n, 3), |(i, j)| rows[i][j]);
+        for (sigma, m, chunk, threads) in [
+            (1.5, 200, CHUNK, 2),
+            (0.8, 300, 37, 3),
+            (3.0, 150, 16, 1),
+            (0.4, n, 100, 2),
+        ] {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            let o = opts(Selection::Greedy, Some(m));
+            let (a, b) = pool.install(|| {
+                (
+                    select_with(x.view(), &gauss(sigma), &o, chunk, true).unwrap(),
+                    select_with(x.view(), &gauss(sigma), &o, chunk, false).unwrap(),
+                )
+            });
+            assert_eq!(a.indices, b.indices, "sigma {sigma}");
+            assert_eq!(a.factor, b.factor);
+            assert_eq!(a.residuals, b.residuals);
+            assert_eq!(a.residual_max, b.residual_max);
+            assert_eq!(a.residual_mean, b.residual_mean);
+            assert_eq!(a.stop, b.stop);
+        }
+        let o = opts(Selection::Greedy, Some(3));
+        let a = select_with(x.view(), &KernelSpec::Linear, &o, 64, true).unwrap();
+        let b = select_with(x.view(), &KernelSpec::Linear, &o, 64, false).unwrap();
+        assert_eq!(a.indices, b.indices);
+        assert_eq!(a.factor, b.factor);
     }
 
     #[test]

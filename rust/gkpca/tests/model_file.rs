@@ -444,7 +444,30 @@ fn header_tampering_is_named() {
     );
     fails(&edit(&|h| h["params"]["max_iter"] = 0.into()), "max_iter");
     fails(&edit(&|h| h["params"]["tol"] = (-1.0).into()), "tol");
-    fails(&edit(&|h| h["params"]["init"] = "random".into()), "init");
+    // Settings this crate does not implement load, but de-noising refuses them.
+    let x = poses(5, 9, 0.1);
+    for (key, value, phrase) in [
+        (
+            "init",
+            JsonValue::from("kwok-tsang"),
+            "init is \"kwok-tsang\"",
+        ),
+        ("window", JsonValue::from(5), "window=5"),
+        (
+            "preimage",
+            JsonValue::from("learned"),
+            "preimage=\"learned\"",
+        ),
+        (
+            "preimage_lambda",
+            JsonValue::from(0.1),
+            "preimage_lambda=0.1",
+        ),
+    ] {
+        let m = Model::from_bytes(&edit(&|h| h["params"][key] = value.clone())).unwrap();
+        let msg = m.denoise(x.view()).unwrap_err().to_string();
+        assert!(msg.contains(phrase), "{msg}");
+    }
     fails(&edit(&|h| h["params"]["n_jobs"] = 0.into()), "n_jobs");
     // data_nbytes and data_crc32 themselves
     let mut h = header.clone();

@@ -17,71 +17,84 @@ use rayon::prelude::*;
 use super::{Problem, State, finish_column};
 use crate::kernel::{Kernel, KernelSpec};
 
-/// Smallest and largest number of candidates per block.
-const B_MIN: usize = 16;
-const B_MAX: usize = 256;
+/// Largest number of candidates.
+const B_MAX: usize = 128;
 /// Candidate columns may take at most this many bytes, and at most `1/R_FRACTION` of the
-/// factor's memory.
+/// factor's memory (but at least [`B_MIN`] columns).
 const R_BYTES: usize = 1 << 30;
 const R_FRACTION: usize = 16;
+const B_MIN: usize = 16;
+/// At a new block, the leaders by residual admitted as new candidates, as a fraction of the
+/// slots (1: the candidates become exactly the top frames; smaller values keep more old
+/// candidates but make blocks shorter; 1 measured fastest).
+const ENTER_FRACTION: f64 = 1.0;
+/// Candidates are handled in groups of this many (the widest register tile's width).
+const GROUP: usize = 8;
 
 /// The candidates of the current block and their partial residual columns.
 pub(super) struct Blocked {
-    cand: Vec<usize>,
-    /// Factor columns already subtracted from each candidate's column.
+    /// The frame held by each slot (`None`: free).
+    slot: Vec<Option<usize>>,
+    /// Factor columns already subtracted from each slot's column.
     applied: Vec<usize>,
-    /// `n × nc` partial residual columns, chunk-major: the rows of chunk `k` (`len` rows)
-    /// occupy `[k·chunk·nc, k·chunk·nc + len·nc)`, column-major inside the chunk.
+    /// `n × nslots` partial residual columns, chunk-major: the rows of chunk `k` (`len` rows)
+    /// occupy `[k·chunk·ns, k·chunk·ns + len·ns)`, column-major inside the chunk.
     r: Vec<f64>,
-    /// Steps taken in the current block.
-    used: usize,
-    /// Candidates of the next block.
-    next_b: usize,
     m_cap: usize,
     debug: bool,
-    /// (blocks, steps) for diagnostics.
-    pub(super) blocks: usize,
+    /// Statistics: blocks started, candidate columns computed from scratch, pivots taken
+    /// from the candidates.
+    blocks: usize,
+    fresh: usize,
+    hits: usize,
+    enter_frac: f64,
+    work_gemm: f64,
+    work_kernel: f64,
 }
 
 impl Blocked {
     pub(super) fn new(m_cap: usize) -> Blocked {
         Blocked {
-            cand: Vec::new(),
+            slot: Vec::new(),
             applied: Vec::new(),
             r: Vec::new(),
-            used: 0,
-            next_b: 32,
             m_cap,
             debug: std::env::var_os("GKPCA_DEBUG_SELECT").is_some(),
             blocks: 0,
+            fresh: 0,
+            hits: 0,
+            enter_frac: ENTER_FRACTION,
+            work_gemm: 0.0,
+            work_kernel: 0.0,
         }
     }
 
-    /// The most candidates the memory rules allow for `n` rows.
-    fn cap(&self, n: usize) -> usize {
+    /// The number of candidate slots for `n` rows (a multiple of [`GROUP`]).
+    fn slots_for(&self, n: usize) -> usize {
         let by_mem = R_BYTES / (8 * n.max(1));
-        by_mem.min(self.m_cap / R_FRACTION).clamp(B_MIN, B_MAX)
+        let b = by_mem.min(self.m_cap / R_FRACTION).clamp(B_MIN, B_MAX);
+        (b / GROUP) * GROUP
     }
 
     /// Commits pivot `p` (the greedy pivot of `st`) exactly as `State::commit` would.
     pub(super) fn commit(&mut self, st: &mut State, prob: &Problem<'_>, p: usize) {
-        let slot = match self.cand.iter().position(|&c| c == p) {
+        let slot = match self.slot.iter().position(|&c| c == Some(p)) {
             Some(s) => s,
             None => {
-                self.rebuild(st, prob, p);
-                self.cand
+                self.rebuild(st, prob);
+                self.slot
                     .iter()
-                    .position(|&c| c == p)
+                    .position(|&c| c == Some(p))
                     .expect("the greedy pivot is a candidate of a new block")
             }
         };
-        self.used += 1;
+        self.hits += 1;
         let n = st.n;
         let t = st.t;
         let chunk = prob.chunk;
-        let nc = self.cand.len();
+        let ns = self.slot.len();
         let from = self.applied[slot];
-        self.applied[slot] = t;
+        self.slot[slot] = None;
         st.selected[p] = true;
         let dp = st.d[p];
         let sdp = dp.sqrt();
@@ -93,100 +106,176 @@ impl Blocked {
         st.chunks = new
             .par_chunks_mut(chunk)
             .zip(st.d.par_chunks_mut(chunk))
-            .zip(self.r.par_chunks_mut(chunk * nc))
+            .zip(self.r.par_chunks_mut(chunk * ns))
             .enumerate()
             .map(|(ci, ((o, dc), rc))| {
                 let r0 = ci * chunk;
                 let len = o.len();
-                let col = &mut rc[slot * len..(slot + 1) * len];
+                let col = &rc[slot * len..(slot + 1) * len];
+                o.copy_from_slice(col);
                 for j in from..t {
                     let g = old[j * n + p];
                     let cj = &old[j * n + r0..j * n + r0 + len];
-                    for (v, &cv) in col.iter_mut().zip(cj) {
+                    for (v, &cv) in o.iter_mut().zip(cj) {
                         *v -= cv * g;
                     }
                 }
-                o.copy_from_slice(col);
                 finish_column(o, dc, r0, p, sdp, selected, rank_tol)
             })
             .collect();
         st.t += 1;
-    }
-
-    /// Starts a block at the current step: the top candidates by residual and their partial
-    /// residual columns.
-    fn rebuild(&mut self, st: &State, prob: &Problem<'_>, p: usize) {
-        let n = st.n;
-        if self.blocks > 0 {
-            // Size the next block from how long this one lasted.
-            let want = (2 * self.used).next_multiple_of(8);
-            self.next_b = want.clamp(B_MIN, B_MAX);
-        }
-        if self.debug && self.blocks > 0 {
+        if self.debug && st.t == self.m_cap {
             eprintln!(
-                "select block {}: t0={} nc={} used={}",
+                "select: {} blocks, {} fresh candidate columns, {} pivots from candidates, \
+                 {:.1} GFLOP in blocks, {:.1} GFLOP kernel values",
                 self.blocks,
-                st.t - self.used,
-                self.cand.len(),
-                self.used
+                self.fresh,
+                self.hits,
+                self.work_gemm * 1e-9,
+                self.work_kernel * 1e-9
             );
         }
+    }
+
+    /// Starts a block at the current step: the candidates become the frames of largest
+    /// residual; candidates kept from the last block are brought up to date, new ones are
+    /// computed from scratch.
+    fn rebuild(&mut self, st: &State, prob: &Problem<'_>) {
+        let n = st.n;
+        let t = st.t;
         self.blocks += 1;
-        self.used = 0;
-        let remaining = self.m_cap.saturating_sub(st.t).max(1);
-        let b = self
-            .next_b
-            .min(self.cap(n))
-            .min(remaining.next_multiple_of(8))
-            .max(1);
-        let d = &st.d;
-        let mut idx: Vec<usize> = (0..n).filter(|&i| st.selectable(i)).collect();
-        let key = |a: &usize, c: &usize| d[*c].total_cmp(&d[*a]).then(a.cmp(c));
-        if idx.len() > b {
-            idx.select_nth_unstable_by(b - 1, key);
-            idx.truncate(b);
+        if self.slot.is_empty() {
+            let ns = self.slots_for(n);
+            self.slot = vec![None; ns];
+            self.applied = vec![0; ns];
+            self.r = vec![0.0; n * ns];
         }
-        idx.sort_unstable();
-        debug_assert!(idx.contains(&p));
-        let nc = idx.len();
-        let t0 = st.t;
+        let ns = self.slot.len();
+        // The new candidates: the `ns` selectable frames of largest residual (lowest index on
+        // ties), at most as many as steps remain.
+        let want = ns.min(self.m_cap.saturating_sub(t).max(1));
+        let d = &st.d;
+        let key = |a: &usize, c: &usize| d[*c].total_cmp(&d[*a]).then(a.cmp(c));
+        let mut top: Vec<usize> = (0..n).filter(|&i| st.selectable(i)).collect();
+        if top.len() > want {
+            top.select_nth_unstable_by(want - 1, key);
+            top.truncate(want);
+        }
+        top.sort_unstable_by(key);
+        // Admit the leaders (the pivot first) that are not candidates yet; candidates that
+        // stopped being selectable leave, then those of smallest residual make room.
+        let enter = ((ns as f64 * self.enter_frac) as usize).max(1);
+        let entrants: Vec<usize> = top
+            .iter()
+            .take(enter)
+            .copied()
+            .filter(|i| !self.slot.contains(&Some(*i)))
+            .collect();
+        for c in self.slot.iter_mut() {
+            if c.is_some_and(|i| !st.selectable(i)) {
+                *c = None;
+            }
+        }
+        let mut free: Vec<usize> = (0..ns).filter(|&s| self.slot[s].is_none()).collect();
+        if free.len() < entrants.len() {
+            let mut occupied: Vec<usize> = (0..ns).filter(|&s| self.slot[s].is_some()).collect();
+            occupied.sort_by(|&a, &b| {
+                let (i, j) = (self.slot[a].unwrap_or(0), self.slot[b].unwrap_or(0));
+                key(&i, &j)
+            });
+            let need = entrants.len() - free.len();
+            for &s in occupied.iter().rev().take(need) {
+                self.slot[s] = None;
+                free.push(s);
+            }
+            free.sort_unstable();
+        }
+        let keep: Vec<usize> = (0..ns).filter(|&s| self.slot[s].is_some()).collect();
+        let mut fresh = Vec::new();
+        for (&i, &s) in entrants.iter().zip(&free) {
+            fresh.push(s);
+            self.slot[s] = Some(i);
+        }
+        self.fresh += fresh.len();
+        // Kept candidates: subtract the columns added since they were last updated (grouped
+        // by that step, normally one group).
+        let mut by_from: Vec<(usize, Vec<usize>)> = Vec::new();
+        for &s in &keep {
+            let a = self.applied[s];
+            match by_from.iter_mut().find(|(f, _)| *f == a) {
+                Some((_, v)) => v.push(s),
+                None => by_from.push((a, vec![s])),
+            }
+        }
+        for (from, slots) in by_from {
+            if from < t {
+                self.fill(st, prob, &slots, from, false);
+            }
+        }
+        if !fresh.is_empty() {
+            self.fill(st, prob, &fresh, 0, true);
+        }
+        for a in self.applied.iter_mut() {
+            *a = t;
+        }
+    }
+
+    /// Brings the columns of `slots` from step `from` (with kernel values first when
+    /// `kernel`) to the current step, in parallel over the row chunks.
+    fn fill(&mut self, st: &State, prob: &Problem<'_>, slots: &[usize], from: usize, kernel: bool) {
+        let n = st.n;
+        let t1 = st.t;
         let dim = prob.x.d;
-        // Packed candidate data: factor rows (t0 × nc), coordinates (d × nc), squared norms.
-        let mut bp = vec![0.0; t0 * nc];
-        for j in 0..t0 {
-            for (c, &i) in idx.iter().enumerate() {
-                bp[j * nc + c] = st.cols[j * n + i];
+        // Pad to whole groups by repeating the last slot (it computes the same values twice).
+        let mut sl = slots.to_vec();
+        while sl.len() % GROUP != 0 {
+            sl.push(*slots.last().expect("non-empty"));
+        }
+        let nc = sl.len();
+        self.work_gemm += (n * (t1 - from) * nc) as f64 * 2.0;
+        if kernel {
+            self.work_kernel += (n * dim * nc) as f64 * 2.0;
+        }
+        let frame: Vec<usize> = sl
+            .iter()
+            .map(|&s| self.slot[s].expect("occupied slot"))
+            .collect();
+        // Packed candidate data: factor rows (t1 - from) × nc, coordinates d × nc, norms.
+        let mut bp = vec![0.0; (t1 - from) * nc];
+        for j in from..t1 {
+            for (c, &i) in frame.iter().enumerate() {
+                bp[(j - from) * nc + c] = st.cols[j * n + i];
             }
         }
         let mut xcp = vec![0.0; dim * nc];
         for k in 0..dim {
-            for (c, &i) in idx.iter().enumerate() {
+            for (c, &i) in frame.iter().enumerate() {
                 xcp[k * nc + c] = prob.x.data[i * dim + k];
             }
         }
-        let sqc: Vec<f64> = idx.iter().map(|&i| prob.x.sq[i]).collect();
-        self.r.clear();
-        self.r.resize(n * nc, 0.0);
-        let chunk = prob.chunk;
+        let sqc: Vec<f64> = frame.iter().map(|&i| prob.x.sq[i]).collect();
         let args = Args {
             kern: prob.kern,
             x: prob.x.data,
             sq: prob.x.sq,
             dim,
-            cols: &st.cols[..n * t0],
+            cols: &st.cols[..n * t1],
             n,
-            t0,
+            j0: from,
+            t1,
+            kernel,
             bp: &bp,
             xcp: &xcp,
             sqc: &sqc,
             nc,
+            slots: &sl,
+            ns: self.slot.len(),
         };
+        let chunk = prob.chunk;
         self.r
-            .par_chunks_mut(chunk * nc)
+            .par_chunks_mut(chunk * args.ns)
             .enumerate()
             .for_each(|(ci, rc)| fill_chunk(&args, ci * chunk, rc));
-        self.applied = vec![t0; nc];
-        self.cand = idx;
     }
 }
 
@@ -197,19 +286,26 @@ pub(crate) struct Args<'a> {
     pub x: &'a [f64],
     pub sq: &'a [f64],
     pub dim: usize,
-    /// The first `t0` factor columns, column-major (`n` rows).
+    /// The factor columns, column-major (`n` rows); columns `j0..t1` are subtracted.
     pub cols: &'a [f64],
     pub n: usize,
-    pub t0: usize,
-    /// Candidates' factor rows, `t0 × nc` row-major.
+    pub j0: usize,
+    pub t1: usize,
+    /// Start from the kernel values (else from the columns' current values).
+    pub kernel: bool,
+    /// Candidates' factor rows `j0..t1`, `(t1 - j0) × nc` row-major.
     pub bp: &'a [f64],
-    /// Candidates' coordinates, `dim × nc` row-major.
+    /// Candidates' coordinates, `dim × nc` row-major, and squared norms.
     pub xcp: &'a [f64],
     pub sqc: &'a [f64],
+    /// Number of candidates (a multiple of 8) and the slot of each (repeats allowed).
     pub nc: usize,
+    pub slots: &'a [usize],
+    /// Slots per row (the chunk's column count).
+    pub ns: usize,
 }
 
-/// Fills the partial residual columns of the rows `r0..r0 + len` (`out` is `len × nc`,
+/// Updates the candidates' columns of the rows `r0..r0 + len` (`out` is `len × ns`,
 /// column-major), choosing the widest SIMD the CPU offers; every path computes the same bits.
 pub(crate) fn fill_chunk(a: &Args<'_>, r0: usize, out: &mut [f64]) {
     #[cfg(target_arch = "x86_64")]
@@ -251,73 +347,277 @@ fn kval(a: &Args<'_>, r: usize, c: usize) -> f64 {
     a.kern.eval_dot(s, a.sq[r], a.sqc[c])
 }
 
-/// One entry the slow way (row and candidate tails).
+/// One entry the slow way (row tails): `v` is the current value (ignored when starting from
+/// the kernel value).
 #[inline(always)]
-fn entry(a: &Args<'_>, r: usize, c: usize) -> f64 {
-    let mut v = kval(a, r, c);
-    for j in 0..a.t0 {
-        v -= a.cols[j * a.n + r] * a.bp[j * a.nc + c];
+fn entry(a: &Args<'_>, r: usize, c: usize, v: f64) -> f64 {
+    let mut v = if a.kernel { kval(a, r, c) } else { v };
+    for j in a.j0..a.t1 {
+        v -= a.cols[j * a.n + r] * a.bp[(j - a.j0) * a.nc + c];
     }
     v
 }
 
+/// `acc[q·MR + l] -= Σ_j G[r + l, j] · bp[j, c0 + q]` for `j` in order (one product, one
+/// subtraction per term: no fused multiply-add); `gt` holds the rows' factor values packed
+/// `(t1 - j0) × MR`. The accumulators live in a local array that the compiler keeps in
+/// (vector) registers when it is small enough.
+#[inline(always)]
+fn gemm_tile<const MR: usize, const NR: usize>(
+    a: &Args<'_>,
+    gt: &[f64],
+    c0: usize,
+    acc: &mut [f64],
+) {
+    let mut v = [[0.0f64; MR]; NR];
+    for (q, vq) in v.iter_mut().enumerate() {
+        vq.copy_from_slice(&acc[q * MR..(q + 1) * MR]);
+    }
+    let steps = a.t1 - a.j0;
+    let gt = &gt[..steps * MR];
+    let bp = &a.bp[..steps * a.nc];
+    for (g, b) in gt.chunks_exact(MR).zip(bp.chunks_exact(a.nc)) {
+        let g: &[f64; MR] = g.try_into().expect("MR values");
+        let b: &[f64; NR] = b[c0..c0 + NR].try_into().expect("NR values");
+        for q in 0..NR {
+            for l in 0..MR {
+                v[q][l] -= g[l] * b[q];
+            }
+        }
+    }
+    for (q, vq) in v.iter().enumerate() {
+        acc[q * MR..(q + 1) * MR].copy_from_slice(vq);
+    }
+}
+
+/// `dots[l·NR + q] = x_{r+l} · x_{c0+q}`, each summed over the coordinates in order from
+/// `-0.0` (as `kernel::dot`), the portable version.
+#[inline(always)]
+fn dots_tile<const MR: usize, const NR: usize>(
+    a: &Args<'_>,
+    r: usize,
+    c0: usize,
+    dots: &mut [f64],
+) {
+    for l in 0..MR {
+        let xr = &a.x[(r + l) * a.dim..(r + l + 1) * a.dim];
+        let dv = &mut dots[l * NR..(l + 1) * NR];
+        dv.fill(-0.0);
+        for (k, &xv) in xr.iter().enumerate() {
+            let xc = &a.xcp[k * a.nc + c0..k * a.nc + c0 + NR];
+            for (d, &c) in dv.iter_mut().zip(xc) {
+                *d += xv * c;
+            }
+        }
+    }
+}
+
+/// [`dots_tile`] for 16 rows × 8 candidates in AVX-512 registers (16 independent chains); the
+/// same bits.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+fn dots_tile_avx512(a: &Args<'_>, r: usize, c0: usize, dots: &mut [f64]) {
+    use std::arch::x86_64::*;
+    const MR: usize = 16;
+    const NR: usize = 8;
+    assert!(dots.len() == MR * NR && c0 + NR <= a.nc && (r + MR) * a.dim <= a.x.len());
+    assert!(a.xcp.len() >= a.dim * a.nc);
+    // SAFETY: the asserts bound the reads: rows r..r + 16 of x, candidates c0..c0 + 8 of each
+    // of the dim packed coordinate rows, and the 128 outputs.
+    unsafe {
+        let mut v = [_mm512_set1_pd(-0.0); MR];
+        let xp = a.x.as_ptr().add(r * a.dim);
+        for k in 0..a.dim {
+            let c = _mm512_loadu_pd(a.xcp.as_ptr().add(k * a.nc + c0));
+            for (l, vl) in v.iter_mut().enumerate() {
+                let xv = _mm512_set1_pd(*xp.add(l * a.dim + k));
+                *vl = _mm512_add_pd(*vl, _mm512_mul_pd(xv, c));
+            }
+        }
+        for (l, vl) in v.iter().enumerate() {
+            _mm512_storeu_pd(dots.as_mut_ptr().add(l * NR), *vl);
+        }
+    }
+}
+
+/// Packs `G[r..r + MR, j0..t1]` into `gt` (`(t1 - j0) × MR`), prefetching ahead: the factor's
+/// columns are `n` values apart, too far for the hardware prefetcher.
+#[inline(always)]
+fn pack_rows<const MR: usize>(a: &Args<'_>, r: usize, gt: &mut [f64]) {
+    const AHEAD: usize = 24;
+    for j in a.j0..a.t1 {
+        #[cfg(target_arch = "x86_64")]
+        if j + AHEAD < a.t1 {
+            let p = a.cols[(j + AHEAD) * a.n + r..].as_ptr() as *const i8;
+            for off in (0..MR * 8).step_by(64) {
+                // SAFETY: prefetching never faults; the address is in (or just past) the
+                // factor's buffer.
+                unsafe {
+                    std::arch::x86_64::_mm_prefetch::<{ std::arch::x86_64::_MM_HINT_T0 }>(
+                        p.wrapping_add(off),
+                    )
+                };
+            }
+        }
+        let o = (j - a.j0) * MR;
+        gt[o..o + MR].copy_from_slice(&a.cols[j * a.n + r..j * a.n + r + MR]);
+    }
+}
+
+/// [`gemm_tile`] for 16 rows × 8 candidates in AVX-512 registers; the same bits.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+fn gemm_tile_avx512(a: &Args<'_>, gt: &[f64], c0: usize, acc: &mut [f64]) {
+    use std::arch::x86_64::*;
+    const MR: usize = 16;
+    const NR: usize = 8;
+    assert!(acc.len() == MR * NR && c0 + NR <= a.nc);
+    let steps = a.t1 - a.j0;
+    assert!(gt.len() >= steps * MR && a.bp.len() >= steps * a.nc);
+    // SAFETY: the asserts bound every pointer below: the packed rows of 16 factor values,
+    // candidate c0 + 7 < nc of each packed candidate row, and the 128 accumulators.
+    unsafe {
+        let mut v = [_mm512_setzero_pd(); 16];
+        for (q, vq) in v.iter_mut().enumerate() {
+            *vq = _mm512_loadu_pd(acc.as_ptr().add(q * 8));
+        }
+        let mut gp = gt.as_ptr();
+        let mut bp = a.bp.as_ptr().add(c0);
+        for _ in 0..steps {
+            let g0 = _mm512_loadu_pd(gp);
+            let g1 = _mm512_loadu_pd(gp.add(8));
+            for q in 0..NR {
+                let b = _mm512_set1_pd(*bp.add(q));
+                v[2 * q] = _mm512_sub_pd(v[2 * q], _mm512_mul_pd(g0, b));
+                v[2 * q + 1] = _mm512_sub_pd(v[2 * q + 1], _mm512_mul_pd(g1, b));
+            }
+            gp = gp.add(MR);
+            bp = bp.add(a.nc);
+        }
+        for (q, vq) in v.iter().enumerate() {
+            _mm512_storeu_pd(acc.as_mut_ptr().add(q * 8), *vq);
+        }
+    }
+}
+
+/// The register tile a fill pass uses.
+#[cfg(target_arch = "x86_64")]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Simd {
+    Avx512,
+    Avx2,
+    None,
+}
+
+/// [`gemm_tile`] for 8 rows × 4 candidates in AVX2 registers; the same bits.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn gemm_tile_avx2(a: &Args<'_>, gt: &[f64], c0: usize, acc: &mut [f64]) {
+    use std::arch::x86_64::*;
+    const MR: usize = 8;
+    const NR: usize = 4;
+    let steps = a.t1 - a.j0;
+    assert!(acc.len() == MR * NR && c0 + NR <= a.nc);
+    assert!(gt.len() >= steps * MR && a.bp.len() >= steps * a.nc);
+    // SAFETY: the asserts bound every pointer below: the packed rows of 8 factor values,
+    // candidate c0 + 3 < nc of each packed candidate row, and the 32 accumulators.
+    unsafe {
+        let mut v = [_mm256_setzero_pd(); 8];
+        for (q, vq) in v.iter_mut().enumerate() {
+            *vq = _mm256_loadu_pd(acc.as_ptr().add(q * 4));
+        }
+        let mut gp = gt.as_ptr();
+        let mut bp = a.bp.as_ptr().add(c0);
+        for _ in 0..steps {
+            let g0 = _mm256_loadu_pd(gp);
+            let g1 = _mm256_loadu_pd(gp.add(4));
+            for q in 0..NR {
+                let b = _mm256_set1_pd(*bp.add(q));
+                v[2 * q] = _mm256_sub_pd(v[2 * q], _mm256_mul_pd(g0, b));
+                v[2 * q + 1] = _mm256_sub_pd(v[2 * q + 1], _mm256_mul_pd(g1, b));
+            }
+            gp = gp.add(MR);
+            bp = bp.add(a.nc);
+        }
+        for (q, vq) in v.iter().enumerate() {
+            _mm256_storeu_pd(acc.as_mut_ptr().add(q * 4), *vq);
+        }
+    }
+}
+
 #[inline(always)]
 fn fill_generic<const MR: usize, const NR: usize>(a: &Args<'_>, r0: usize, out: &mut [f64]) {
-    let nc = a.nc;
-    let len = out.len() / nc.max(1);
-    let full_c = nc - nc % NR;
+    debug_assert!(a.nc % NR == 0);
+    let len = out.len() / a.ns.max(1);
+    #[cfg(target_arch = "x86_64")]
+    let simd = if MR == 16 && NR == 8 && std::arch::is_x86_feature_detected!("avx512f") {
+        Simd::Avx512
+    } else if MR == 8 && NR == 4 && std::arch::is_x86_feature_detected!("avx2") {
+        Simd::Avx2
+    } else {
+        Simd::None
+    };
+    let mut acc = vec![0.0f64; MR * NR];
+    let mut dots = vec![0.0f64; MR * NR];
+    let mut gt = vec![0.0f64; (a.t1 - a.j0) * MR];
     let mut i = 0;
     while i + MR <= len {
         let r = r0 + i;
-        let mut c0 = 0;
-        while c0 < full_c {
-            let mut acc = [[0.0f64; MR]; NR];
-            // Kernel values: vectorised over candidates, each a sequential dot product.
-            for l in 0..MR {
-                let xr = &a.x[(r + l) * a.dim..(r + l + 1) * a.dim];
-                let mut dv = [-0.0f64; NR];
-                for (k, &xv) in xr.iter().enumerate() {
-                    let xc: &[f64; NR] = a.xcp[k * nc + c0..k * nc + c0 + NR]
-                        .try_into()
-                        .expect("NR values");
-                    for q in 0..NR {
-                        dv[q] += xv * xc[q];
+        pack_rows::<MR>(a, r, &mut gt);
+        for c0 in (0..a.nc).step_by(NR) {
+            if a.kernel {
+                // Kernel values: vectorised over candidates, each a sequential dot product.
+                #[cfg(target_arch = "x86_64")]
+                if simd == Simd::Avx512 {
+                    // SAFETY: AVX-512F is available (checked above).
+                    unsafe { dots_tile_avx512(a, r, c0, &mut dots) };
+                } else {
+                    dots_tile::<MR, NR>(a, r, c0, &mut dots);
+                }
+                #[cfg(not(target_arch = "x86_64"))]
+                dots_tile::<MR, NR>(a, r, c0, &mut dots);
+                for l in 0..MR {
+                    let row = &mut dots[l * NR..(l + 1) * NR];
+                    a.kern.eval_dots(row, a.sq[r + l], &a.sqc[c0..c0 + NR]);
+                    for (q, &v) in row.iter().enumerate() {
+                        acc[q * MR + l] = v;
                     }
                 }
+            } else {
                 for q in 0..NR {
-                    acc[q][l] = a.kern.eval_dot(dv[q], a.sq[r + l], a.sqc[c0 + q]);
+                    let o = a.slots[c0 + q] * len + i;
+                    acc[q * MR..(q + 1) * MR].copy_from_slice(&out[o..o + MR]);
                 }
             }
             // Subtract the factor's contribution, column by column in order.
-            for j in 0..a.t0 {
-                let g: &[f64; MR] = a.cols[j * a.n + r..j * a.n + r + MR]
-                    .try_into()
-                    .expect("MR values");
-                let b: &[f64; NR] = a.bp[j * nc + c0..j * nc + c0 + NR]
-                    .try_into()
-                    .expect("NR values");
-                for q in 0..NR {
-                    let bq = b[q];
-                    for l in 0..MR {
-                        acc[q][l] -= g[l] * bq;
-                    }
+            #[cfg(target_arch = "x86_64")]
+            match simd {
+                Simd::Avx512 => {
+                    // SAFETY: AVX-512F is available (checked above).
+                    unsafe { gemm_tile_avx512(a, &gt, c0, &mut acc) }
                 }
+                Simd::Avx2 => {
+                    // SAFETY: AVX2 is available (checked above).
+                    unsafe { gemm_tile_avx2(a, &gt, c0, &mut acc) }
+                }
+                Simd::None => gemm_tile::<MR, NR>(a, &gt, c0, &mut acc),
             }
+            #[cfg(not(target_arch = "x86_64"))]
+            gemm_tile::<MR, NR>(a, &gt, c0, &mut acc);
             for q in 0..NR {
-                out[(c0 + q) * len + i..(c0 + q) * len + i + MR].copy_from_slice(&acc[q]);
-            }
-            c0 += NR;
-        }
-        for c in full_c..nc {
-            for l in 0..MR {
-                out[c * len + i + l] = entry(a, r + l, c);
+                let o = a.slots[c0 + q] * len + i;
+                out[o..o + MR].copy_from_slice(&acc[q * MR..(q + 1) * MR]);
             }
         }
         i += MR;
     }
     for l in i..len {
-        for c in 0..nc {
-            out[c * len + l] = entry(a, r0 + l, c);
+        let mut vals = vec![0.0; a.nc];
+        for (c, v) in vals.iter_mut().enumerate() {
+            *v = entry(a, r0 + l, c, out[a.slots[c] * len + l]);
+        }
+        for (c, v) in vals.into_iter().enumerate() {
+            out[a.slots[c] * len + l] = v;
         }
     }
 }
@@ -327,30 +627,112 @@ mod tests {
     use super::*;
     use crate::kernel;
 
-    /// Every SIMD path and the scalar entry give the same bits as `kernel::dot` + `eval_dot`
-    /// followed by the step-by-step subtraction.
+    /// Every SIMD path, in one pass or split in two (kernel values and the first columns, then
+    /// the rest), gives the same bits as `kernel::dot` + `eval_dot` followed by the
+    /// step-by-step subtraction.
     #[test]
     fn fill_matches_scalar_reference() {
-        let (n, dim, t0, nc) = (37, 5, 9, 11);
+        let (n, dim, t1, nc, ns) = (37, 5, 9, 16, 19);
         let mut s = 1u64;
         let mut rnd = || {
-            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
             ((s >> 11) as f64 / (1u64 << 53) as f64) - 0.5
         };
         let x: Vec<f64> = (0..n * dim).map(|_| rnd()).collect();
         let sq: Vec<f64> = (0..n)
             .map(|r| kernel::dot(&x[r * dim..(r + 1) * dim], &x[r * dim..(r + 1) * dim]))
             .collect();
-        let cols: Vec<f64> = (0..n * t0).map(|_| rnd()).collect();
+        let cols: Vec<f64> = (0..n * t1).map(|_| rnd()).collect();
         let cand: Vec<usize> = (0..nc).map(|c| (c * 3) % n).collect();
-        let bp: Vec<f64> = (0..t0 * nc)
-            .map(|e| cols[(e / nc) * n + cand[e % nc]])
-            .collect();
+        let slots: Vec<usize> = (0..nc).map(|c| (c * 7) % ns).collect();
         let xcp: Vec<f64> = (0..dim * nc)
             .map(|e| x[cand[e % nc] * dim + e / nc])
             .collect();
         let sqc: Vec<f64> = cand.iter().map(|&c| sq[c]).collect();
+        let bp = |j0: usize, j1: usize| -> Vec<f64> {
+            (0..(j1 - j0) * nc)
+                .map(|e| cols[(j0 + e / nc) * n + cand[e % nc]])
+                .collect()
+        };
         for kern in [KernelSpec::gaussian(0.7).unwrap(), KernelSpec::Linear] {
+            let mut want = vec![0.0; n * ns];
+            for r in 0..n {
+                let xr = &x[r * dim..(r + 1) * dim];
+                for c in 0..nc {
+                    let xc = &x[cand[c] * dim..(cand[c] + 1) * dim];
+                    let mut v = kern.eval_dot(kernel::dot(xr, xc), sq[r], sq[cand[c]]);
+                    for j in 0..t1 {
+                        v -= cols[j * n + r] * cols[j * n + cand[c]];
+                    }
+                    want[slots[c] * n + r] = v;
+                }
+            }
+            let paths: [fn(&Args<'_>, usize, &mut [f64]); 3] =
+                [fill_generic::<4, 4>, fill_generic::<16, 8>, fill_chunk];
+            for f in paths {
+                for split in [t1, 4] {
+                    let mut out = vec![0.0; n * ns];
+                    for (j0, j1, kfirst) in [(0, split, true), (split, t1, false)] {
+                        if j0 == j1 && !kfirst {
+                            continue;
+                        }
+                        let b = bp(j0, j1);
+                        let a = Args {
+                            kern: &kern,
+                            x: &x,
+                            sq: &sq,
+                            dim,
+                            cols: &cols,
+                            n,
+                            j0,
+                            t1: j1,
+                            kernel: kfirst,
+                            bp: &b,
+                            xcp: &xcp,
+                            sqc: &sqc,
+                            nc,
+                            slots: &slots,
+                            ns,
+                        };
+                        f(&a, 0, &mut out);
+                    }
+                    for &sl in &slots {
+                        for r in 0..n {
+                            assert_eq!(
+                                out[sl * n + r].to_bits(),
+                                want[sl * n + r].to_bits(),
+                                "slot {sl} row {r} split {split}"
+                            );
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod rate {
+    use super::*;
+
+    /// `cargo test --release -p gkpca fill_rate -- --ignored --nocapture`: the block pass's
+    /// GFLOP/s on one thread (factor columns counted as 2 flops per row, candidate and column).
+    #[test]
+    #[ignore]
+    fn fill_rate() {
+        let (n, dim, t1, nc) = (2048usize, 90usize, 600usize, 64usize);
+        let x: Vec<f64> = (0..n * dim).map(|i| (i % 17) as f64 * 0.01).collect();
+        let sq: Vec<f64> = (0..n).map(|_| 1.0).collect();
+        let cols: Vec<f64> = (0..n * t1).map(|i| (i % 13) as f64 * 1e-3).collect();
+        let bp: Vec<f64> = (0..t1 * nc).map(|i| (i % 7) as f64 * 1e-3).collect();
+        let xcp: Vec<f64> = (0..dim * nc).map(|i| (i % 5) as f64 * 0.01).collect();
+        let sqc = vec![1.0; nc];
+        let slots: Vec<usize> = (0..nc).collect();
+        let kern = KernelSpec::gaussian(1.0).unwrap();
+        let mut out = vec![0.0; n * nc];
+        for kernel in [false, true] {
             let a = Args {
                 kern: &kern,
                 x: &x,
@@ -358,39 +740,28 @@ mod tests {
                 dim,
                 cols: &cols,
                 n,
-                t0,
+                j0: 0,
+                t1,
+                kernel,
                 bp: &bp,
                 xcp: &xcp,
                 sqc: &sqc,
                 nc,
+                slots: &slots,
+                ns: nc,
             };
-            let mut want = vec![0.0; n * nc];
-            for r in 0..n {
-                let xr = &x[r * dim..(r + 1) * dim];
-                for c in 0..nc {
-                    let xc = &x[cand[c] * dim..(cand[c] + 1) * dim];
-                    let mut v = kern.eval_dot(kernel::dot(xr, xc), sq[r], sq[cand[c]]);
-                    for j in 0..t0 {
-                        v -= cols[j * n + r] * cols[j * n + cand[c]];
-                    }
-                    want[c * n + r] = v;
-                }
+            let mut best = f64::INFINITY;
+            for _ in 0..5 {
+                let t = std::time::Instant::now();
+                fill_chunk(&a, 0, &mut out);
+                best = best.min(t.elapsed().as_secs_f64());
             }
-            let mut outs = Vec::new();
-            let mut g = vec![0.0; n * nc];
-            fill_generic::<4, 4>(&a, 0, &mut g);
-            outs.push(g);
-            let mut g = vec![0.0; n * nc];
-            fill_generic::<16, 8>(&a, 0, &mut g);
-            outs.push(g);
-            let mut g = vec![0.0; n * nc];
-            fill_chunk(&a, 0, &mut g);
-            outs.push(g);
-            for o in outs {
-                for (u, v) in o.iter().zip(&want) {
-                    assert_eq!(u.to_bits(), v.to_bits());
-                }
-            }
+            let flops = 2.0 * (n * t1 * nc) as f64;
+            eprintln!(
+                "kernel={kernel}: {:.2} ms, {:.1} GFLOP/s (factor part)",
+                best * 1e3,
+                flops / best * 1e-9
+            );
         }
     }
 }

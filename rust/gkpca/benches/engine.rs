@@ -1,0 +1,97 @@
+//! Criterion micro-benchmarks of the engine's hot paths: a kernel block, greedy selection steps
+//! (blocked and step by step) and one fixed-point batch of the pre-image.
+//!
+//! `cargo bench -p gkpca --bench engine` (add `-- <filter>` to run a subset).
+
+use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
+use gkpca::select::{SelectOptions, select_blocking};
+use gkpca::{EigenSolver, KernelPca, KernelSpec, KpcaOptions, PreimageOptions};
+use ndarray::Array2;
+use std::hint::black_box;
+
+/// Smooth motion-like data: `n` frames of `d` values from three latent phases, plus noise.
+fn motion(n: usize, d: usize, seed: u64) -> Array2<f64> {
+    let mut s = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
+    let mut rnd = move || {
+        s ^= s << 13;
+        s ^= s >> 7;
+        s ^= s << 17;
+        (s >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let w: Vec<f64> = (0..6 * d).map(|_| rnd() * 2.0 - 1.0).collect();
+    let mut x = Array2::<f64>::zeros((n, d));
+    for i in 0..n {
+        let t = rnd() * std::f64::consts::TAU;
+        let ph = [
+            t.sin(),
+            (2.0 * t).sin(),
+            (3.0 * t).sin(),
+            t.cos(),
+            (2.0 * t).cos(),
+            (3.0 * t).cos(),
+        ];
+        for j in 0..d {
+            let v: f64 = (0..6).map(|k| ph[k] * w[k * d + j]).sum();
+            x[[i, j]] = v.tanh() + 0.05 * (rnd() - 0.5);
+        }
+    }
+    x
+}
+
+fn kernel_block(c: &mut Criterion) {
+    let x = motion(4840, 90, 1);
+    let a = motion(256, 90, 2);
+    let k = KernelSpec::gaussian(2.0).unwrap();
+    let mut g = c.benchmark_group("kernel_block");
+    g.throughput(Throughput::Elements((256 * 4840) as u64));
+    g.bench_function("gaussian 256x4840 d=90", |b| {
+        b.iter(|| gkpca::kernel::kernel_block(&k, black_box(a.view()), x.view()).unwrap())
+    });
+    g.finish();
+}
+
+fn selection(c: &mut Criterion) {
+    let k = KernelSpec::gaussian(2.0).unwrap();
+    let mut g = c.benchmark_group("select");
+    g.sample_size(10);
+    for (n, m) in [(20_000usize, 200usize)] {
+        let x = motion(n, 90, 3);
+        let o = SelectOptions {
+            n_basis: Some(m),
+            fraction: None,
+            ..Default::default()
+        };
+        // Time per run of m steps; Throughput counts steps.
+        g.throughput(Throughput::Elements(m as u64));
+        for blocked in [true, false] {
+            let name = if blocked { "blocked" } else { "step-by-step" };
+            g.bench_with_input(
+                BenchmarkId::new(name, format!("N={n} M={m}")),
+                &x,
+                |b, x| b.iter(|| select_blocking(black_box(x.view()), &k, &o, blocked).unwrap()),
+            );
+        }
+    }
+    g.finish();
+}
+
+fn fixed_point(c: &mut Criterion) {
+    let x = motion(1500, 90, 4);
+    let k = KernelSpec::gaussian(2.0).unwrap();
+    let opts = KpcaOptions {
+        n_components: 32,
+        eigen_solver: EigenSolver::Auto,
+    };
+    let model = KernelPca::fit(x.view(), k, opts).unwrap();
+    let noisy = motion(64, 90, 5).mapv(|v| v * 0.9 + 0.05);
+    let p = PreimageOptions::default();
+    let mut g = c.benchmark_group("preimage");
+    g.throughput(Throughput::Elements(64));
+    g.bench_function("fixed point, 64 poses, 1500 training", |b| {
+        b.iter(|| gkpca::preimage::denoise(&model, black_box(noisy.view()), &p).unwrap())
+    });
+    g.finish();
+}
+
+criterion_group!(benches, kernel_block, selection, fixed_point);
+criterion_main!(benches);

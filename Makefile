@@ -37,8 +37,10 @@ lint: $(STAMP)
 
 test: build test-rust test-python lint
 
+# BENCH_ARGS=--quick skips greedy selection at N = 1M.
 bench: build
-	$(VPY) bench/run.py
+	$(VPY) bench/run.py $(BENCH_ARGS)
+	$(VPY) bench/run.py --update-readme
 
 clean:
 	rm -rf $(VENV) target

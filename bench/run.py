@@ -29,7 +29,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
 import platform
 import subprocess
@@ -127,13 +126,27 @@ def gemm_rate(repeat: int, m: int = 2000, k: int = 2000, n: int = 2000) -> float
 
 
 def exp_rate(repeat: int) -> tuple[float, float]:
-    """Exponentials per second: gkpca's Gaussian kernel at d = 1, and numpy's np.exp."""
-    n = 4000
-    a = np.linspace(0, 3, n).reshape(-1, 1)
-    t, _ = best_of(lambda: _core.kernel_block(a, a, sigma=1.0), repeat + 2)
-    v = np.linspace(-30, 0, n * n // 4)
-    tn, _ = best_of(lambda: np.exp(v), repeat + 2)
-    return n * n / t, v.size / tn
+    """Exponentials per second: gkpca's Gaussian kernel at d = 1 on cache-sized blocks (so
+    that neither the rank-1 GEMM nor memory traffic dominates), and numpy's np.exp (one
+    thread, times the number of cores)."""
+    a = np.linspace(0, 3, 64).reshape(-1, 1)
+    b = np.linspace(0, 3, 2048).reshape(-1, 1)
+    calls = 200
+
+    def blocks() -> None:
+        for _ in range(calls):
+            _core.kernel_block(a, b, sigma=1.0)
+
+    t, _ = best_of(blocks, repeat + 2)
+    v = np.linspace(-30, 0, 1 << 16)
+    out = np.empty_like(v)
+
+    def np_exp() -> None:
+        for _ in range(calls):
+            np.exp(v, out=out)
+
+    tn, _ = best_of(np_exp, repeat + 2)
+    return calls * a.size * b.size / t, calls * v.size / tn * (os.cpu_count() or 1)
 
 
 # -- 2. fit + de-noise against scikit-learn ------------------------------------------------------
@@ -227,7 +240,12 @@ def kernel_block_section(X, repeat: int, gemm: float, rep: Report) -> dict[str, 
 
     t_np, _ = best_of(np_block, repeat + 1)
     rows = [
-        ["gkpca kernel_block (GEMM + exp)", t_ours, flops / t_ours / 1e9, flops / t_ours / 1e9 / gemm],
+        [
+            "gkpca kernel_block (GEMM + exp)",
+            t_ours,
+            flops / t_ours / 1e9,
+            flops / t_ours / 1e9 / gemm,
+        ],
         ["numpy X @ X.T only (no exp)", t_gemm, flops / t_gemm / 1e9, flops / t_gemm / 1e9 / gemm],
         ["numpy kernel block (GEMM + exp)", t_np, flops / t_np / 1e9, flops / t_np / 1e9 / gemm],
     ]
@@ -289,7 +307,7 @@ def denoise_section(X, noisy, clean, k, repeat, gemm, exps, rep: Report) -> list
         gamma = est.expansion(noisy)
         step_tol = 1e-7 * rms_spread(B)
         t_np, (Zn, it_np) = best_of(
-            lambda B=B, gamma=gamma: numpy_fixed_point(B, gamma, noisy, sigma, step_tol),
+            lambda B=B, gamma=gamma, tol=step_tol: numpy_fixed_point(B, gamma, noisy, sigma, tol),
             max(1, repeat - 1),
         )
         nb, d = B.shape
@@ -343,10 +361,20 @@ def denoise_section(X, noisy, clean, k, repeat, gemm, exps, rep: Report) -> list
 
 # -- 5. selection ---------------------------------------------------------------------------------
 SELECT_CHILD = r"""
-import json, resource, sys, time
+import json, sys, time
 import numpy as np
 import gkpca
 from gkpca import _core
+
+
+def hwm():
+    # Peak resident set of this process (VmHWM; ru_maxrss would include the parent's peak,
+    # which Linux carries over fork and exec).
+    for line in open("/proc/self/status"):
+        if line.startswith("VmHWM:"):
+            return int(line.split()[1]) * 1024
+    return 0
+
 
 n, d, m = (int(v) for v in sys.argv[1:4])
 blocked = sys.argv[4] == "blocked"
@@ -357,7 +385,7 @@ phases = np.hstack([np.sin(k * t + rng.uniform(0, 6)) for k in range(1, 4)] +
 X = np.tanh(phases @ rng.normal(size=(6, d))) + 0.05 * rng.normal(size=(n, d))
 X = np.ascontiguousarray(X)
 sigma = gkpca.median_distance(X)
-rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+rss0 = hwm()
 t0 = time.perf_counter()
 if blocked:
     s = gkpca.greedy_select(X, sigma=sigma, n_basis=m)
@@ -365,7 +393,7 @@ if blocked:
 else:
     idx = _core.greedy_select(X, sigma=sigma, n_basis=m, blocked=False)["indices"]
 dt = time.perf_counter() - t0
-peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+peak = hwm()
 print(json.dumps({"n": n, "m": int(len(idx)), "seconds": dt, "peak": peak, "before": rss0,
                   "head": [int(v) for v in idx[:50]]}))
 """
@@ -373,7 +401,8 @@ print(json.dumps({"n": n, "m": int(len(idx)), "seconds": dt, "peak": peak, "befo
 
 def select_one(n: int, m: int, blocked: bool) -> dict[str, Any]:
     out = subprocess.run(
-        [sys.executable, "-c", SELECT_CHILD, str(n), "90", str(m), "blocked" if blocked else "step"],
+        [sys.executable, "-c", SELECT_CHILD, str(n), "90", str(m)]
+        + ["blocked" if blocked else "step"],
         check=True,
         capture_output=True,
         text=True,
@@ -419,16 +448,14 @@ def selection_section(sizes, m, repeat, rep: Report) -> list[dict[str, Any]]:
     rep.add(
         f"### Greedy selection, d = 90, M = {m} (one fresh process per run; min time, "
         "max peak RSS)\n\n"
-        + table(
-            ["N", "M", "time s", "peak GiB", "before GiB", "factor 8NM GiB", "variant"], rows
-        )
+        + table(["N", "M", "time s", "peak GiB", "before GiB", "factor 8NM GiB", "variant"], rows)
         + f"\n\nFitted growth exponent of time in N: {expo:.2f} (theory: 1 at fixed M)."
     )
     return res
 
 
 # -- 6. plot ---------------------------------------------------------------------------------------
-def plot(fits, dens, sels, path: Path) -> None:
+def plot(fits, sels, path: Path) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -452,6 +479,31 @@ def plot(fits, dens, sels, path: Path) -> None:
     fig.savefig(path, dpi=120)
 
 
+START, END = "<!-- bench:start -->", "<!-- bench:end -->"
+
+
+def update_readme(results: Path, readme: Path) -> None:
+    """Replace README's performance section (between the markers) with the results file
+    (without its top heading: the README's "Performance" heading stands for it)."""
+    lines = results.read_text().splitlines()
+    body = "\n".join(lines[1:] if lines and lines[0].startswith("## ") else lines)
+    text = readme.read_text()
+    block = f"{START}\n{body.strip()}\n{END}"
+    if START in text and END in text:
+        head, rest = text.split(START, 1)
+        text = head + block + rest.split(END, 1)[1]
+    else:
+        text = (
+            text.rstrip()
+            + "\n\n## Performance\n\nGenerated by `make bench` "
+            + ("(`bench/run.py`; `python bench/run.py --update-readme` copies it here).\n\n")
+            + block
+            + "\n"
+        )
+    readme.write_text(text)
+    print(f"updated {readme}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="skip selection at N = 1M")
@@ -461,7 +513,15 @@ def main() -> None:
     ap.add_argument("--out", default=str(HERE / "results.md"))
     ap.add_argument("--plot", default=str(ROOT / "out" / "bench.png"))
     ap.add_argument("--skip-select", action="store_true")
+    ap.add_argument(
+        "--update-readme",
+        action="store_true",
+        help="only copy --out into README.md's performance section (between the bench markers)",
+    )
     args = ap.parse_args()
+    if args.update_readme:
+        update_readme(Path(args.out), ROOT / "README.md")
+        return
     rep = Report()
     mach = machine()
     gemm = gemm_rate(args.repeat)
@@ -475,24 +535,25 @@ def main() -> None:
             ["measure", "value"],
             [
                 ["numpy GEMM (f64 matmul 2000^3)", f"{gemm:.1f} GFLOP/s"],
-                ["gkpca exp (Gaussian block, d = 1)", f"{exps / 1e9:.2f} G/s"],
-                ["numpy np.exp", f"{np_exps / 1e9:.2f} G/s"],
+                ["gkpca exp (Gaussian blocks 64 x 2048, d = 1)", f"{exps / 1e9:.2f} G/s"],
+                ["numpy np.exp (one thread x cores)", f"{np_exps / 1e9:.2f} G/s"],
             ],
         )
     )
     X, noisy, clean = cmu_workload()
     vs_sklearn(X, noisy, clean, args.k, args.repeat, rep)
     kernel_block_section(X, args.repeat, gemm, rep)
-    fits = denoise_section(X, noisy, clean, args.k, args.repeat, gemm, exps, rep)
+    # The roofline takes the machine's fastest measured exponential (numpy's vectorised exp
+    # on all cores, unless gkpca's own is faster).
+    fits = denoise_section(X, noisy, clean, args.k, args.repeat, gemm, max(exps, np_exps), rep)
     sels: list[dict[str, Any]] = []
     if not args.skip_select:
         sizes = [20_000, 200_000] + ([] if args.quick else [1_000_000])
         sels = selection_section(sizes, args.m, args.repeat, rep)
-    plot(fits, dens=None, sels=sels, path=Path(args.plot))
+    plot(fits, sels, Path(args.plot))
     rep.add(f"Plot: `{os.path.relpath(args.plot, ROOT)}` (log-log cost against N).")
     Path(args.out).write_text(rep.markdown())
     print(f"written {args.out} and {args.plot}")
-    _ = math
 
 
 if __name__ == "__main__":

@@ -17,7 +17,7 @@ import gkpca
 from gkpca import GreedyKernelPCADenoiser, InputError, KernelPCADenoiser, PCADenoiser
 from gkpca import experiments as ex
 from gkpca.cli import main
-from gkpca.tuning import tune_levels
+from gkpca.tuning import default_param_grid, tune_levels
 
 FILES = ("figure2.png", "figure3.png", "fraction.png", "results.csv", "results.md")
 
@@ -158,10 +158,50 @@ def test_real_walking_kernel_methods_beat_pca(cmu_dir: Path):
         ("KPCA", KernelPCADenoiser()),
         ("GKPCA", GreedyKernelPCADenoiser(fraction=0.3, random_state=0)),
     ):
-        (model,) = tune_levels(est, train, [std], random_state=1, max_eval_frames=120)
+        seed_grid = default_param_grid(est, train, extended=False)  # per frame, as the seed
+        (model,) = tune_levels(est, train, [std], seed_grid, random_state=1, max_eval_frames=120)
         err[name] = gkpca.mean_squared_error(test, model.denoise(noisy))
     noisy_err = gkpca.mean_squared_error(test, noisy)
     assert err["PCA"] < noisy_err
     assert err["KPCA"] < 0.9 * err["PCA"]
     assert err["GKPCA"] < 0.9 * err["PCA"]
     assert err["GKPCA"] < 1.10 * err["KPCA"]  # the seed: GKPCA (30%) close to KPCA
+
+
+def test_issue8_table_rows_and_section(smoke):
+    out, _, rows = smoke
+    r8 = [r for r in rows if r["experiment"] == "issue8"]
+    methods = {r["method"] for r in r8}
+    need = {
+        "noisy",
+        "PCA",
+        "PCA windowed",
+        "KPCA fixed-point",
+        "KPCA learned",
+        "KPCA kwok-tsang",
+        "KPCA windowed",
+        "GKPCA fixed-point",
+        "GKPCA windowed",
+        "gkpca tuned",
+    }
+    assert need <= methods
+    cells = {(r["motion"], r["noise_level"]) for r in r8}
+    assert len(cells) == 2 * len(ex.QUICK.issue8_levels)
+    for motion, level in cells:
+        cell = {r["method"]: r for r in r8 if (r["motion"], r["noise_level"]) == (motion, level)}
+        # the tuner's pick is the variant with the best cross-validated error
+        cv = {m: _num(r, "cv_mse") for m, r in cell.items() if m not in ("noisy", "gkpca tuned")}
+        cv.pop("scikit-learn KernelPCA", None)
+        assert _num(cell["gkpca tuned"], "cv_mse") == pytest.approx(min(cv.values()))
+        assert (
+            "window=1" in cell["PCA"]["params"] and "window=1" not in cell["PCA windowed"]["params"]
+        )
+        assert _num(cell["gkpca tuned"], "mse") < _num(cell["noisy"], "mse")
+    md = (out / "results.md").read_text()
+    assert "## Issue 8" in md and "gkpca tuned" in md
+    try:
+        import sklearn  # noqa: F401
+    except ImportError:
+        assert "scikit-learn is not installed" in md
+    else:
+        assert "scikit-learn KernelPCA" in methods

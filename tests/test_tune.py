@@ -24,7 +24,8 @@ def low_rank(n: int, rank: int, d: int, seed: int) -> np.ndarray:
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_pca_finds_the_true_rank(seed):
     X = low_rank(240, 3, 12, seed)
-    best = tune(PCADenoiser(), X, noise_std=0.3, random_state=seed)
+    grid = default_param_grid(PCADenoiser(), X, extended=False)  # per frame: the rank
+    best = tune(PCADenoiser(), X, noise_std=0.3, param_grid=grid, random_state=seed)
     assert best.best_params_ == {"n_components": 3}
     assert best.n_components_ == 3
 
@@ -253,25 +254,38 @@ def test_k_above_a_split_is_clipped():
 def test_default_grids_are_wide():
     X = np.random.default_rng(0).normal(size=(1500, 6))
     med = gkpca.median_distance(X)
-    g = default_param_grid(KernelPCADenoiser(), X)
+    g = default_param_grid(KernelPCADenoiser(), X, extended=False)
     np.testing.assert_allclose(np.array(g["sigma"]) / med, SIGMA_FACTORS)
     assert min(g["sigma"]) <= 0.25 * med and max(g["sigma"]) >= 4 * med
     assert max(g["n_components"]) == 512 and g["n_components"] == list(K_LADDER)
-    gg = default_param_grid(GreedyKernelPCADenoiser(), X)
+    gg = default_param_grid(GreedyKernelPCADenoiser(), X, extended=False)
     assert max(gg["n_components"]) <= 300 and max(gg["n_components"]) >= 256  # M = 0.3 * 1000
-    assert default_param_grid(PCADenoiser(), X) == {"n_components": [1, 2, 3, 4, 6]}
-    small = default_param_grid(KernelPCADenoiser(), X[:40])
+    seed_pca = default_param_grid(PCADenoiser(), X, extended=False)
+    assert seed_pca == {"n_components": [1, 2, 3, 4, 6]}
+    small = default_param_grid(KernelPCADenoiser(), X[:40], extended=False)
     assert max(small["n_components"]) <= 26
+    # the extended default keeps the seed's per-frame fixed-point grid as its first entry
+    ext = default_param_grid(KernelPCADenoiser(), X)
+    first = ext[0]
+    assert first["window"] == [1] and first["preimage"] == ["fixed-point"]
+    np.testing.assert_allclose(np.array(first["sigma"]) / med, SIGMA_FACTORS)
+    assert first["n_components"] == list(K_LADDER)
 
 
 def test_default_grid_is_searched():
+    from gkpca.tuning import _expand_grid
+
     X = low_rank(80, 2, 5, 0)
     best = tune(KernelPCADenoiser(), X, 0.3, random_state=0)
+    grid = default_param_grid(KernelPCADenoiser(), X)
+    cands = _expand_grid(grid, list(KernelPCADenoiser().get_params()))
+    assert best.cv_results_["params"] == cands
+    assert best.best_params_ in cands
     med = gkpca.median_distance(X)
-    assert np.min(np.abs(best.best_params_["sigma"] / med - np.array(SIGMA_FACTORS))) < 1e-12
-    assert len(best.cv_results_["params"]) == len(SIGMA_FACTORS) * len(
-        default_param_grid(KernelPCADenoiser(), X)["n_components"]
-    )
+    seed = default_param_grid(KernelPCADenoiser(), X, extended=False)
+    b = tune(KernelPCADenoiser(), X, 0.3, param_grid=seed, random_state=0)
+    assert np.min(np.abs(b.best_params_["sigma"] / med - np.array(SIGMA_FACTORS))) < 1e-12
+    assert len(b.cv_results_["params"]) == len(SIGMA_FACTORS) * len(seed["n_components"])
 
 
 # --------------------------------------------------------------------------- bad input

@@ -153,7 +153,9 @@ class DenoiseInfo:
         Whether the iteration restarted from the nearest training pose after its denominator
         collapsed.
     flagged : ndarray of bool
-        Whether the restart collapsed too and the best candidate seen was returned.
+        Whether the restart collapsed too and the best candidate seen was returned
+        (``preimage="kwok-tsang"``: whether a neighbour was left out because the Gaussian's
+        inverse is undefined at its feature distance).
     feature_distance : ndarray of float64
         Final feature-space distance ``|Phi(z) - P Phi(x)|^2``.
 

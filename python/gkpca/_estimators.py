@@ -62,7 +62,22 @@ class _Persistent(BaseDenoiser):
         A = check_array(X)
         w = check_window(getattr(self, "window", 1))
         check_length(A, w)
-        return stack_windows(A, w), w
+        lengths = getattr(self, "_fit_segments", None)
+        if lengths is None or w == 1:
+            return stack_windows(A, w), w
+        # ``X`` is several motions joined end to end (the tuner's training set around a
+        # held-out block): windows are taken inside each, never across a join
+        parts, start = [], 0
+        for n in lengths:
+            if n >= w:
+                parts.append(stack_windows(A[start : start + n], w))
+            start += n
+        if start != A.shape[0] or not parts:
+            raise InputError(
+                f"segments of {list(lengths)} frames do not cover X of {A.shape[0]} frames "
+                f"with at least one segment of window={w} frames"
+            )
+        return np.concatenate(parts), w
 
     def _fitted_window(self) -> int:
         return int(getattr(self, "window_", 1))

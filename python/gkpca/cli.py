@@ -162,17 +162,37 @@ def _drop_option(value: str) -> Any:
 
 
 def _make_estimator(
-    method: str, n_components: int | None, sigma: float | None, fraction: float
+    method: str,
+    n_components: int | None,
+    sigma: float | None,
+    fraction: float,
+    window: int = 1,
+    preimage: str | None = None,
+    preimage_lambda: float | None = None,
 ) -> Any:
     gk = _estimators()
+    win = {} if window == 1 else {"window": window}
     if method == "pca":
-        return gk.PCADenoiser(n_components=n_components)
+        if preimage is not None or preimage_lambda is not None:
+            raise CommandError(
+                "--preimage and --preimage-lambda apply to --method kpca and gkpca, not pca"
+            )
+        return gk.PCADenoiser(n_components=n_components, **win)
+    pre: dict[str, Any] = {}
+    if preimage is not None:
+        pre["preimage"] = preimage
+    if preimage_lambda is not None:
+        if preimage not in (None, "fixed-point"):
+            raise CommandError(
+                f"--preimage-lambda applies to --preimage fixed-point, not {preimage}"
+            )
+        pre["preimage_lambda"] = preimage_lambda
     if method == "kpca":
-        return gk.KernelPCADenoiser(n_components=n_components, sigma=sigma)
+        return gk.KernelPCADenoiser(n_components=n_components, sigma=sigma, **win, **pre)
     cls = getattr(gk, "GreedyKernelPCADenoiser", None)
     if cls is None:
         raise CommandError("GreedyKernelPCADenoiser is not available in this build of gkpca")
-    return cls(n_components=n_components, sigma=sigma, fraction=fraction)
+    return cls(n_components=n_components, sigma=sigma, fraction=fraction, **win, **pre)
 
 
 def _denoise_chunked(
@@ -209,8 +229,25 @@ def cmd_fit(args: argparse.Namespace) -> int:
     for spec, m in zip(args.train, motions, strict=True):
         if m.pose_columns != columns:
             raise CommandError(f"{spec}: skeleton differs from {args.train[0]} (joint names)")
+    if len(motions) > 1 and args.window > 1:
+        raise CommandError(
+            f"--window {args.window} needs one training motion (windows would span the joins "
+            f"of the {len(motions)} motions)"
+        )
     X = np.concatenate([m.poses for m in motions])
-    est = _make_estimator(args.method, args.n_components, args.sigma, args.fraction)
+    if args.window > len(X):
+        raise CommandError(
+            f"--window {args.window} is longer than the training motion ({len(X)} frames)"
+        )
+    est = _make_estimator(
+        args.method,
+        args.n_components,
+        args.sigma,
+        args.fraction,
+        window=args.window,
+        preimage=args.preimage,
+        preimage_lambda=args.preimage_lambda,
+    )
     with Progress(
         1, f"fitting {args.method} on {len(X)} poses x {X.shape[1]}", enabled=not args.quiet
     ) as bar:
@@ -339,8 +376,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
         source = f"{args.input}: trained on frames 1-{train.n_frames}, tested on the rest"
     else:
         source = (
-            f"procedural {args.motion}: trained on seed {args.seed}, "
-            f"tested on seed {args.seed + 1}"
+            f"procedural {args.motion}: trained on seed {args.seed}, tested on seed {args.seed + 1}"
         )
     print(
         f"motion: {source}; {train.n_frames} training and {clean.n_frames} test frames, "
@@ -426,6 +462,16 @@ def _fraction(text: str) -> float:
     return v
 
 
+def _nonnegative_float(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not (np.isfinite(v) and v >= 0):
+        raise argparse.ArgumentTypeError(f"must be >= 0: {text!r}")
+    return v
+
+
 def _positive_float(text: str) -> float:
     try:
         v = float(text)
@@ -480,6 +526,28 @@ def build_parser() -> argparse.ArgumentParser:
         default=0.3,
         metavar="F",
         help="GKPCA reduced-set fraction (default 0.3)",
+    )
+    p.add_argument(
+        "--window",
+        type=_positive_int,
+        default=1,
+        metavar="W",
+        help="temporal window: de-noise W consecutive frames at once, overlaps averaged "
+        "(default 1: frame by frame)",
+    )
+    p.add_argument(
+        "--preimage",
+        choices=("fixed-point", "learned", "kwok-tsang"),
+        default=None,
+        help="pre-image of kpca/gkpca (default fixed-point)",
+    )
+    p.add_argument(
+        "--preimage-lambda",
+        type=_nonnegative_float,
+        default=None,
+        metavar="L",
+        help="regularised fixed point: penalty L |z - x|^2 keeping the pre-image near the "
+        "noisy pose (default 0, the seed's iteration)",
     )
     _add_input_options(p)
     p.set_defaults(func=cmd_fit)

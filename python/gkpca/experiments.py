@@ -52,12 +52,13 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ._base import mean_squared_error, median_distance
+from ._base import BaseDenoiser, check_array, mean_squared_error, median_distance
 from ._estimators import KernelPCADenoiser, PCADenoiser
 from ._fsutil import write_atomic
 from ._greedy import GreedyKernelPCADenoiser
+from ._windows import stack_windows
 from .exceptions import InputError
-from .tuning import _fit_fold, tune_levels
+from .tuning import _feature_median, _fit_fold, _fold_capacity, _resolve_k, tune_levels
 
 __all__ = [
     "Config",
@@ -156,6 +157,14 @@ class Config:
     max_train_frames: int = 1250
     procedural_frames: int = 600
     seed: int = 0
+    issue8: bool = True
+    issue8_levels: tuple[float, ...] = (0.25, 0.5, 1.0)
+    issue8_max_frames: int = 600
+    issue8_sigma_factors: tuple[float, ...] = (0.5, 1.0, 2.0, 4.0)
+    issue8_k_values: tuple[int, ...] = (8, 16, 32, 64, 128, 256)
+    issue8_windows: tuple[int, ...] = (1, 3, 5)
+    issue8_alphas: tuple[float, ...] = (1e-4, 1e-2)
+    issue8_sklearn_alphas: tuple[float, ...] = (1e-4, 1e-3, 1e-2, 1e-1, 1.0)
 
 
 #: A small configuration for tests and smoke runs (seconds, not minutes).
@@ -171,6 +180,13 @@ QUICK = Config(
     sigma_factors=(0.5, 1.0, 2.0),
     k_values=(2, 4, 8, 16, 32),
     procedural_frames=300,
+    issue8_levels=(0.5, 1.0),
+    issue8_max_frames=200,
+    issue8_sigma_factors=(1.0, 2.0),
+    issue8_k_values=(8, 32),
+    issue8_windows=(1, 3),
+    issue8_alphas=(1e-3,),
+    issue8_sklearn_alphas=(1e-3, 1.0),
 )
 
 
@@ -330,11 +346,12 @@ def _derive(seed: int, *keys: int) -> int:
 
 
 def _grid(est: Any, X: NDArray[np.float64], config: Config) -> dict[str, list[Any]] | None:
-    if config.sigma_factors is None and config.k_values is None:
-        return None
     from .tuning import default_param_grid
 
-    grid = default_param_grid(est, X, config.n_splits)
+    # the seed's per-frame fixed-point grid (the issue-8 table searches windows, pre-images)
+    grid = default_param_grid(est, X, config.n_splits, extended=False)
+    if config.sigma_factors is None and config.k_values is None:
+        return grid
     if config.k_values is not None:
         cap = max(grid["n_components"])
         ks = [k for k in config.k_values if k <= cap]
@@ -744,6 +761,234 @@ def _fraction_sweep(
     return rows
 
 
+# ------------------------------------------------------------------------------- issue 8
+class _SklearnKPCA(BaseDenoiser):
+    """scikit-learn's KernelPCA (rbf, ``fit_inverse_transform=True``) as a de-noiser, so that
+    :func:`gkpca.tune` tunes it with exactly gkpca's protocol (folds, noise draws)."""
+
+    def __init__(self, n_components: int | None = None, gamma: float = 1.0, alpha: float = 1.0):
+        self.n_components = n_components
+        self.gamma = gamma
+        self.alpha = alpha
+
+    def fit(self, X: Any, y: object = None) -> _SklearnKPCA:
+        from sklearn.decomposition import KernelPCA
+
+        A = check_array(X)
+        k = min(int(self.n_components or 8), A.shape[0])
+        self.model_ = KernelPCA(
+            n_components=k,
+            kernel="rbf",
+            gamma=float(self.gamma),
+            alpha=float(self.alpha),
+            fit_inverse_transform=True,
+            eigen_solver="dense",
+        ).fit(A)
+        self.n_components_ = k
+        self.n_features_in_ = A.shape[1]
+        return self
+
+    def denoise(self, X: Any) -> NDArray[np.float64]:
+        A = check_array(X)
+        return np.asarray(self.model_.inverse_transform(self.model_.transform(A)))
+
+
+def _issue8_grids(X: NDArray[np.float64], config: Config) -> dict[str, tuple[Any, list[Any]]]:
+    """The estimators and grids (lists of dicts, one per window and pre-image) of the table."""
+    ks = list(config.issue8_k_values)
+    out: dict[str, tuple[Any, list[Any]]] = {}
+    out["PCA"] = (
+        PCADenoiser(),
+        [{"window": [w], "n_components": ks} for w in config.issue8_windows],
+    )
+    for name, est in (
+        ("KPCA", KernelPCADenoiser()),
+        ("GKPCA", GreedyKernelPCADenoiser(fraction=config.gkpca_fraction, random_state=0)),
+    ):
+        grids: list[Any] = []
+        for w in config.issue8_windows:
+            med = median_distance(stack_windows(X, w))
+            sig = [f * med for f in config.issue8_sigma_factors]
+            pres = ("fixed-point", "kwok-tsang") if name == "KPCA" else ("fixed-point",)
+            for pre in pres:
+                grids.append({"window": [w], "preimage": [pre], "sigma": sig, "n_components": ks})
+            for sg in sig:
+                fm = _feature_median(sg, med)
+                grids.append(
+                    {
+                        "window": [w],
+                        "preimage": ["learned"],
+                        "sigma": [sg],
+                        "preimage_sigma": [fm, 2.0 * fm],
+                        "preimage_alpha": list(config.issue8_alphas),
+                        "n_components": ks,
+                    }
+                )
+        out[name] = (est, grids)
+    return out
+
+
+def _issue8_variants(name: str) -> list[tuple[str, Callable[[dict[str, Any]], bool]]]:
+    """Rows of the table drawn from one search: (label, which candidates)."""
+    w1 = lambda p: p.get("window", 1) == 1  # noqa: E731
+    if name == "PCA":
+        return [("PCA", w1), ("PCA windowed", lambda p: not w1(p))]
+    out = [
+        (f"{name} {pre}", lambda p, pre=pre: w1(p) and p.get("preimage") == pre)
+        for pre in (
+            ("fixed-point", "learned", "kwok-tsang")
+            if name == "KPCA"
+            else ("fixed-point", "learned")
+        )
+    ]
+    return out + [(f"{name} windowed", lambda p: not w1(p))]
+
+
+def _issue8(trial: Trial, config: Config, log: _Log, mi: int) -> tuple[list[dict[str, Any]], str]:
+    """Pre-images, windows and scikit-learn's tuned KernelPCA at ``config.issue8_levels``;
+    every method tuned on the (subsampled) training trial only, the same folds and noise."""
+    s = _stride(trial.train.shape[0], config.issue8_max_frames)
+    X = np.ascontiguousarray(trial.train[::s])
+    T = np.ascontiguousarray(trial.test[::s][: config.issue8_max_frames])
+    sd = float(X.std(axis=0).mean())
+    stds = [lv * sd for lv in config.issue8_levels]
+    seed = _derive(config.seed, mi, 8)
+    kw = dict(gap=config.gap, max_eval_frames=None, refit=False)
+    searches = _issue8_grids(X, config)
+    note = ""
+    try:
+        import sklearn  # noqa: F401
+
+        meds = median_distance(X)
+        gammas = [1.0 / (2.0 * (f * meds) ** 2) for f in config.issue8_sigma_factors]
+        searches["scikit-learn KernelPCA"] = (
+            _SklearnKPCA(),
+            [
+                {
+                    "gamma": gammas,
+                    "alpha": list(config.issue8_sklearn_alphas),
+                    "n_components": list(config.issue8_k_values),
+                }
+            ],
+        )
+    except ImportError:
+        note = "scikit-learn is not installed: its KernelPCA rows are skipped."
+    found: dict[str, list[tuple[dict[str, Any], dict[str, Any]]]] = {}
+    fit_s: dict[str, float] = {}
+    for name, (est, grid) in searches.items():
+        t0 = time.perf_counter()
+        found[name] = tune_levels(
+            est,
+            X,
+            stds,
+            grid,
+            config.n_splits,
+            seed,
+            progress=log.bar(f"{trial.motion} {name}"),
+            **kw,
+        )
+        fit_s[name] = time.perf_counter() - t0
+        log(f"{trial.motion}: issue 8 {name} tuned in {fit_s[name]:.1f} s")
+    rows: list[dict[str, Any]] = []
+    for li, (level, std) in enumerate(zip(config.issue8_levels, stds, strict=True)):
+        rs = _derive(config.seed, mi, 9, li)
+        noisy = T + np.random.default_rng(rs).normal(0.0, std, T.shape)
+        base = {
+            "experiment": "issue8",
+            "motion": trial.motion,
+            "protocol": "different-trial",
+            "x_name": "noise_level",
+            "x": level,
+            "noise_level": level,
+            "noise_std": std,
+            "n_train": X.shape[0],
+            "n_test": T.shape[0],
+            "n_values": X.shape[1],
+            "seed": rs,
+        }
+        rows.append({**base, "method": "noisy", "mse": mean_squared_error(T, noisy)})
+        picks: list[tuple[float, str, dict[str, Any]]] = []
+        for name, per_level in found.items():
+            est = searches[name][0]
+            _, res = per_level[li]
+            params, scores = res["params"], np.asarray(res["mean_test_score"])
+            variants = (
+                [("scikit-learn KernelPCA", lambda p: True)]
+                if name.startswith("scikit")
+                else _issue8_variants(name)
+            )
+            for label, which in variants:
+                idx = [i for i, p in enumerate(params) if which(p)]
+                if not idx:
+                    continue
+                i = max(idx, key=lambda j: scores[j])
+                if not name.startswith("scikit"):
+                    picks.append((float(scores[i]), name, params[i]))
+                rows.append(
+                    {
+                        **base,
+                        **_issue8_row(est, params[i], X, T, noisy),
+                        "method": label,
+                        "cv_mse": -float(scores[i]),
+                    }
+                )
+        # the tuner's pick: the best cross-validated candidate of every gkpca search
+        score, name, p = max(picks, key=lambda t: t[0])
+        row = _issue8_row(searches[name][0], p, X, T, noisy)
+        rows.append(
+            {
+                **base,
+                **row,
+                "method": "gkpca tuned",
+                "cv_mse": -score,
+                "picked": f"{name} {_params_text(p)}",
+            }
+        )
+    return rows, note
+
+
+def _params_text(p: dict[str, Any]) -> str:
+    return ", ".join(
+        f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in sorted(p.items())
+    )
+
+
+def _issue8_row(
+    est: Any,
+    params: dict[str, Any],
+    X: NDArray[np.float64],
+    T: NDArray[np.float64],
+    noisy: NDArray[np.float64],
+) -> dict[str, Any]:
+    """Refit one candidate on the whole training trial and de-noise the test trial."""
+    from .tuning import _clone
+
+    t0 = time.perf_counter()
+    rest = {k: v for k, v in params.items() if k != "n_components"}
+    probe = _clone(est, **rest)
+    k = _resolve_k(params.get("n_components"), _fold_capacity(probe, X.shape[0], X.shape[1]))
+    if isinstance(est, _SklearnKPCA):
+        model = probe.set_params(n_components=k).fit(X)
+    else:
+        model = _fit_fold(est, rest, X, k)
+    fit = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    Z = model.denoise(noisy)
+    sec = time.perf_counter() - t0
+    out = {
+        "mse": mean_squared_error(T, Z),
+        "seconds": sec,
+        "fit_seconds": fit,
+        "n_components": int(getattr(model, "n_components_", k)),
+        "params": _params_text(params),
+    }
+    if "sigma" in params:
+        out["sigma"] = params["sigma"]
+    if isinstance(model, GreedyKernelPCADenoiser):
+        out["n_basis"] = int(len(model.basis_indices_))
+    return out
+
+
 # ------------------------------------------------------------------------------- checks
 def _checks(rows: list[dict[str, Any]]) -> dict[str, Any]:
     """The seed's claims, cell by cell (a cell: motion, protocol, noise level)."""
@@ -789,7 +1034,7 @@ def _fmt(v: Any) -> str:
 
 def _csv(rows: list[dict[str, Any]]) -> bytes:
     buf = io.StringIO()
-    cols = list(CSV_COLUMNS) + ["fit_seconds"]
+    cols = list(CSV_COLUMNS) + ["fit_seconds", "cv_mse", "params"]
     w = csv.DictWriter(buf, fieldnames=cols, extrasaction="ignore", lineterminator="\n")
     w.writeheader()
     for r in rows:
@@ -1116,8 +1361,61 @@ def _markdown(
         ["motion", "method", "fraction", "M", "k", "mse", "mse / KPCA", "time / KPCA"], body
     )
     L += ["", "Sigma and k are KPCA's tuned values (k capped at M) for every fraction.", ""]
+    L += _issue8_markdown(rows, config, extra)
     L += ["Files: figure2.png, figure3.png, fraction.png, results.csv, results.md.", ""]
     return "\n".join(L).encode()
+
+
+def _issue8_markdown(
+    rows: list[dict[str, Any]], config: Config, extra: dict[str, Any]
+) -> list[str]:
+    r8 = [r for r in rows if r["experiment"] == "issue8"]
+    if not r8:
+        return []
+    L = ["## Issue 8: pre-images, temporal windows and scikit-learn's KernelPCA", ""]
+    L += [
+        "Each row is tuned on the training trial only (subsampled to at most "
+        f"{config.issue8_max_frames} frames; {config.n_splits} held-out contiguous blocks, all "
+        "their frames, the same synthetic noise for every method; windowed models fit on the "
+        "frames on each side of a block separately, never on windows across the cut), refitted "
+        "on the whole training trial and applied once to the noisy test trial. Grids: sigma "
+        f"factors {list(config.issue8_sigma_factors)} of the median distance (between windows "
+        f"for windowed models), k in {list(config.issue8_k_values)}, windows "
+        f"{list(config.issue8_windows)}, learned pre-image width 1 or 2 x the median "
+        f"feature-space distance and alpha in {list(config.issue8_alphas)}; scikit-learn "
+        "KernelPCA (rbf, fit_inverse_transform=True): gamma = 1/(2 sigma^2) on the same sigma "
+        f"factors, alpha in {list(config.issue8_sklearn_alphas)}, the same k. 'gkpca tuned' is "
+        "the candidate with the best cross-validated error over all the gkpca searches (PCA, "
+        "KPCA, GKPCA, all pre-images and windows): what the tuner picks from training data.",
+        "",
+    ]
+    if extra.get("issue8_note"):
+        L += [f"Note: {extra['issue8_note']}", ""]
+    body = []
+    for r in r8:
+        cell = [
+            x for x in r8 if x["motion"] == r["motion"] and x["noise_level"] == r["noise_level"]
+        ]
+        pca = next((x["mse"] for x in cell if x["method"] == "PCA"), float("nan"))
+        skl = next((x["mse"] for x in cell if x["method"] == "scikit-learn KernelPCA"), None)
+        body.append(
+            [
+                r["motion"],
+                _f(r["noise_level"], 3),
+                r["method"],
+                _f(r["mse"]),
+                _f(r.get("cv_mse", "")),
+                f"{r['mse'] / pca:.3f}",
+                "" if skl is None else f"{r['mse'] / skl:.3f}",
+                r.get("picked") or r.get("params", ""),
+            ]
+        )
+    L += _md_table(
+        ["motion", "level", "method", "test mse", "cv mse", "/ PCA", "/ sklearn", "parameters"],
+        body,
+    )
+    L.append("")
+    return L
 
 
 def run(
@@ -1188,6 +1486,11 @@ def run(
             fe, worst = _figure3_feature(trial, tuned, config, li, mi)
             rows += fe
             extra["preimage_check"] = worst
+        if config.issue8:
+            log(f"{trial.motion}: issue 8 table (pre-images, windows, scikit-learn)")
+            rows8, note = _issue8(trial, config, log, mi)
+            rows += rows8
+            extra["issue8_note"] = note
         if trial.cost is not None:
             log(f"{trial.motion}: Figure 3 bottom (cost vs training size, {trial.cost_label})")
             rows += _figure3_cost(trial, tuned, config, li, mi, log)

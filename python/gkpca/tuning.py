@@ -35,9 +35,19 @@ from numpy.typing import ArrayLike, NDArray
 from ._base import BaseDenoiser, check_array, check_float, check_int, median_distance
 from ._estimators import DEFAULT_COMPONENTS, KernelPCADenoiser, PCADenoiser
 from ._greedy import GreedyKernelPCADenoiser, greedy_select
+from ._windows import stack_windows
 from .exceptions import InputError
 
-__all__ = ["tune", "tune_levels", "default_param_grid", "SIGMA_FACTORS", "K_LADDER"]
+__all__ = [
+    "tune",
+    "tune_levels",
+    "default_param_grid",
+    "SIGMA_FACTORS",
+    "K_LADDER",
+    "WINDOWS",
+    "PREIMAGE_SIGMA_FACTORS",
+    "PREIMAGE_ALPHAS",
+]
 
 #: Default sigma grid, as multiples of the median pairwise distance of the training poses:
 #: steps of sqrt(2) from 0.25 to 4, plus 8 (real motion tunes to both ends of 0.25-4: boxing
@@ -58,6 +68,33 @@ _KPCA_PARAMS = frozenset(
 _GKPCA_PARAMS = frozenset(
     "n_components sigma fraction n_basis tol tol_mean selection basis random_state lookahead "
     "kernel degree gamma coef0 max_iter preimage_tol init eigen_solver n_jobs".split()
+)
+
+#: Default temporal windows (those longer than a quarter of a held-out block are dropped).
+WINDOWS: tuple[int, ...] = (1, 3, 5)
+
+#: Sigma factors (of the median distance between the samples) and ``n_components`` values the
+#: other pre-images are searched over (the seed's fixed point gets the full grid).
+SUB_SIGMA_FACTORS: tuple[float, ...] = (0.5, 1.0, 2.0, 4.0, 8.0)
+SUB_K_LADDER: tuple[int, ...] = (2, 4, 8, 16, 32, 64, 128, 256, 512)
+
+#: The learned pre-image's width, as multiples of the median feature-space distance between
+#: training samples for the candidate's sigma, and its ridge parameters.
+PREIMAGE_SIGMA_FACTORS: tuple[float, ...] = (1.0, 2.0)
+PREIMAGE_ALPHAS: tuple[float, ...] = (1e-4, 1e-2)
+
+#: The learned pre-image is learned once per (k, width, ridge) and split (an M x M solve), so
+#: it gets the smallest grid: these sigma factors and ``n_components`` values.
+LEARNED_SIGMA_FACTORS: tuple[float, ...] = (1.0, 2.0, 4.0)
+LEARNED_K_LADDER: tuple[int, ...] = (16, 64, 256)
+
+#: The regularised fixed point's lambda searched besides the seed's lambda = 0.
+PREIMAGE_LAMBDAS: tuple[float, ...] = (0.0, 0.05)
+
+# Parameters that only change how a fitted model maps back to poses: candidates that differ
+# only in them (and in n_components) share one fit per held-out block.
+_PREIMAGE_ONLY = frozenset(
+    "preimage preimage_lambda n_neighbors preimage_sigma preimage_alpha init max_iter".split()
 )
 
 Progress = Callable[[int, int], None]
@@ -99,8 +136,16 @@ def _plain(v: Any) -> Any:
     return v
 
 
-def _fold_capacity(est: BaseDenoiser, n_train: int, n_features: int) -> int:
-    """The largest ``n_components`` a model fitted on ``n_train`` poses can have (predicted)."""
+def _fold_capacity(
+    est: BaseDenoiser, n_train: int, n_features: int, lengths: Sequence[int] | None = None
+) -> int:
+    """The largest ``n_components`` a model fitted on ``n_train`` poses (in contiguous runs
+    of ``lengths`` frames; None: one run) can have (predicted)."""
+    w = int(est.get_params().get("window", 1) or 1)
+    if w > 1:
+        runs = [n_train] if lengths is None else list(lengths)
+        n_train = max(1, sum(max(0, r - w + 1) for r in runs))
+        n_features *= w
     if isinstance(est, PCADenoiser):
         return min(n_train, n_features)
     if isinstance(est, GreedyKernelPCADenoiser):
@@ -112,16 +157,44 @@ def _fold_capacity(est: BaseDenoiser, n_train: int, n_features: int) -> int:
     return n_train
 
 
+def _windows_for(estimator: BaseDenoiser, n: int, n_splits: int) -> list[int]:
+    """The default windows usable on a motion of ``n`` frames cut into ``n_splits`` blocks."""
+    if "window" not in estimator.get_params():
+        return [1]
+    block = n // n_splits
+    return [w for w in WINDOWS if w == 1 or 4 * w <= block]
+
+
+def _feature_median(sigma: float, med: float) -> float:
+    """The median feature-space distance between samples whose median pose distance is
+    ``med`` under a Gaussian kernel of width ``sigma`` (the scale of the learned pre-image's
+    input, the training samples' coordinates)."""
+    return float(np.sqrt(max(2.0 - 2.0 * np.exp(-(med**2) / (2.0 * sigma**2)), 1e-12)))
+
+
 def default_param_grid(
-    estimator: BaseDenoiser, X: ArrayLike, n_splits: int = 3
-) -> dict[str, list[Any]]:
+    estimator: BaseDenoiser, X: ArrayLike, n_splits: int = 3, *, extended: bool = True
+) -> Any:
     """The grid :func:`tune` searches when ``param_grid`` is None.
 
-    PCA: ``n_components`` over :data:`K_LADDER` up to ``min(n_train, n_values)``. Gaussian
-    KPCA and GKPCA: ``sigma`` over :data:`SIGMA_FACTORS` (0.25 to 8) times the median
-    pairwise distance of ``X``, and ``n_components`` over :data:`K_LADDER` up to the number of
-    poses (GKPCA: basis frames) a model fitted on one tuning split can hold. ``n_train`` is the
-    size of the smallest training split (``X`` without one held-out block).
+    The seed's grid (``extended=False``, a dict): PCA: ``n_components`` over :data:`K_LADDER`
+    up to ``min(n_train, n_values)``. Gaussian KPCA and GKPCA: ``sigma`` over
+    :data:`SIGMA_FACTORS` (0.25 to 8) times the median pairwise distance of ``X``, and
+    ``n_components`` over :data:`K_LADDER` up to the number of poses (GKPCA: basis frames) a
+    model fitted on one tuning split can hold. ``n_train`` is the size of the smallest
+    training split (``X`` without one held-out block).
+
+    The default (``extended=True``, a list of dicts, one per window and pre-image) also
+    searches the temporal ``window`` over :data:`WINDOWS` (those up to a quarter of a held-out
+    block; sigma then scales with the median distance between windows) and, for the Gaussian
+    kernel, the pre-image: the seed's per-frame fixed point on the full grid above; on a
+    smaller grid (sigma factors :data:`SUB_SIGMA_FACTORS`, k in :data:`SUB_K_LADDER`) the
+    windowed fixed point, the regularised one (per frame, ``preimage_lambda`` in
+    :data:`PREIMAGE_LAMBDAS`) and ``"kwok-tsang"``; and ``"learned"`` (sigma factors
+    :data:`LEARNED_SIGMA_FACTORS`, k in :data:`LEARNED_K_LADDER`) with ``preimage_sigma``
+    over :data:`PREIMAGE_SIGMA_FACTORS` times the median feature-space distance between
+    samples and ``preimage_alpha`` over :data:`PREIMAGE_ALPHAS`.
+    Estimators without ``window``/``preimage`` parameters get the seed's grid.
 
     Parameters
     ----------
@@ -129,23 +202,98 @@ def default_param_grid(
     X : array_like of shape (n_frames, n_values)
         The training motion.
     n_splits : int, default=3
+    extended : bool, default=True
+        Also search windows and pre-images.
 
     Returns
     -------
-    dict of lists
+    dict of lists, or list of dicts
 
     Examples
     --------
     >>> import numpy as np
     >>> from gkpca import KernelPCADenoiser
     >>> X = np.random.default_rng(0).normal(size=(60, 4))
-    >>> g = default_param_grid(KernelPCADenoiser(), X)
+    >>> g = default_param_grid(KernelPCADenoiser(), X, extended=False)
     >>> len(g["sigma"]), max(g["n_components"])
     (10, 32)
+    >>> sorted({d["preimage"][0] for d in default_param_grid(KernelPCADenoiser(), X)})
+    ['fixed-point', 'kwok-tsang', 'learned']
     """
     A = check_array(X)
     n_splits = check_int(n_splits, "n_splits", 2, max(2, A.shape[0] // 2))
     n_train = A.shape[0] - int(np.ceil(A.shape[0] / n_splits))
+    params = estimator.get_params()
+    if not extended or not isinstance(estimator, (PCADenoiser, KernelPCADenoiser)):
+        return _seed_grid(estimator, A, n_train)
+    windows = _windows_for(estimator, A.shape[0], n_splits)
+    kernel_pre = (
+        isinstance(estimator, KernelPCADenoiser)
+        and "preimage" in params
+        and estimator.kernel in ("gaussian", "rbf")
+    )
+    if windows == [1] and not kernel_pre:
+        return _seed_grid(estimator, A, n_train)
+    grids: list[dict[str, list[Any]]] = []
+    for w in windows:
+        est_w = _clone(estimator, window=w) if "window" in params else estimator
+        # a split's training frames are two runs around the block (one for the end blocks)
+        cap = _fold_capacity(est_w, n_train, A.shape[1], [n_train // 2, n_train - n_train // 2])
+        ks = [k for k in K_LADDER if k <= cap]
+        if isinstance(estimator, PCADenoiser) and cap not in ks:
+            ks.append(cap)
+        sub_ks = [k for k in SUB_K_LADDER if k <= cap] or ks[-1:]
+        win = {"window": [w]} if "window" in params else {}
+        if not isinstance(estimator, KernelPCADenoiser):
+            grids.append({**win, "n_components": ks})
+            continue
+        if estimator.kernel not in ("gaussian", "rbf"):
+            grids.append({**win, "n_components": ks})
+            continue
+        med = median_distance(stack_windows(A, w))
+        full = [f * med for f in SIGMA_FACTORS]
+        sub = [f * med for f in SUB_SIGMA_FACTORS]
+        if not kernel_pre:
+            grids.append({**win, "sigma": full, "n_components": ks})
+            continue
+        grids.append(
+            {
+                **win,
+                "preimage": ["fixed-point"],
+                "preimage_lambda": [0.0],
+                "sigma": full if w == 1 else sub,
+                "n_components": ks if w == 1 else sub_ks,
+            }
+        )
+        lams = [lam for lam in PREIMAGE_LAMBDAS if lam != 0.0]
+        if lams and w == 1:
+            grids.append(
+                {
+                    **win,
+                    "preimage": ["fixed-point"],
+                    "preimage_lambda": lams,
+                    "sigma": sub,
+                    "n_components": sub_ks,
+                }
+            )
+        grids.append({**win, "preimage": ["kwok-tsang"], "sigma": sub, "n_components": sub_ks})
+        learned_ks = [k for k in LEARNED_K_LADDER if k <= cap] or ks[-1:]
+        for sg in (f * med for f in LEARNED_SIGMA_FACTORS):
+            fm = _feature_median(sg, med)
+            grids.append(
+                {
+                    **win,
+                    "preimage": ["learned"],
+                    "sigma": [sg],
+                    "preimage_sigma": [f * fm for f in PREIMAGE_SIGMA_FACTORS],
+                    "preimage_alpha": list(PREIMAGE_ALPHAS),
+                    "n_components": learned_ks,
+                }
+            )
+    return grids
+
+
+def _seed_grid(estimator: BaseDenoiser, A: NDArray[np.float64], n_train: int) -> dict[str, Any]:
     cap = _fold_capacity(estimator, n_train, A.shape[1])
     ks = [k for k in K_LADDER if k <= cap]
     if isinstance(estimator, PCADenoiser):
@@ -194,6 +342,9 @@ def _eval_rows(
 def _clone(est: BaseDenoiser, **params: Any) -> Any:
     new = type(est)(**est.get_params())
     new.set_params(**params)
+    seg = getattr(est, "_fit_segments", None)
+    if seg is not None:  # a tuning split's training runs (see _search)
+        new._fit_segments = seg
     return new
 
 
@@ -243,7 +394,7 @@ def _fit_fold(est: BaseDenoiser, params: dict[str, Any], A: NDArray[np.float64],
             raise
         kw = model.get_params()
         sel = greedy_select(
-            A,
+            model._fit_rows(A)[0],
             kw["sigma"],
             n_basis=kw["n_basis"],
             fraction=kw["fraction"],
@@ -315,6 +466,47 @@ def _noise_levels(noise_std: Any) -> list[float]:
     return [check_float(s, "noise_std") for s in levels]
 
 
+def _runs(train: NDArray[np.int64]) -> list[int]:
+    """Lengths of the contiguous runs of the (sorted) frame indices ``train``."""
+    cuts = np.flatnonzero(np.diff(train) != 1) + 1
+    return [int(len(r)) for r in np.split(train, cuts)]
+
+
+def _fit_seg(estimator: BaseDenoiser, params: dict[str, Any], A: NDArray[np.float64]) -> Any:
+    """``estimator`` with ``params`` fitted on ``A`` (on its runs, when it carries them)."""
+    return _clone(estimator, **params).fit(A)
+
+
+def _denoise_levels(
+    fn: Callable[[NDArray[np.float64]], NDArray[np.float64]],
+    clean: NDArray[np.float64],
+    levels: list[float],
+    z: NDArray[np.float64],
+    windowed: bool,
+) -> list[float]:
+    """MSE at every noise level: one de-noising call for all levels, or one per level for a
+    windowed model (the levels joined end to end would make windows across them)."""
+    m = clean.shape[0]
+    if windowed:
+        return [_mse(clean, fn(clean + std * z)) for std in levels]
+    Z = fn(np.concatenate([clean + std * z for std in levels]))
+    return [_mse(clean, Z[li * m : (li + 1) * m]) for li in range(len(levels))]
+
+
+def _split_params(
+    estimator: BaseDenoiser, c: dict[str, Any]
+) -> tuple[dict[str, Any], dict[str, Any]]:
+    """A candidate's parameters that change the fit, and its pre-image-only parameters (the
+    fixed-point tolerance is ``tol`` for KPCA, ``preimage_tol`` for GKPCA)."""
+    pre_only = set(_PREIMAGE_ONLY)
+    pre_only.add("preimage_tol" if isinstance(estimator, GreedyKernelPCADenoiser) else "tol")
+    if not isinstance(estimator, KernelPCADenoiser):
+        pre_only = set()
+    fit = {k: v for k, v in c.items() if k not in pre_only}
+    pre = {k: v for k, v in c.items() if k in pre_only}
+    return fit, pre
+
+
 def _search(
     estimator: BaseDenoiser,
     A: NDArray[np.float64],
@@ -328,52 +520,65 @@ def _search(
 ) -> NDArray[np.float64]:
     """MSE of every (noise level, candidate, split): array (L, C, S)."""
     folds = _blocks(A.shape[0], n_splits, gap)
-    window = estimator.get_params().get("window", 1)
-    contiguous = window not in (None, 1)
-    evals = [_eval_rows(block, max_eval_frames, contiguous) for _, block in folds]
+    base = estimator.get_params()
+    wins = [int(c.get("window", base.get("window", 1)) or 1) for c in candidates]
+    wmax = max(wins)
+    contiguous = wmax > 1
+    mef = max_eval_frames
+    if contiguous and mef is not None:
+        mef = max(mef, wmax)
+    evals = [_eval_rows(block, mef, contiguous) for _, block in folds]
     # one standard normal draw per split, scaled per level: every candidate and level sees
     # the same noise (common random numbers make the comparison sharper)
     unit = [rng.standard_normal((rows.size, A.shape[1])) for rows in evals]
     mse = np.full((len(levels), len(candidates), n_splits), np.nan)
     fast = _prefix_denoiser(estimator)
+    pre_names = sorted({k for c in candidates for k in _split_params(estimator, c)[1]})
+    pre_base = {k: base[k] for k in pre_names}
     if fast is None:
         groups = [(c, [i]) for i, c in enumerate(candidates)]
     else:
-        groups = _groups(candidates)
-    default_k = estimator.get_params().get("n_components")
+        # candidates differing only in n_components and pre-image parameters share a fit
+        groups = _groups([_split_params(estimator, c)[0] for c in candidates])
+    default_k = base.get("n_components")
     total, done = len(groups) * n_splits, 0
     for (train, _), rows, z, s in zip(folds, evals, unit, range(n_splits), strict=True):
         A_train, clean = A[train], A[rows]
-        # every level in one de-noising call (fewer, larger batches for the engine)
-        stacked = np.concatenate([clean + std * z for std in levels])
-        m = clean.shape[0]
+        lengths = _runs(train)
         for rest, members in groups:
-            cap = _fold_capacity(_clone(estimator, **rest), train.size, A.shape[1])
+            probe = _clone(estimator, **rest)
+            cap = _fold_capacity(probe, train.size, A.shape[1], lengths)
+            windowed = int(probe.get_params().get("window", 1) or 1) > 1
+            seg = estimator
+            if windowed and len(lengths) > 1:
+                seg = _clone(estimator)
+                seg._fit_segments = list(lengths)
             if fast is None:
                 (i,) = members
                 params = dict(candidates[i])
                 k = params.get("n_components", default_k)
-                if k is not None and "n_components" in estimator.get_params():
+                if k is not None and "n_components" in base:
                     params["n_components"] = _resolve_k(k, cap)
-                model = _clone(estimator, **params).fit(A_train)
-                Z = model.denoise(stacked)
-                for li in range(len(levels)):
-                    mse[li, i, s] = _mse(clean, Z[li * m : (li + 1) * m])
+                model = _fit_seg(seg, params, A_train)
+                mse[:, i, s] = _denoise_levels(model.denoise, clean, levels, z, windowed)
             else:
                 ks = [
                     _resolve_k(candidates[i].get("n_components", default_k), cap) for i in members
                 ]
-                model = _fit_fold(estimator, rest, A_train, max(ks))
+                model = _fit_fold(seg, rest, A_train, max(ks))
                 have = int(model.n_components_)
-                cache: dict[int, list[float]] = {}
+                cache: dict[Any, list[float]] = {}
                 for i, k in zip(members, ks, strict=True):
                     ke = min(k, have)
-                    if ke not in cache:
-                        Z = fast(model, stacked, ke)
-                        cache[ke] = [
-                            _mse(clean, Z[li * m : (li + 1) * m]) for li in range(len(levels))
-                        ]
-                    mse[:, i, s] = cache[ke]
+                    pre = {**pre_base, **_split_params(estimator, candidates[i])[1]}
+                    key = (ke, tuple(sorted((n, repr(v)) for n, v in pre.items())))
+                    if key not in cache:
+                        if pre:
+                            model.set_params(**pre)
+                        cache[key] = _denoise_levels(
+                            lambda B, m=model, ke=ke: fast(m, B, ke), clean, levels, z, windowed
+                        )
+                    mse[:, i, s] = cache[key]
             done += 1
             if progress is not None:
                 progress(done, total)

@@ -304,15 +304,15 @@ impl GreedyKpca {
         if mean_coef.len() != m {
             return Err(shape("mean_coef", format!("({m},)"), mean_coef.shape()));
         }
-        if let Some(r) = &record {
-            if r.indices.len() != m || r.residual_mean.len() != m || r.residual_max.len() != m {
-                return Err(GkpcaError::Format(format!(
-                    "selection record of {} / {} / {} entries for {m} basis frames",
-                    r.indices.len(),
-                    r.residual_mean.len(),
-                    r.residual_max.len()
-                )));
-            }
+        if let Some(r) = &record
+            && (r.indices.len() != m || r.residual_mean.len() != m || r.residual_max.len() != m)
+        {
+            return Err(GkpcaError::Format(format!(
+                "selection record of {} / {} / {} entries for {m} basis frames",
+                r.indices.len(),
+                r.residual_mean.len(),
+                r.residual_max.len()
+            )));
         }
         let finite = alpha
             .iter()

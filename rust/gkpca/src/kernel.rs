@@ -209,12 +209,7 @@ impl Kernel for KernelSpec {
     fn eval_dots(&self, dots: &mut [f64], sq_x: f64, sq_y: &[f64]) {
         // One loop per kernel, so that the Gaussian's loop (branch-free exp) vectorises.
         match *self {
-            KernelSpec::Gaussian { sigma } => {
-                for (v, &sy) in dots.iter_mut().zip(sq_y) {
-                    let d2 = (sq_x + sy - 2.0 * *v).max(0.0);
-                    *v = crate::fastexp::exp_nonpos(-d2 / (2.0 * sigma * sigma));
-                }
-            }
+            KernelSpec::Gaussian { sigma } => gaussian_map(dots, sq_x, sq_y, sigma),
             KernelSpec::Linear => {}
             _ => {
                 for (v, &sy) in dots.iter_mut().zip(sq_y) {
@@ -223,6 +218,39 @@ impl Kernel for KernelSpec {
             }
         }
     }
+}
+
+/// `dots[i] ← exp(-max(|x|² + |y_i|² - 2 dots[i], 0) / (2σ²))`, element by element exactly as
+/// [`Kernel::eval_dot`]; compiled for the widest SIMD the CPU offers (the operations are the
+/// same IEEE operations, without fused multiply-add, so every path gives the same bits).
+fn gaussian_map(dots: &mut [f64], sq_x: f64, sq_y: &[f64], sigma: f64) {
+    #[inline(always)]
+    fn map(dots: &mut [f64], sq_x: f64, sq_y: &[f64], sigma: f64) {
+        for (v, &sy) in dots.iter_mut().zip(sq_y) {
+            let d2 = (sq_x + sy - 2.0 * *v).max(0.0);
+            *v = crate::fastexp::exp_nonpos(-d2 / (2.0 * sigma * sigma));
+        }
+    }
+    #[cfg(target_arch = "x86_64")]
+    {
+        #[target_feature(enable = "avx512f")]
+        fn map_avx512(dots: &mut [f64], sq_x: f64, sq_y: &[f64], sigma: f64) {
+            map(dots, sq_x, sq_y, sigma)
+        }
+        #[target_feature(enable = "avx2")]
+        fn map_avx2(dots: &mut [f64], sq_x: f64, sq_y: &[f64], sigma: f64) {
+            map(dots, sq_x, sq_y, sigma)
+        }
+        if std::arch::is_x86_feature_detected!("avx512f") {
+            // SAFETY: the CPU supports AVX-512F (checked just above).
+            return unsafe { map_avx512(dots, sq_x, sq_y, sigma) };
+        }
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU supports AVX2 (checked just above).
+            return unsafe { map_avx2(dots, sq_x, sq_y, sigma) };
+        }
+    }
+    map(dots, sq_x, sq_y, sigma)
 }
 
 #[inline]
@@ -414,4 +442,27 @@ pub(crate) fn gram_rows<K: Kernel + ?Sized>(kernel: &K, x: Rows<'_>) -> Array2<f
             }
         });
     Array2::from_shape_vec((n, n), out).expect("shape matches buffer")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The vectorised Gaussian map gives the bits of `eval_dot`, element by element.
+    #[test]
+    fn gaussian_map_matches_eval_dot() {
+        let k = KernelSpec::gaussian(0.9).unwrap();
+        let n = 1037;
+        let sq_y: Vec<f64> = (0..n).map(|i| (i % 29) as f64 * 0.37).collect();
+        let dots: Vec<f64> = (0..n)
+            .map(|i| ((i * 7919) % 1000) as f64 * 0.013 - 3.0)
+            .collect();
+        for sq_x in [0.0, 0.5, 4.0, 700.0] {
+            let mut v = dots.clone();
+            k.eval_dots(&mut v, sq_x, &sq_y);
+            for i in 0..n {
+                assert_eq!(v[i].to_bits(), k.eval_dot(dots[i], sq_x, sq_y[i]).to_bits());
+            }
+        }
+    }
 }

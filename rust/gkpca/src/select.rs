@@ -157,25 +157,25 @@ impl SelectOptions {
     /// assert!(bad.count_limit(10).unwrap_err().to_string().contains("fraction"));
     /// ```
     pub fn count_limit(&self, n: usize) -> Result<usize> {
-        if let Selection::Lookahead { steps } = self.selection {
-            if steps < 2 {
-                return Err(invalid(
-                    "lookahead",
-                    format!("the lookahead depth must be >= 2, got {steps}"),
-                ));
-            }
+        if let Selection::Lookahead { steps } = self.selection
+            && steps < 2
+        {
+            return Err(invalid(
+                "lookahead",
+                format!("the lookahead depth must be >= 2, got {steps}"),
+            ));
         }
         for (name, tol) in [("tol", self.tol_max), ("tol_mean", self.tol_mean)] {
-            if let Some(t) = tol {
-                if !(t.is_finite() && t >= 0.0) {
-                    return Err(invalid(name, format!("must be finite and >= 0, got {t}")));
-                }
+            if let Some(t) = tol
+                && !(t.is_finite() && t >= 0.0)
+            {
+                return Err(invalid(name, format!("must be finite and >= 0, got {t}")));
             }
         }
-        if let Some(f) = self.fraction {
-            if !(f.is_finite() && f > 0.0 && f <= 1.0) {
-                return Err(invalid("fraction", format!("must be in (0, 1], got {f}")));
-            }
+        if let Some(f) = self.fraction
+            && !(f.is_finite() && f > 0.0 && f <= 1.0)
+        {
+            return Err(invalid("fraction", format!("must be in (0, 1], got {f}")));
         }
         match (self.n_basis, self.fraction) {
             (Some(m), _) if m < 1 || m > n => Err(invalid(

@@ -228,7 +228,7 @@ impl Blocked {
         let dim = prob.x.d;
         // Pad to whole groups by repeating the last slot (it computes the same values twice).
         let mut sl = slots.to_vec();
-        while sl.len() % GROUP != 0 {
+        while !sl.len().is_multiple_of(GROUP) {
             sl.push(*slots.last().expect("non-empty"));
         }
         let nc = sl.len();
@@ -547,7 +547,7 @@ fn gemm_tile_avx2(a: &Args<'_>, gt: &[f64], c0: usize, acc: &mut [f64]) {
 
 #[inline(always)]
 fn fill_generic<const MR: usize, const NR: usize>(a: &Args<'_>, r0: usize, out: &mut [f64]) {
-    debug_assert!(a.nc % NR == 0);
+    debug_assert!(a.nc.is_multiple_of(NR));
     let len = out.len() / a.ns.max(1);
     #[cfg(target_arch = "x86_64")]
     let simd = if MR == 16 && NR == 8 && std::arch::is_x86_feature_detected!("avx512f") {
@@ -669,8 +669,12 @@ mod tests {
                     want[slots[c] * n + r] = v;
                 }
             }
-            let paths: [fn(&Args<'_>, usize, &mut [f64]); 3] =
-                [fill_generic::<4, 4>, fill_generic::<16, 8>, fill_chunk];
+            let paths: [fn(&Args<'_>, usize, &mut [f64]); 4] = [
+                fill_generic::<4, 4>,
+                fill_generic::<8, 4>,
+                fill_generic::<16, 8>,
+                fill_chunk,
+            ];
             for f in paths {
                 for split in [t1, 4] {
                     let mut out = vec![0.0; n * ns];

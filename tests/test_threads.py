@@ -59,10 +59,15 @@ def test_another_thread_runs_while_one_denoises():
 @pytest.mark.parametrize("make", [KernelPCADenoiser, GreedyKernelPCADenoiser])
 def test_two_threads_denoise_at_once(make):
     est = make(n_jobs=1, **SLOW).fit(X_TRAIN)
-    Y = big_input(2000 if make is KernelPCADenoiser else 8000)  # the greedy model is faster
-    t = time.perf_counter()
-    want = est.denoise(Y)
-    single = time.perf_counter() - t
+    n = 2000
+    while True:  # grow the input until one call is long enough to tell a lag from noise
+        Y = big_input(n)
+        t = time.perf_counter()
+        want = est.denoise(Y)
+        single = time.perf_counter() - t
+        if single > 0.2 or n >= 64000:
+            break
+        n *= 2
     barrier = threading.Barrier(2)
     starts: dict[int, float] = {}
     out: dict[int, np.ndarray] = {}

@@ -18,8 +18,8 @@ Examples
 >>> rng = np.random.default_rng(0)
 >>> X = rng.normal(size=(300, 3)) @ rng.normal(size=(3, 10))  # rank 3
 >>> best = tune(PCADenoiser(), X, noise_std=0.3, random_state=0)
->>> best.best_params_
-{'n_components': 3}
+>>> best.best_params_["n_components"], best.best_params_["window"]
+(3, 1)
 """
 
 from __future__ import annotations
@@ -681,8 +681,9 @@ def tune_levels(
     >>> import numpy as np
     >>> from gkpca import PCADenoiser
     >>> X = np.random.default_rng(0).normal(size=(200, 2)) @ np.ones((2, 6))
+    >>> grid = {"n_components": [1, 2, 3]}
     >>> [m.best_params_["n_components"] for m in tune_levels(PCADenoiser(), X, [0.1, 0.2],
-    ...                                                         random_state=0)]
+    ...                                                         grid, random_state=0)]
     [1, 1]
     """
     A, n_splits, gap, mef = _check_common(estimator, X, n_splits, gap, max_eval_frames)

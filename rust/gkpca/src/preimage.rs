@@ -262,7 +262,7 @@ struct BatchOut {
 }
 
 /// Root mean squared distance of the rows to their mean (1 when it is 0).
-fn rms_spread(b: ArrayView2<'_, f64>) -> f64 {
+pub(crate) fn rms_spread(b: ArrayView2<'_, f64>) -> f64 {
     let mean = b.mean_axis(ndarray::Axis(0)).expect("non-empty");
     let ss: f64 = b
         .rows()
@@ -279,7 +279,7 @@ fn rms_spread(b: ArrayView2<'_, f64>) -> f64 {
 }
 
 /// `out = w · B` (row-major `b × d`), sequential GEMM.
-fn weighted_sum(w: &Array2<f64>, basis: ArrayView2<'_, f64>) -> Array2<f64> {
+pub(crate) fn weighted_sum(w: &Array2<f64>, basis: ArrayView2<'_, f64>) -> Array2<f64> {
     let (b, m) = w.dim();
     let d = basis.ncols();
     let mut out = Array2::<f64>::zeros((b, d));
@@ -322,7 +322,7 @@ fn feature_distances<P: Projector + ?Sized>(model: &P, z: &Array2<f64>, e: &Expa
         .collect()
 }
 
-fn kernel_rows_of<P: Projector + ?Sized>(model: &P, z: &Array2<f64>) -> Array2<f64> {
+pub(crate) fn kernel_rows_of<P: Projector + ?Sized>(model: &P, z: &Array2<f64>) -> Array2<f64> {
     let basis = model.basis();
     let zsq = kernel::row_sq_norms(z.view());
     let a = Rows {
@@ -348,7 +348,7 @@ fn kernel_rows_of<P: Projector + ?Sized>(model: &P, z: &Array2<f64>) -> Array2<f
 }
 
 /// Index of the basis row nearest to `x` in Euclidean distance (lowest index on ties).
-fn nearest_basis(basis: ArrayView2<'_, f64>, x: ArrayView1<'_, f64>) -> usize {
+pub(crate) fn nearest_basis(basis: ArrayView2<'_, f64>, x: ArrayView1<'_, f64>) -> usize {
     let mut best = (f64::INFINITY, 0);
     for (i, r) in basis.rows().into_iter().enumerate() {
         let d: f64 = r.iter().zip(x.iter()).map(|(a, b)| (a - b) * (a - b)).sum();

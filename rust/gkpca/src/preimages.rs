@@ -51,10 +51,11 @@ use rayon::prelude::*;
 use crate::eigen::{EigenSolver, top_eigenpairs};
 use crate::error::{GkpcaError, Result, invalid};
 use crate::greedy::GreedyKpca;
-use crate::kernel::{self, Kernel, KernelSpec, Rows, TILE};
+use crate::kernel::{self, Kernel, KernelSpec, TILE};
 use crate::kpca::{KernelPca, concat};
 use crate::preimage::{
     self, COLLAPSE_RTOL, Denoised, Expansion, PreimageInit, PreimageOptions, Projector,
+    kernel_rows_of, nearest_basis, rms_spread, weighted_sum,
 };
 use crate::validate::check_features;
 
@@ -451,32 +452,6 @@ pub(crate) fn check_input<P: Projector + ?Sized>(model: &P, x: ArrayView2<'_, f6
     Ok(())
 }
 
-/// `K(z, B)` against the model's basis, sequential.
-pub(crate) fn kernel_rows_of<P: Projector + ?Sized>(model: &P, z: &Array2<f64>) -> Array2<f64> {
-    let basis = model.basis();
-    let zsq = kernel::row_sq_norms(z.view());
-    let a = Rows {
-        data: z.as_slice().expect("contiguous"),
-        n: z.nrows(),
-        d: z.ncols(),
-        sq: zsq.as_slice().expect("contiguous"),
-    };
-    let b = Rows {
-        data: basis.as_slice().expect("standard layout"),
-        n: basis.nrows(),
-        d: basis.ncols(),
-        sq: model.basis_sq_norms().to_slice().expect("contiguous"),
-    };
-    let mut out = Array2::<f64>::zeros((a.n, b.n));
-    kernel::block_seq(
-        model.kernel(),
-        a,
-        b,
-        out.as_slice_mut().expect("contiguous"),
-    );
-    out
-}
-
 /// `|Φ(z) - PΦ(x)|² = k(z,z) - 2 Σ_i γ_i k(z, b_i) + |PΦ(x)|²` per row, clamped at 0.
 pub(crate) fn feature_distances<P: Projector + ?Sized>(
     model: &P,
@@ -495,49 +470,6 @@ pub(crate) fn feature_distances<P: Projector + ?Sized>(
             (zz - 2.0 * kr.dot(&g) + psq).max(0.0)
         })
         .collect()
-}
-
-/// `out = w · B` (row-major), sequential GEMM.
-pub(crate) fn weighted_sum(w: &Array2<f64>, basis: ArrayView2<'_, f64>) -> Array2<f64> {
-    let (b, m) = w.dim();
-    let d = basis.ncols();
-    let mut out = Array2::<f64>::zeros((b, d));
-    if b > 0 && m > 0 {
-        let dst = MatMut::from_row_major_slice_mut(out.as_slice_mut().expect("contiguous"), b, d);
-        let wr = MatRef::from_row_major_slice(w.as_slice().expect("contiguous"), b, m);
-        let br = MatRef::from_row_major_slice(basis.as_slice().expect("standard layout"), m, d);
-        matmul(dst, Accum::Replace, wr, br, 1.0, Par::Seq);
-    }
-    out
-}
-
-/// Root mean squared distance of the rows to their mean (1 when it is 0).
-fn rms_spread(b: ArrayView2<'_, f64>) -> f64 {
-    let mean = b.mean_axis(ndarray::Axis(0)).expect("non-empty");
-    let ss: f64 = b
-        .rows()
-        .into_iter()
-        .map(|r| {
-            r.iter()
-                .zip(mean.iter())
-                .map(|(a, m)| (a - m) * (a - m))
-                .sum::<f64>()
-        })
-        .sum();
-    let s = (ss / b.nrows() as f64).sqrt();
-    if s > 0.0 && s.is_finite() { s } else { 1.0 }
-}
-
-/// Index of the basis row nearest to `x` in Euclidean distance (lowest index on ties).
-fn nearest_basis(basis: ArrayView2<'_, f64>, x: ArrayView1<'_, f64>) -> usize {
-    let mut best = (f64::INFINITY, 0);
-    for (i, r) in basis.rows().into_iter().enumerate() {
-        let d: f64 = r.iter().zip(x.iter()).map(|(a, b)| (a - b) * (a - b)).sum();
-        if d < best.0 {
-            best = (d, i);
-        }
-    }
-    best.1
 }
 
 /// The input-space squared distance implied by a feature-space one, `None` where the kernel's

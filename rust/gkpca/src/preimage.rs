@@ -7,12 +7,13 @@
 //! batch. The batch partition does not depend on the thread count, so results do not either.
 
 use faer::{Accum, MatMut, MatRef, Par, linalg::matmul::matmul};
-use ndarray::{Array1, Array2, ArrayView1, ArrayView2};
+use ndarray::{Array2, ArrayView1, ArrayView2};
 use rayon::prelude::*;
 
 use crate::error::{GkpcaError, Result, invalid};
 use crate::kernel::{self, Kernel, KernelSpec, Rows, TILE};
 use crate::kpca::{KernelPca, concat};
+use crate::preimages::BatchOut;
 use crate::validate::check_features;
 
 /// A relative collapse threshold: the iteration's denominator `Σ γ_i k(z, x_i)` counts as
@@ -252,15 +253,6 @@ pub fn denoise<P: Projector + ?Sized>(
     Ok(out)
 }
 
-struct BatchOut {
-    poses: Array2<f64>,
-    n_iter: Vec<usize>,
-    converged: Vec<bool>,
-    restarted: Vec<bool>,
-    flagged: Vec<bool>,
-    feature_distance: Vec<f64>,
-}
-
 /// Root mean squared distance of the rows to their mean (1 when it is 0).
 pub(crate) fn rms_spread(b: ArrayView2<'_, f64>) -> f64 {
     let mean = b.mean_axis(ndarray::Axis(0)).expect("non-empty");
@@ -359,15 +351,7 @@ pub(crate) fn nearest_basis(basis: ArrayView2<'_, f64>, x: ArrayView1<'_, f64>) 
     best.1
 }
 
-struct PoseState {
-    z: Array1<f64>,
-    best_z: Option<(f64, Array1<f64>)>,
-    iters: usize,
-    restarted: bool,
-    flagged: bool,
-    converged: bool,
-}
-
+/// The seed's iteration: the regularised loop of [`crate::preimages`] with `λ = 0`.
 fn fixed_point<P: Projector + ?Sized>(
     model: &P,
     xb: ArrayView2<'_, f64>,
@@ -375,100 +359,16 @@ fn fixed_point<P: Projector + ?Sized>(
     opts: &PreimageOptions,
     scale: f64,
 ) -> BatchOut {
-    let basis = model.basis();
-    let b = xb.nrows();
-    let d = xb.ncols();
-    let mut states: Vec<PoseState> = (0..b)
-        .map(|i| {
-            let z = match opts.init {
-                PreimageInit::Input => xb.row(i).to_owned(),
-                PreimageInit::Nearest => basis.row(nearest_basis(basis, xb.row(i))).to_owned(),
-            };
-            PoseState {
-                z,
-                best_z: None,
-                iters: 0,
-                restarted: false,
-                flagged: false,
-                converged: false,
-            }
-        })
-        .collect();
-    let mut active: Vec<usize> = (0..b).collect();
-    let step_tol = opts.tol * scale;
-    for _ in 0..opts.max_iter {
-        if active.is_empty() {
-            break;
-        }
-        let mut z = Array2::<f64>::zeros((active.len(), d));
-        for (r, &i) in active.iter().enumerate() {
-            z.row_mut(r).assign(&states[i].z);
-        }
-        let mut w = kernel_rows_of(model, &z);
-        let mut den = vec![0.0; active.len()];
-        let mut collapsed = vec![false; active.len()];
-        for (r, &i) in active.iter().enumerate() {
-            let g = e.gamma.row(i);
-            let mut wr = w.row_mut(r);
-            let (mut s, mut s_abs) = (0.0, 0.0);
-            for (v, &gi) in wr.iter_mut().zip(g.iter()) {
-                *v *= gi;
-                s += *v;
-                s_abs += v.abs();
-            }
-            den[r] = s;
-            collapsed[r] =
-                !(s.is_finite() && s.abs() > COLLAPSE_RTOL * s_abs && s_abs > f64::MIN_POSITIVE);
-        }
-        let num = weighted_sum(&w, basis);
-        let mut still = Vec::with_capacity(active.len());
-        for (r, &i) in active.iter().enumerate() {
-            let st = &mut states[i];
-            st.iters += 1;
-            if collapsed[r] {
-                if !st.restarted {
-                    st.restarted = true;
-                    st.z = basis.row(nearest_basis(basis, xb.row(i))).to_owned();
-                    still.push(i);
-                } else {
-                    st.flagged = true;
-                    if let Some((_, bz)) = st.best_z.take() {
-                        st.z = bz;
-                    }
-                }
-                continue;
-            }
-            // Σ γ_i k(z, b_i) is maximal where the feature distance is minimal.
-            if st.best_z.as_ref().is_none_or(|(bd, _)| den[r] > *bd) {
-                st.best_z = Some((den[r], st.z.clone()));
-            }
-            let znew = num.row(r).mapv(|v| v / den[r]);
-            let step = znew
-                .iter()
-                .zip(st.z.iter())
-                .map(|(a, b)| (a - b) * (a - b))
-                .sum::<f64>()
-                .sqrt();
-            st.z = znew;
-            if step <= step_tol {
-                st.converged = true;
-            } else {
-                still.push(i);
-            }
-        }
-        active = still;
-    }
-    let mut poses = Array2::<f64>::zeros((b, d));
-    for (i, st) in states.iter().enumerate() {
-        poses.row_mut(i).assign(&st.z);
-    }
-    let fd = feature_distances(model, &poses, &e);
-    BatchOut {
-        poses,
-        n_iter: states.iter().map(|s| s.iters).collect(),
-        converged: states.iter().map(|s| s.converged).collect(),
-        restarted: states.iter().map(|s| s.restarted).collect(),
-        flagged: states.iter().map(|s| s.flagged).collect(),
-        feature_distance: fd,
-    }
+    let fp = crate::preimages::FixedPointOptions {
+        max_iter: opts.max_iter,
+        tol: opts.tol,
+        start: match opts.init {
+            PreimageInit::Input => crate::preimages::Start::Input,
+            PreimageInit::Nearest => crate::preimages::Start::Nearest,
+        },
+        lambda: 0.0,
+        n_components: opts.n_components,
+        ..Default::default()
+    };
+    crate::preimages::iterate(model, xb, e, None, &fp, scale)
 }

@@ -757,7 +757,7 @@ struct PoseState {
     converged: bool,
 }
 
-fn iterate<P: Projector + ?Sized>(
+pub(crate) fn iterate<P: Projector + ?Sized>(
     model: &P,
     xb: ArrayView2<'_, f64>,
     e: Expansion,

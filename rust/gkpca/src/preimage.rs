@@ -12,7 +12,7 @@ use rayon::prelude::*;
 
 use crate::error::{GkpcaError, Result, invalid};
 use crate::kernel::{self, Kernel, KernelSpec, Rows, TILE};
-use crate::kpca::{KernelPca, concat};
+use crate::kpca::KernelPca;
 use crate::preimages::BatchOut;
 use crate::validate::check_features;
 
@@ -234,23 +234,7 @@ pub fn denoise<P: Projector + ?Sized>(
             }
         })
         .collect();
-    let poses = concat(parts.iter().map(|p| p.poses.view()), x.ncols());
-    let mut out = Denoised {
-        poses,
-        n_iter: Vec::with_capacity(n),
-        converged: Vec::with_capacity(n),
-        restarted: Vec::with_capacity(n),
-        flagged: Vec::with_capacity(n),
-        feature_distance: Vec::with_capacity(n),
-    };
-    for p in parts {
-        out.n_iter.extend(p.n_iter);
-        out.converged.extend(p.converged);
-        out.restarted.extend(p.restarted);
-        out.flagged.extend(p.flagged);
-        out.feature_distance.extend(p.feature_distance);
-    }
-    Ok(out)
+    Ok(crate::preimages::assemble(parts, x.ncols()))
 }
 
 /// Root mean squared distance of the rows to their mean (1 when it is 0).

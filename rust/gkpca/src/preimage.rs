@@ -156,19 +156,8 @@ impl Projector for KernelPca {
         self.n_components()
     }
     fn expand(&self, x: ArrayView2<'_, f64>, sq: ArrayView1<'_, f64>, k: usize) -> Expansion {
-        let rows = kernel::rows(&x, sq.as_slice().expect("contiguous"));
-        let p = self.project_kx(self.kernel_rows(rows), k);
-        let proj_sq_norm = p
-            .beta
-            .rows()
-            .into_iter()
-            .map(|b| self.proj_sq_norm(b))
-            .collect();
-        Expansion {
-            kx: p.kx,
-            gamma: p.gamma,
-            proj_sq_norm,
-        }
+        // The expansion together with the coordinates β; β is dropped here.
+        crate::preimages::Coordinates::expand_coords(self, x, sq, k).0
     }
 }
 

@@ -227,6 +227,7 @@ def _everything(est, X, Y):
         (200, {"kernel": "gaussian", "init": "nearest"}),
         (170, {"kernel": "linear"}),
         (700, {"kernel": "gaussian", "eigen_solver": "lanczos"}),
+        (700, {"kernel": "gaussian", "eigen_solver": "block"}),
     ],
 )
 def test_results_do_not_depend_on_thread_count(n, kw):
@@ -243,17 +244,19 @@ def test_results_do_not_depend_on_thread_count(n, kw):
             assert np.array_equal(runs[jobs][key], ref), f"{key} differs with n_jobs={jobs}"
 
 
+@pytest.mark.parametrize("solver", ["lanczos", "block"])
 @pytest.mark.parametrize("k", [8, 16])
-def test_lanczos_agrees_with_dense(k):
+def test_iterative_solvers_agree_with_dense(k, solver):
     rng = np.random.default_rng(3)
     t = rng.uniform(0, 2 * np.pi, 700)
     X = np.c_[np.cos(t), np.sin(t), np.cos(2 * t), np.sin(3 * t)] + 0.05 * rng.normal(size=(700, 4))
     dense = gkpca.KernelPCADenoiser(n_components=k, eigen_solver="dense").fit(X)
-    lanczos = gkpca.KernelPCADenoiser(n_components=k, eigen_solver="lanczos").fit(X)
-    auto = gkpca.KernelPCADenoiser(n_components=k).fit(X)  # N > 600 and 10 k < N: Lanczos
+    lanczos = gkpca.KernelPCADenoiser(n_components=k, eigen_solver=solver).fit(X)
     np.testing.assert_allclose(lanczos.eigenvalues_, dense.eigenvalues_, rtol=1e-8, atol=0)
-    for name in ("alphas_", "eigenvalues_"):
-        assert np.array_equal(getattr(auto, name), getattr(lanczos, name)), name
+    if solver == "block":  # N > 600 and 10 k < N: auto is the block solver
+        auto = gkpca.KernelPCADenoiser(n_components=k).fit(X)
+        for name in ("alphas_", "eigenvalues_"):
+            assert np.array_equal(getattr(auto, name), getattr(lanczos, name)), name
     ev = dense.eigenvalues_
     gaps = -np.diff(ev) / ev[0]
     assert gaps.min() > 1e-4  # precondition: separated, so the axes themselves agree too

@@ -28,7 +28,7 @@ DEFAULT_COMPONENTS = 32
 KERNELS = ("gaussian", "rbf", "linear", "polynomial", "poly")
 INITS = ("input", "nearest", "kwok-tsang")
 PREIMAGES = ("fixed-point", "learned", "kwok-tsang")
-EIGEN_SOLVERS = ("auto", "dense", "lanczos", "arpack")
+EIGEN_SOLVERS = ("auto", "dense", "block", "lanczos", "arpack")
 
 
 class _Persistent(BaseDenoiser):
@@ -263,8 +263,10 @@ class KernelPCADenoiser(_Persistent):
     init : {"input", "nearest", "kwok-tsang"}, default="input"
         Start of the fixed point: the noisy pose, the nearest training pose, or the
         Kwok–Tsang pre-image (with ``n_neighbors``).
-    eigen_solver : {"auto", "dense", "lanczos"}, default="auto"
-        ``auto``: Lanczos when ``n_samples > 600`` and ``10 n_components < n_samples``.
+    eigen_solver : {"auto", "dense", "block", "lanczos"}, default="auto"
+        ``block``: thick-restart block Krylov (products with blocks of vectors as GEMMs);
+        ``lanczos``: single-vector Krylov–Schur; ``auto``: block when ``n_samples > 600`` and
+        ``10 n_components < n_samples``, dense otherwise.
     n_jobs : int or None, default=None
         Threads for fit and de-noise; ``None`` or -1: all cores. Results do not depend on it.
     preimage : {"fixed-point", "learned", "kwok-tsang"}, default="fixed-point"

@@ -1,19 +1,20 @@
 //! Top-k eigenpairs of symmetric matrices with faer: a dense self-adjoint eigendecomposition,
-//! or a partial (restarted Lanczos / Krylov–Schur) solver when k is much smaller than n.
+//! a thick-restart block Krylov solver built on GEMM (the default when k is much smaller than
+//! n), or faer's partial single-vector Krylov–Schur (Lanczos) solver.
+
+mod block;
 
 use faer::{
-    Accum, Col, Mat, MatMut, MatRef, Par,
+    Col, Mat, MatMut, MatRef, Par,
     diag::Diag,
     dyn_stack::{MemBuffer, MemStack, StackReq},
     linalg::evd::{ComputeEigenvectors, self_adjoint_evd, self_adjoint_evd_scratch},
-    linalg::matmul::matmul,
     matrix_free::LinOp,
     matrix_free::eigen::{
         PartialEigenParams, partial_self_adjoint_eigen, partial_self_adjoint_eigen_scratch,
     },
 };
 use ndarray::{Array1, Array2, ArrayView2};
-use rayon::prelude::*;
 
 use crate::error::{GkpcaError, Result, invalid};
 
@@ -22,31 +23,35 @@ use crate::error::{GkpcaError, Result, invalid};
 /// # Example
 /// ```
 /// use gkpca::EigenSolver;
-/// assert_eq!(EigenSolver::Auto.resolve(5000, 32), EigenSolver::Lanczos);
+/// assert_eq!(EigenSolver::Auto.resolve(5000, 32), EigenSolver::Block);
 /// assert_eq!(EigenSolver::Auto.resolve(300, 32), EigenSolver::Dense);
 /// ```
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum EigenSolver {
-    /// Dense for small matrices or many components, Lanczos otherwise.
+    /// Dense for small matrices or many components, block Krylov otherwise.
     Auto,
     /// Full dense self-adjoint eigendecomposition, O(n³).
     Dense,
-    /// Partial Krylov solver for the k largest eigenpairs, O(n²·k) per restart.
+    /// faer's partial single-vector Krylov–Schur solver for the k largest eigenpairs; one
+    /// matrix-vector product (a full pass over the matrix) per Krylov vector.
     Lanczos,
+    /// Thick-restart block Krylov: products with blocks of 16–64 vectors as GEMMs, full
+    /// reorthogonalisation, Rayleigh–Ritz; residuals at most 1e-10 of the largest eigenvalue.
+    Block,
 }
 
 impl EigenSolver {
-    /// The concrete solver `Auto` picks for an `n × n` matrix and `k` eigenpairs: Lanczos when
-    /// `n > 600` and `10·k < n`, dense otherwise.
+    /// The concrete solver `Auto` picks for an `n × n` matrix and `k` eigenpairs: block Krylov
+    /// when `n > 600` and `10·k < n`, dense otherwise.
     pub fn resolve(self, n: usize, k: usize) -> EigenSolver {
         match self {
-            EigenSolver::Auto if n > 600 && 10 * k < n => EigenSolver::Lanczos,
+            EigenSolver::Auto if n > 600 && 10 * k < n => EigenSolver::Block,
             EigenSolver::Auto => EigenSolver::Dense,
             other => other,
         }
     }
 
-    /// Parses "auto", "dense" or "lanczos" (also "arpack").
+    /// Parses "auto", "dense", "block" or "lanczos" (also "arpack").
     ///
     /// # Example
     /// ```
@@ -57,9 +62,12 @@ impl EigenSolver {
             "auto" => Ok(EigenSolver::Auto),
             "dense" => Ok(EigenSolver::Dense),
             "lanczos" | "arpack" => Ok(EigenSolver::Lanczos),
+            "block" => Ok(EigenSolver::Block),
             other => Err(invalid(
                 "eigen_solver",
-                format!("unknown solver {other:?}; expected \"auto\", \"dense\" or \"lanczos\""),
+                format!(
+                    "unknown solver {other:?}; expected \"auto\", \"dense\", \"block\" or \"lanczos\""
+                ),
             )),
         }
     }
@@ -69,7 +77,8 @@ impl EigenSolver {
 /// as the columns of the returned `n × k` matrix, each with its largest-magnitude entry positive
 /// (a deterministic sign convention).
 ///
-/// Lanczos falls back to the dense solver when it does not converge on all `k` pairs.
+/// Block Krylov and Lanczos fall back to the dense solver when they do not converge on all `k`
+/// pairs.
 ///
 /// # Example
 /// ```
@@ -119,6 +128,10 @@ pub fn top_eigenpairs(
     let m = MatRef::from_column_major_slice(a.as_slice().expect("contiguous"), n, n);
     let (mut vals, mut vecs) = match solver.resolve(n, k) {
         EigenSolver::Lanczos => match lanczos(m, k) {
+            Some(pair) => pair,
+            None => dense(m, k)?,
+        },
+        EigenSolver::Block => match block::block_krylov(m, k) {
             Some(pair) => pair,
             None => dense(m, k)?,
         },
@@ -180,8 +193,6 @@ struct BlockedSym<'a> {
     count: std::sync::atomic::AtomicUsize,
 }
 
-const MATVEC_ROWS: usize = 256;
-
 impl LinOp<f64> for BlockedSym<'_> {
     fn apply_scratch(&self, _rhs_ncols: usize, _par: Par) -> StackReq {
         StackReq::EMPTY
@@ -201,30 +212,7 @@ impl LinOp<f64> for BlockedSym<'_> {
     ) {
         self.count
             .fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-        let n = self.m.nrows();
-        let c = rhs.ncols();
-        let blocks: Vec<Mat<f64>> = (0..n.div_ceil(MATVEC_ROWS))
-            .into_par_iter()
-            .map(|b| {
-                let r0 = b * MATVEC_ROWS;
-                let r1 = (r0 + MATVEC_ROWS).min(n);
-                let mut o = Mat::<f64>::zeros(r1 - r0, c);
-                matmul(
-                    o.as_mut(),
-                    Accum::Replace,
-                    self.m.subrows(r0, r1 - r0),
-                    rhs,
-                    1.0,
-                    Par::Seq,
-                );
-                o
-            })
-            .collect();
-        for (b, o) in blocks.iter().enumerate() {
-            out.as_mut()
-                .subrows_mut(b * MATVEC_ROWS, o.nrows())
-                .copy_from(o);
-        }
+        out.copy_from(block::mul_rows(self.m, rhs));
     }
     fn conj_apply(
         &self,
@@ -251,13 +239,8 @@ fn lanczos(m: MatRef<'_, f64>, k: usize) -> Option<(Array1<f64>, Array2<f64>)> {
     };
     // A fixed, deterministic start vector that is not the constant vector (the null vector of
     // a centred kernel matrix).
-    let mut state = 0x9E37_79B9_7F4A_7C15u64;
-    let v0 = Col::<f64>::from_fn(n, |_| {
-        state ^= state << 13;
-        state ^= state >> 7;
-        state ^= state << 17;
-        (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
-    });
+    let mut rng = block::Stream::new();
+    let v0 = Col::<f64>::from_fn(n, |_| rng.next());
     let norm = v0.norm_l2();
     let v0 = v0 * faer::Scale(1.0 / norm);
     let mut vecs = Mat::<f64>::zeros(n, k);
@@ -275,7 +258,7 @@ fn lanczos(m: MatRef<'_, f64>, k: usize) -> Option<(Array1<f64>, Array2<f64>)> {
         MemStack::new(&mut buf),
         params,
     );
-    if std::env::var_os("GKPCA_DEBUG_LANCZOS").is_some() {
+    if debug() {
         eprintln!(
             "lanczos: n={n} k={k} products={}",
             op.count.load(std::sync::atomic::Ordering::Relaxed)
@@ -287,6 +270,11 @@ fn lanczos(m: MatRef<'_, f64>, k: usize) -> Option<(Array1<f64>, Array2<f64>)> {
     let vals = Array1::from(vals);
     let vecs = Array2::from_shape_fn((n, k), |(r, c)| vecs[(r, c)]);
     Some((vals, vecs))
+}
+
+/// Whether `GKPCA_DEBUG_EIGEN` asks for the iterative solvers' product counts on stderr.
+fn debug() -> bool {
+    std::env::var_os("GKPCA_DEBUG_EIGEN").is_some()
 }
 
 /// Flips each column so that its largest-magnitude entry (first on ties) is positive.

@@ -9,7 +9,7 @@
 //! - [`preimages`]: the Kwok–Tsang pre-image and the input-space regularised fixed point;
 //!   [`preimage_learned`]: the learned (kernel ridge regression) pre-image.
 //! - [`pca`]: linear PCA, the baseline de-noiser.
-//! - [`eigen`]: top-k eigenpairs (dense or Lanczos) with faer.
+//! - [`eigen`]: top-k eigenpairs with faer: dense, block Krylov (GEMM-based) or Lanczos.
 //! - [`error`]: the error type; bad input never panics.
 //! - [`model`]: model files shared with the Python package ([`Model`]); [`npy`]: `.npy` matrices.
 //!

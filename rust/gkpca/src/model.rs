@@ -155,6 +155,7 @@ fn solver_name(s: EigenSolver) -> &'static str {
         EigenSolver::Auto => "auto",
         EigenSolver::Dense => "dense",
         EigenSolver::Lanczos => "lanczos",
+        EigenSolver::Block => "block",
     }
 }
 

@@ -205,7 +205,7 @@ proptest! {
 }
 
 #[test]
-fn lanczos_agrees_with_dense() {
+fn iterative_solvers_agree_with_dense() {
     let n = 700;
     let x = Array2::from_shape_fn((n, 3), |(i, j)| {
         ((i * (j + 2)) as f64 * 0.013).sin() * (j + 1) as f64
@@ -222,17 +222,20 @@ fn lanczos_agrees_with_dense() {
         )
         .unwrap()
     };
-    let (d, l) = (fit(EigenSolver::Dense), fit(EigenSolver::Lanczos));
-    assert_eq!(EigenSolver::Auto.resolve(n, 10), EigenSolver::Lanczos);
-    for (a, b) in d.eigenvalues().iter().zip(l.eigenvalues().iter()) {
-        assert!((a - b).abs() <= 1e-8 * a.abs(), "{a} vs {b}");
+    assert_eq!(EigenSolver::Auto.resolve(n, 10), EigenSolver::Block);
+    let d = fit(EigenSolver::Dense);
+    for solver in [EigenSolver::Lanczos, EigenSolver::Block] {
+        let l = fit(solver);
+        for (a, b) in d.eigenvalues().iter().zip(l.eigenvalues().iter()) {
+            assert!((a - b).abs() <= 1e-8 * a.abs(), "{solver:?}: {a} vs {b}");
+        }
+        let (bd, bl) = (
+            d.transform(x.view()).unwrap(),
+            l.transform(x.view()).unwrap(),
+        );
+        let err = (&bd - &bl).mapv(f64::abs).fold(0.0f64, |m, &v| m.max(v));
+        assert!(err < 1e-6, "{solver:?}: projection difference {err}");
     }
-    let (bd, bl) = (
-        d.transform(x.view()).unwrap(),
-        l.transform(x.view()).unwrap(),
-    );
-    let err = (&bd - &bl).mapv(f64::abs).fold(0.0f64, |m, &v| m.max(v));
-    assert!(err < 1e-6, "projection difference {err}");
 }
 
 #[test]

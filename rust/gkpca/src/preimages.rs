@@ -757,6 +757,75 @@ struct PoseState {
     converged: bool,
 }
 
+/// Basis rows per tile of the fused fixed-point sums: a tile of the basis and of the kernel
+/// rows stay in cache between the two GEMMs that use them.
+const SUM_TILE: usize = 512;
+
+/// The fixed point's sums for a batch `z` (poses `active` of the expansion `gamma`):
+/// `num = Σ_j w_j b_j`, `den = Σ_j w_j` and `Σ_j |w_j|` with `w_j = γ_j k(z, b_j)`.
+struct KernelSums {
+    num: Array2<f64>,
+    den: Vec<f64>,
+    den_abs: Vec<f64>,
+}
+
+/// [`KernelSums`] over tiles of [`SUM_TILE`] basis rows: per tile one GEMM for the dot
+/// products, the kernel map and the weights, one GEMM accumulating into `num`, so the kernel
+/// rows are never materialised in full (sequential; batches run in parallel).
+fn weighted_kernel_sums<P: Projector + ?Sized>(
+    model: &P,
+    z: &Array2<f64>,
+    gamma: &Array2<f64>,
+    active: &[usize],
+) -> KernelSums {
+    let basis = model.basis();
+    let bsq = model.basis_sq_norms();
+    let bsq = bsq.to_slice().expect("contiguous");
+    let bdata = basis.as_slice().expect("standard layout");
+    let (a, d) = z.dim();
+    let m = basis.nrows();
+    let zsq = kernel::row_sq_norms(z.view());
+    let zm = MatRef::from_row_major_slice(z.as_slice().expect("contiguous"), a, d);
+    let mut num = Array2::<f64>::zeros((a, d));
+    let mut den = vec![0.0; a];
+    let mut den_abs = vec![0.0; a];
+    let mut tile = vec![0.0; a * SUM_TILE.min(m)];
+    for c0 in (0..m).step_by(SUM_TILE) {
+        let t = SUM_TILE.min(m - c0);
+        let bt = MatRef::from_row_major_slice(&bdata[c0 * d..(c0 + t) * d], t, d);
+        let w = &mut tile[..a * t];
+        matmul(
+            MatMut::from_row_major_slice_mut(w, a, t),
+            Accum::Replace,
+            zm,
+            bt.transpose(),
+            1.0,
+            Par::Seq,
+        );
+        for (r, row) in w.chunks_exact_mut(t).enumerate() {
+            model.kernel().eval_dots(row, zsq[r], &bsq[c0..c0 + t]);
+            let g = gamma.slice(s![active[r], c0..c0 + t]);
+            let (mut s, mut s_abs) = (den[r], den_abs[r]);
+            for (v, &gi) in row.iter_mut().zip(g) {
+                *v *= gi;
+                s += *v;
+                s_abs += v.abs();
+            }
+            den[r] = s;
+            den_abs[r] = s_abs;
+        }
+        matmul(
+            MatMut::from_row_major_slice_mut(num.as_slice_mut().expect("contiguous"), a, d),
+            Accum::Add,
+            MatRef::from_row_major_slice(w, a, t),
+            bt,
+            1.0,
+            Par::Seq,
+        );
+    }
+    KernelSums { num, den, den_abs }
+}
+
 pub(crate) fn iterate<P: Projector + ?Sized>(
     model: &P,
     xb: ArrayView2<'_, f64>,
@@ -802,29 +871,21 @@ pub(crate) fn iterate<P: Projector + ?Sized>(
         for (r, &i) in active.iter().enumerate() {
             z.row_mut(r).assign(&states[i].z);
         }
-        let mut w = kernel_rows_of(model, &z);
-        let mut den = vec![0.0; active.len()];
-        let mut collapsed = vec![false; active.len()];
-        for (r, &i) in active.iter().enumerate() {
-            let g = e.gamma.row(i);
-            let mut wr = w.row_mut(r);
-            let (mut s, mut s_abs) = (0.0, 0.0);
-            for (v, &gi) in wr.iter_mut().zip(g.iter()) {
-                *v *= gi;
-                s += *v;
-                s_abs += v.abs();
-            }
-            den[r] = s;
-            if c > 0.0 {
-                let (t, t_abs) = (s + c, s_abs + c);
-                collapsed[r] = !(t.is_finite() && t.abs() > COLLAPSE_RTOL * t_abs);
-            } else {
-                collapsed[r] = !(s.is_finite()
-                    && s.abs() > COLLAPSE_RTOL * s_abs
-                    && s_abs > f64::MIN_POSITIVE);
-            }
-        }
-        let num = weighted_sum(&w, basis);
+        let sums = weighted_kernel_sums(model, &z, &e.gamma, &active);
+        let num = sums.num;
+        let den = sums.den;
+        let collapsed: Vec<bool> = den
+            .iter()
+            .zip(&sums.den_abs)
+            .map(|(&s, &s_abs)| {
+                if c > 0.0 {
+                    let (t, t_abs) = (s + c, s_abs + c);
+                    !(t.is_finite() && t.abs() > COLLAPSE_RTOL * t_abs)
+                } else {
+                    !(s.is_finite() && s.abs() > COLLAPSE_RTOL * s_abs && s_abs > f64::MIN_POSITIVE)
+                }
+            })
+            .collect();
         let mut still = Vec::with_capacity(active.len());
         for (r, &i) in active.iter().enumerate() {
             let st = &mut states[i];

@@ -328,6 +328,17 @@ pub(crate) fn select_with(
     chunk: usize,
     blocked: bool,
 ) -> Result<Selected> {
+    select_tuned(x, kernel, opts, chunk, blocked.then(blocked::Tune::default))
+}
+
+/// [`select_with`] with the blocked greedy's sizes given (`None`: step by step).
+pub(crate) fn select_tuned(
+    x: ArrayView2<'_, f64>,
+    kernel: &KernelSpec,
+    opts: &SelectOptions,
+    chunk: usize,
+    tune: Option<blocked::Tune>,
+) -> Result<Selected> {
     check_matrix("x", x)?;
     let kernel = kernel.validated()?;
     let n = x.nrows();
@@ -341,8 +352,6 @@ pub(crate) fn select_with(
         chunk: chunk.max(1),
     };
     let mut st = State::new(&prob, m_cap)?;
-    let mut block =
-        (blocked && opts.selection == Selection::Greedy).then(|| blocked::Blocked::new(m_cap));
     let mut rng = SplitMix64::new(opts.seed);
     let mut perm: Vec<usize> = Vec::new();
     let mut perm_pos = 0;
@@ -361,48 +370,49 @@ pub(crate) fn select_with(
         factor: Array2::zeros((0, 0)),
         stop: StopReason::Exhausted,
     };
-    loop {
-        if out.indices.len() == m_cap {
-            out.stop = StopReason::Count;
-            break;
-        }
-        let pivot = match opts.selection {
-            Selection::Greedy => st.greedy_pivot(),
-            Selection::Lookahead { steps } => st.lookahead_pivot(&prob, steps),
-            Selection::RpCholesky => st.sampled_pivot(&prob, &mut rng),
-            Selection::Uniform => {
-                let mut found = None;
-                while perm_pos < n {
-                    let i = perm[perm_pos];
-                    perm_pos += 1;
-                    if st.selectable(i) {
-                        found = Some(i);
-                        break;
-                    }
-                }
-                found
+    if let (Some(tune), Selection::Greedy) = (tune, opts.selection) {
+        blocked::greedy(&prob, &mut st, opts, m_cap, tune, &mut out);
+    } else {
+        loop {
+            if out.indices.len() == m_cap {
+                out.stop = StopReason::Count;
+                break;
             }
-        };
-        let Some(p) = pivot else {
-            out.stop = StopReason::Exhausted;
-            break;
-        };
-        match block.as_mut() {
-            Some(b) => b.commit(&mut st, &prob, p),
-            None => st.commit(&prob, p),
-        }
-        let total = st.total();
-        let mean = total.sum / n as f64;
-        out.indices.push(p);
-        out.residual_mean.push(mean);
-        out.residual_max.push(total.max);
-        if opts.tol_max.is_some_and(|t| total.max <= t) {
-            out.stop = StopReason::TolMax;
-            break;
-        }
-        if opts.tol_mean.is_some_and(|t| mean <= t) {
-            out.stop = StopReason::TolMean;
-            break;
+            let pivot = match opts.selection {
+                Selection::Greedy => st.greedy_pivot(),
+                Selection::Lookahead { steps } => st.lookahead_pivot(&prob, steps),
+                Selection::RpCholesky => st.sampled_pivot(&prob, &mut rng),
+                Selection::Uniform => {
+                    let mut found = None;
+                    while perm_pos < n {
+                        let i = perm[perm_pos];
+                        perm_pos += 1;
+                        if st.selectable(i) {
+                            found = Some(i);
+                            break;
+                        }
+                    }
+                    found
+                }
+            };
+            let Some(p) = pivot else {
+                out.stop = StopReason::Exhausted;
+                break;
+            };
+            st.commit(&prob, p);
+            let total = st.total();
+            let mean = total.sum / n as f64;
+            out.indices.push(p);
+            out.residual_mean.push(mean);
+            out.residual_max.push(total.max);
+            if opts.tol_max.is_some_and(|t| total.max <= t) {
+                out.stop = StopReason::TolMax;
+                break;
+            }
+            if opts.tol_mean.is_some_and(|t| mean <= t) {
+                out.stop = StopReason::TolMean;
+                break;
+            }
         }
     }
     let m = st.t;

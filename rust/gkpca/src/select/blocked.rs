@@ -1,250 +1,451 @@
-//! Blocked exact greedy selection: the same pivots, factor and residuals as the step-by-step
-//! greedy of the parent module, bit for bit, with the factor read once per block instead of
-//! once per step.
+//! Blocked exact greedy selection: the same pivots, factor, residuals and residual curves as
+//! the step-by-step greedy of the parent module, bit for bit, with the factor read once per
+//! block instead of once per step.
 //!
-//! A block starts at step `t0` with the `b` selectable frames of largest residual as
-//! candidates `C`. One pass over the factor computes, for every row `r` and candidate `c`, the
-//! partial residual column `R[r, c] = k(x_r, x_c) - Σ_{j<t0} G[r, j] G[c, j]` (a register-
-//! blocked GEMM, each entry accumulated in the same order, with the same operations, as the
-//! step-by-step update; no fused multiply-add, so every SIMD width gives the same bits). While
-//! the greedy pivot (the largest residual over *all* frames, computed exactly as before) is a
-//! candidate, its column is finished with the few columns added since `t0` and committed; when
-//! the pivot is not a candidate, a new block starts. The order of pivots is therefore exactly
-//! that of plain greedy: blocking only decides which arithmetic is shared.
+//! Residuals only decrease, so a frame whose residual is at most a threshold `θ` cannot be the
+//! greedy pivot while some frame's residual exceeds `θ`. A block starting at step `t0` picks
+//! `θ` so that a few thousand frames (the *active* rows `A`, sorted by index) lie above it,
+//! copies their factor rows into a compact panel, and runs plain greedy on `A` alone (one
+//! kernel column and one small GEMV over `|A|` rows per step) for as long as the largest
+//! active residual exceeds `θ`: that frame is then the largest over *all* frames (lowest
+//! index on ties), so the pivots are exactly those of plain greedy. When the block ends (the
+//! largest active residual fell to `θ`, the count or the residual tolerance is reached, or the
+//! block is full), the other rows catch up on the block's `s` pivots at once: a register-
+//! blocked GEMM `k(x_r, x_c) - Σ_{j<t0} G[r, j] G[c, j]` for the `s` pivot columns (the factor
+//! read once), then the small triangle of in-block columns and the residual updates, column by
+//! column. Every factor entry is accumulated in the same order, with the same operations, as
+//! the step-by-step update (no fused multiply-add, so every SIMD width gives the same bits),
+//! and the residual statistics of every step are summed over rows in the same order, so the
+//! curves are bit-identical too. A mean-residual tolerance is only known after the catch-up;
+//! if it holds at a step inside the block, the later steps are undone.
+
+use std::time::Instant;
 
 use rayon::prelude::*;
 
-use super::{Problem, State, finish_column};
-use crate::kernel::{Kernel, KernelSpec};
+use super::{Problem, SelectOptions, Selected, State, Stats, StopReason, new_column};
+use crate::kernel::{self, Kernel, KernelSpec};
 
-/// Largest number of candidates.
-const B_MAX: usize = 128;
-/// Candidate columns may take at most this many bytes, and at most `1/R_FRACTION` of the
-/// factor's memory (but at least [`B_MIN`] columns).
-const R_BYTES: usize = 1 << 30;
-const R_FRACTION: usize = 16;
-const B_MIN: usize = 16;
-/// At a new block, the leaders by residual admitted as new candidates, as a fraction of the
-/// slots (1: the candidates become exactly the top frames; smaller values keep more old
-/// candidates but make blocks shorter; 1 measured fastest).
-const ENTER_FRACTION: f64 = 1.0;
 /// Candidates are handled in groups of this many (the widest register tile's width).
 const GROUP: usize = 8;
+/// Largest number of steps in one block (the catch-up's GEMM width).
+const S_MAX: usize = 256;
+/// Smallest block capacity (steps).
+const S_MIN: usize = 16;
+/// The catch-up's `N × s` partial columns may take at most `1/R_FRACTION` of the factor's
+/// memory (and at most [`R_BYTES`]), but room for at least [`S_MIN`] steps.
+const R_FRACTION: usize = 10;
+const R_BYTES: usize = 1 << 30;
+/// Active rows per block: `N / ACTIVE_DIV`, at least [`ACTIVE_MIN`].
+const ACTIVE_DIV: usize = 32;
+const ACTIVE_MIN: usize = 512;
+/// Active rows processed together, sequentially, by one task of a block step.
+const ACHUNK: usize = 256;
 
-/// The candidates of the current block and their partial residual columns.
-pub(super) struct Blocked {
-    /// The frame held by each slot (`None`: free).
-    slot: Vec<Option<usize>>,
-    /// Factor columns already subtracted from each slot's column.
-    applied: Vec<usize>,
-    /// `n × nslots` partial residual columns, chunk-major: the rows of chunk `k` (`len` rows)
-    /// occupy `[k·chunk·ns, k·chunk·ns + len·ns)`, column-major inside the chunk.
-    r: Vec<f64>,
-    m_cap: usize,
-    debug: bool,
-    /// Statistics: blocks started, candidate columns computed from scratch, pivots taken
-    /// from the candidates.
-    blocks: usize,
-    fresh: usize,
-    hits: usize,
-    enter_frac: f64,
-    work_gemm: f64,
-    work_kernel: f64,
+/// Sizes of the blocked greedy; `None` chooses from N and M (tests vary them).
+#[derive(Debug, Clone, Copy, Default)]
+pub(crate) struct Tune {
+    /// Active rows per block.
+    pub active: Option<usize>,
+    /// Largest number of steps per block.
+    pub steps: Option<usize>,
 }
 
-impl Blocked {
-    pub(super) fn new(m_cap: usize) -> Blocked {
-        Blocked {
-            slot: Vec::new(),
-            applied: Vec::new(),
-            r: Vec::new(),
-            m_cap,
-            debug: std::env::var_os("GKPCA_DEBUG_SELECT").is_some(),
-            blocks: 0,
-            fresh: 0,
-            hits: 0,
-            enter_frac: ENTER_FRACTION,
-            work_gemm: 0.0,
-            work_kernel: 0.0,
+impl Tune {
+    /// The largest number of steps per block for `n` rows and at most `m_cap` steps (a
+    /// multiple of [`GROUP`]).
+    fn steps_for(&self, n: usize, m_cap: usize) -> usize {
+        if let Some(s) = self.steps {
+            return s.max(1);
         }
+        let by_mem = (R_BYTES / (8 * n.max(1))).min(m_cap / R_FRACTION);
+        let s = by_mem.clamp(S_MIN, S_MAX);
+        (s / GROUP).max(1) * GROUP
     }
 
-    /// The number of candidate slots for `n` rows (a multiple of [`GROUP`]).
-    fn slots_for(&self, n: usize) -> usize {
-        let by_mem = R_BYTES / (8 * n.max(1));
-        let b = by_mem.min(self.m_cap / R_FRACTION).clamp(B_MIN, B_MAX);
-        (b / GROUP) * GROUP
+    fn active_for(&self, n: usize) -> usize {
+        if let Some(a) = self.active {
+            return a.max(1);
+        }
+        env_usize("GKPCA_SELECT_ACTIVE").unwrap_or((n / ACTIVE_DIV).max(ACTIVE_MIN))
     }
+}
 
-    /// Commits pivot `p` (the greedy pivot of `st`) exactly as `State::commit` would.
-    pub(super) fn commit(&mut self, st: &mut State, prob: &Problem<'_>, p: usize) {
-        let slot = match self.slot.iter().position(|&c| c == Some(p)) {
-            Some(s) => s,
-            None => {
-                self.rebuild(st, prob);
-                self.slot
-                    .iter()
-                    .position(|&c| c == Some(p))
-                    .expect("the greedy pivot is a candidate of a new block")
-            }
+fn env_usize(name: &str) -> Option<usize> {
+    std::env::var(name).ok().and_then(|v| v.parse().ok())
+}
+
+/// Where the time of a run went (printed with `GKPCA_DEBUG_SELECT=1`).
+#[derive(Debug, Default)]
+struct Profile {
+    blocks: usize,
+    block_steps: usize,
+    plain_steps: usize,
+    undone: usize,
+    active_rows: usize,
+    threshold_s: f64,
+    gather_s: f64,
+    step_s: f64,
+    gemm_s: f64,
+    tri_s: f64,
+    gemm_flop: f64,
+    kernel_flop: f64,
+    step_flop: f64,
+}
+
+/// Greedy selection (the rule of `Selection::Greedy`) from the initial state `st`, blocked;
+/// fills `out` (indices, curves, stop reason) and leaves the factor and residuals in `st`.
+pub(super) fn greedy(
+    prob: &Problem<'_>,
+    st: &mut State,
+    opts: &SelectOptions,
+    m_cap: usize,
+    tune: Tune,
+    out: &mut Selected,
+) {
+    let n = st.n;
+    let debug = std::env::var_os("GKPCA_DEBUG_SELECT").is_some();
+    let mut prof = Profile::default();
+    let t_all = Instant::now();
+    // The whole factor, zero-filled: the entries of selected rows in later columns stay 0.
+    st.cols.resize(n * m_cap, 0.0);
+    let s_cap = tune.steps_for(n, m_cap);
+    let a_target = tune.active_for(n);
+    let mut r: Vec<f64> = Vec::new();
+    let mut apos: Vec<usize> = Vec::new();
+    loop {
+        let t0 = st.t;
+        if t0 == m_cap {
+            out.stop = StopReason::Count;
+            break;
+        }
+        let Some(p0) = st.greedy_pivot() else {
+            out.stop = StopReason::Exhausted;
+            break;
         };
-        self.hits += 1;
+        let tt = Instant::now();
+        let theta = threshold(&st.d, a_target).max(st.rank_tol);
+        let active: Vec<usize> = (0..n).filter(|&i| st.d[i] > theta).collect();
+        prof.threshold_s += tt.elapsed().as_secs_f64();
+        if active.is_empty() {
+            // Ties at the top: one step over all rows.
+            plain_step(prob, st, p0);
+            prof.plain_steps += 1;
+            out.indices.push(p0);
+            if record_curve(out, opts, st.total(), n) {
+                break;
+            }
+            continue;
+        }
+        if r.is_empty() {
+            r = vec![0.0; n * s_cap];
+            apos = vec![usize::MAX; n];
+        }
+        let s_max = s_cap.min(m_cap - t0);
+        let mut blk = Block::start(st, &active, s_max, &mut prof);
+        blk.run(prob, st, opts, theta, m_cap, &mut prof);
+        for (a, &i) in active.iter().enumerate() {
+            apos[i] = a;
+        }
+        let stats = blk.catch_up(prob, st, &mut r, s_cap, &apos, &mut prof);
+        for &i in &active {
+            apos[i] = usize::MAX;
+        }
+        prof.blocks += 1;
+        prof.block_steps += blk.piv.len();
+        prof.active_rows += active.len();
+        // The curves and stopping rules, step by step.
+        let s = blk.piv.len();
+        let mut stop_at = None;
+        for (c, &(pa, _)) in blk.piv.iter().enumerate() {
+            out.indices.push(active[pa]);
+            let total = Stats::combine(&stats.iter().map(|v| v[c]).collect::<Vec<_>>());
+            if record_curve(out, opts, total, n) {
+                stop_at = Some(c);
+                break;
+            }
+        }
+        let last = stop_at.unwrap_or(s - 1);
+        st.chunks = stats.iter().map(|v| v[last]).collect();
+        st.t = t0 + last + 1;
+        if last + 1 < s {
+            // A mean-residual tolerance held inside the block: undo the later steps.
+            for &(pa, _) in &blk.piv[last + 1..] {
+                st.selected[active[pa]] = false;
+            }
+            prof.undone += s - last - 1;
+            recompute_residuals(prob, st);
+        }
+        if stop_at.is_some() {
+            break;
+        }
+    }
+    if debug {
+        let p = &prof;
+        eprintln!(
+            "select: N {n}, {} steps in {} blocks (mean {:.1} steps, {:.0} active rows), {} plain \
+             steps, {} undone; {:.2} s total: threshold {:.2} s, gather {:.2} s, block steps {:.2} s \
+             ({:.1} GFLOP), catch-up GEMM {:.2} s ({:.1} GFLOP + {:.1} GFLOP kernel), triangle and \
+             stats {:.2} s",
+            p.block_steps,
+            p.blocks,
+            p.block_steps as f64 / p.blocks.max(1) as f64,
+            p.active_rows as f64 / p.blocks.max(1) as f64,
+            p.plain_steps,
+            p.undone,
+            t_all.elapsed().as_secs_f64(),
+            p.threshold_s,
+            p.gather_s,
+            p.step_s,
+            p.step_flop * 1e-9,
+            p.gemm_s,
+            p.gemm_flop * 1e-9,
+            p.kernel_flop * 1e-9,
+            p.tri_s,
+        );
+    }
+}
+
+/// Appends a step's mean and largest residual; returns whether a stopping rule holds (and
+/// sets the stop reason), in the order of the step-by-step loop.
+fn record_curve(out: &mut Selected, opts: &SelectOptions, total: Stats, n: usize) -> bool {
+    let mean = total.sum / n as f64;
+    out.residual_mean.push(mean);
+    out.residual_max.push(total.max);
+    if opts.tol_max.is_some_and(|t| total.max <= t) {
+        out.stop = StopReason::TolMax;
+        return true;
+    }
+    if opts.tol_mean.is_some_and(|t| mean <= t) {
+        out.stop = StopReason::TolMean;
+        return true;
+    }
+    false
+}
+
+/// One step over all rows (as `State::commit`, in the preallocated factor).
+fn plain_step(prob: &Problem<'_>, st: &mut State, p: usize) {
+    let n = st.n;
+    let t = st.t;
+    st.selected[p] = true;
+    let (old, rest) = st.cols.split_at_mut(n * t);
+    st.chunks = new_column(
+        prob,
+        old,
+        t,
+        &[],
+        p,
+        &st.selected,
+        &mut st.d,
+        &mut rest[..n],
+        st.rank_tol,
+    );
+    st.t += 1;
+}
+
+/// The `(a + 1)`-th largest residual (`-∞` when there are at most `a` rows).
+fn threshold(d: &[f64], a: usize) -> f64 {
+    if a >= d.len() {
+        return f64::NEG_INFINITY;
+    }
+    let mut v = d.to_vec();
+    let (_, nth, _) = v.select_nth_unstable_by(a, |x, y| y.total_cmp(x));
+    *nth
+}
+
+/// Residuals from the factor after undoing steps: `max(k(x_i, x_i), 0)` minus the squared
+/// factor entries one column at a time, clamped at 0 (0 for selected frames), as the steps
+/// computed them.
+fn recompute_residuals(prob: &Problem<'_>, st: &mut State) {
+    let n = st.n;
+    let t = st.t;
+    let chunk = prob.chunk;
+    let cols = &st.cols[..n * t];
+    let selected = &st.selected;
+    let sq = prob.x.sq;
+    st.d.par_chunks_mut(chunk).enumerate().for_each(|(ci, dc)| {
+        let r0 = ci * chunk;
+        for (i, v) in dc.iter_mut().enumerate() {
+            let r = r0 + i;
+            *v = prob.kern.eval_dot(sq[r], sq[r], sq[r]).max(0.0);
+        }
+        for j in 0..t {
+            let col = &cols[j * n + r0..j * n + r0 + dc.len()];
+            for (v, &g) in dc.iter_mut().zip(col) {
+                *v = (*v - g * g).max(0.0);
+            }
+        }
+        for (i, v) in dc.iter_mut().enumerate() {
+            if selected[r0 + i] {
+                *v = 0.0;
+            }
+        }
+    });
+}
+
+/// One block: the active rows' panel and the block's pivots.
+struct Block<'a> {
+    active: &'a [usize],
+    /// The active rows' factor, column-major (`active.len()` rows, `t0 + s_max` columns).
+    pnl: Vec<f64>,
+    /// The active rows' residuals and their value after each block step (`s_max × |A|`).
+    da: Vec<f64>,
+    hist: Vec<f64>,
+    /// The block step at which each active row was selected (`usize::MAX`: not selected).
+    sel_step: Vec<usize>,
+    /// The block's pivots: position in `active` and `√d_p`.
+    piv: Vec<(usize, f64)>,
+    t0: usize,
+    s_max: usize,
+}
+
+impl<'a> Block<'a> {
+    /// Copies the factor rows of `active` (in parallel over columns).
+    fn start(st: &State, active: &'a [usize], s_max: usize, prof: &mut Profile) -> Block<'a> {
+        let tt = Instant::now();
         let n = st.n;
-        let t = st.t;
-        let chunk = prob.chunk;
-        let ns = self.slot.len();
-        let from = self.applied[slot];
-        self.slot[slot] = None;
-        st.selected[p] = true;
-        let dp = st.d[p];
-        let sdp = dp.sqrt();
-        st.cols.resize(n * (t + 1), 0.0);
-        let (old, new) = st.cols.split_at_mut(n * t);
-        let old: &[f64] = old;
-        let selected = &st.selected;
-        let rank_tol = st.rank_tol;
-        st.chunks = new
-            .par_chunks_mut(chunk)
-            .zip(st.d.par_chunks_mut(chunk))
-            .zip(self.r.par_chunks_mut(chunk * ns))
+        let na = active.len();
+        let t0 = st.t;
+        let mut pnl = vec![0.0; na * (t0 + s_max)];
+        pnl[..na * t0]
+            .par_chunks_mut(na)
             .enumerate()
-            .map(|(ci, ((o, dc), rc))| {
-                let r0 = ci * chunk;
-                let len = o.len();
-                let col = &rc[slot * len..(slot + 1) * len];
-                o.copy_from_slice(col);
-                for j in from..t {
-                    let g = old[j * n + p];
-                    let cj = &old[j * n + r0..j * n + r0 + len];
-                    for (v, &cv) in o.iter_mut().zip(cj) {
-                        *v -= cv * g;
-                    }
+            .for_each(|(j, pc)| {
+                let col = &st.cols[j * n..(j + 1) * n];
+                for (v, &i) in pc.iter_mut().zip(active) {
+                    *v = col[i];
                 }
-                finish_column(o, dc, r0, p, sdp, selected, rank_tol)
-            })
-            .collect();
-        st.t += 1;
-        if self.debug && st.t == self.m_cap {
-            eprintln!(
-                "select: {} blocks, {} fresh candidate columns, {} pivots from candidates, \
-                 {:.1} GFLOP in blocks, {:.1} GFLOP kernel values",
-                self.blocks,
-                self.fresh,
-                self.hits,
-                self.work_gemm * 1e-9,
-                self.work_kernel * 1e-9
-            );
-        }
-    }
-
-    /// Starts a block at the current step: the candidates become the frames of largest
-    /// residual; candidates kept from the last block are brought up to date, new ones are
-    /// computed from scratch.
-    fn rebuild(&mut self, st: &State, prob: &Problem<'_>) {
-        let n = st.n;
-        let t = st.t;
-        self.blocks += 1;
-        if self.slot.is_empty() {
-            let ns = self.slots_for(n);
-            self.slot = vec![None; ns];
-            self.applied = vec![0; ns];
-            self.r = vec![0.0; n * ns];
-        }
-        let ns = self.slot.len();
-        // The new candidates: the `ns` selectable frames of largest residual (lowest index on
-        // ties), at most as many as steps remain.
-        let want = ns.min(self.m_cap.saturating_sub(t).max(1));
-        let d = &st.d;
-        let key = |a: &usize, c: &usize| d[*c].total_cmp(&d[*a]).then(a.cmp(c));
-        let mut top: Vec<usize> = (0..n).filter(|&i| st.selectable(i)).collect();
-        if top.len() > want {
-            top.select_nth_unstable_by(want - 1, key);
-            top.truncate(want);
-        }
-        top.sort_unstable_by(key);
-        // Admit the leaders (the pivot first) that are not candidates yet; candidates that
-        // stopped being selectable leave, then those of smallest residual make room.
-        let enter = ((ns as f64 * self.enter_frac) as usize).max(1);
-        let entrants: Vec<usize> = top
-            .iter()
-            .take(enter)
-            .copied()
-            .filter(|i| !self.slot.contains(&Some(*i)))
-            .collect();
-        for c in self.slot.iter_mut() {
-            if c.is_some_and(|i| !st.selectable(i)) {
-                *c = None;
-            }
-        }
-        let mut free: Vec<usize> = (0..ns).filter(|&s| self.slot[s].is_none()).collect();
-        if free.len() < entrants.len() {
-            let mut occupied: Vec<usize> = (0..ns).filter(|&s| self.slot[s].is_some()).collect();
-            occupied.sort_by(|&a, &b| {
-                let (i, j) = (self.slot[a].unwrap_or(0), self.slot[b].unwrap_or(0));
-                key(&i, &j)
             });
-            let need = entrants.len() - free.len();
-            for &s in occupied.iter().rev().take(need) {
-                self.slot[s] = None;
-                free.push(s);
-            }
-            free.sort_unstable();
-        }
-        let keep: Vec<usize> = (0..ns).filter(|&s| self.slot[s].is_some()).collect();
-        let mut fresh = Vec::new();
-        for (&i, &s) in entrants.iter().zip(&free) {
-            fresh.push(s);
-            self.slot[s] = Some(i);
-        }
-        self.fresh += fresh.len();
-        // Kept candidates: subtract the columns added since they were last updated (grouped
-        // by that step, normally one group).
-        let mut by_from: Vec<(usize, Vec<usize>)> = Vec::new();
-        for &s in &keep {
-            let a = self.applied[s];
-            match by_from.iter_mut().find(|(f, _)| *f == a) {
-                Some((_, v)) => v.push(s),
-                None => by_from.push((a, vec![s])),
-            }
-        }
-        for (from, slots) in by_from {
-            if from < t {
-                self.fill(st, prob, &slots, from, false);
-            }
-        }
-        if !fresh.is_empty() {
-            self.fill(st, prob, &fresh, 0, true);
-        }
-        for a in self.applied.iter_mut() {
-            *a = t;
+        let da = active.iter().map(|&i| st.d[i]).collect();
+        prof.gather_s += tt.elapsed().as_secs_f64();
+        Block {
+            active,
+            pnl,
+            da,
+            hist: vec![0.0; na * s_max],
+            sel_step: vec![usize::MAX; na],
+            piv: Vec::with_capacity(s_max),
+            t0,
+            s_max,
         }
     }
 
-    /// Brings the columns of `slots` from step `from` (with kernel values first when
-    /// `kernel`) to the current step, in parallel over the row chunks.
-    fn fill(&mut self, st: &State, prob: &Problem<'_>, slots: &[usize], from: usize, kernel: bool) {
-        let n = st.n;
-        let t1 = st.t;
+    /// Greedy steps on the active rows while their largest residual exceeds `theta`.
+    fn run(
+        &mut self,
+        prob: &Problem<'_>,
+        st: &mut State,
+        opts: &SelectOptions,
+        theta: f64,
+        m_cap: usize,
+        prof: &mut Profile,
+    ) {
+        let tt = Instant::now();
+        let na = self.active.len();
         let dim = prob.x.d;
-        // Pad to whole groups by repeating the last slot (it computes the same values twice).
-        let mut sl = slots.to_vec();
+        let (mut mx, mut am) = (f64::NEG_INFINITY, 0);
+        for (a, &v) in self.da.iter().enumerate() {
+            if v > mx {
+                (mx, am) = (v, a);
+            }
+        }
+        while mx > theta {
+            let s = self.piv.len();
+            let t = self.t0 + s;
+            let pa = am;
+            let p = self.active[pa];
+            st.selected[p] = true;
+            self.sel_step[pa] = s;
+            let sdp = self.da[pa].sqrt();
+            self.piv.push((pa, sdp));
+            let gp: Vec<f64> = (0..t).map(|j| self.pnl[j * na + pa]).collect();
+            let xp = &prob.x.data[p * dim..(p + 1) * dim];
+            let sqp = prob.x.sq[p];
+            let (old, rest) = self.pnl.split_at_mut(t * na);
+            let old: &[f64] = old;
+            let selected = &st.selected;
+            let active = self.active;
+            let parts: Vec<(f64, usize)> = rest[..na]
+                .par_chunks_mut(ACHUNK)
+                .zip(self.da.par_chunks_mut(ACHUNK))
+                .zip(self.hist[s * na..(s + 1) * na].par_chunks_mut(ACHUNK))
+                .enumerate()
+                .map(|(ci, ((o, dc), hc))| {
+                    let a0 = ci * ACHUNK;
+                    let rows = &active[a0..a0 + o.len()];
+                    kernel_values(prob, rows, xp, sqp, o);
+                    for (j, &g) in gp.iter().enumerate() {
+                        let col = &old[j * na + a0..j * na + a0 + o.len()];
+                        for (v, &cv) in o.iter_mut().zip(col) {
+                            *v -= cv * g;
+                        }
+                    }
+                    let (mut mx, mut am) = (f64::NEG_INFINITY, usize::MAX);
+                    for (l, (v, dv)) in o.iter_mut().zip(dc.iter_mut()).enumerate() {
+                        let r = rows[l];
+                        if selected[r] {
+                            *v = if r == p { sdp } else { 0.0 };
+                            *dv = 0.0;
+                        } else {
+                            *v /= sdp;
+                            *dv = (*dv - *v * *v).max(0.0);
+                        }
+                        hc[l] = *dv;
+                        if *dv > mx {
+                            (mx, am) = (*dv, a0 + l);
+                        }
+                    }
+                    (mx, am)
+                })
+                .collect();
+            prof.step_flop += (na * (2 * t + 2 * dim)) as f64;
+            (mx, am) = (f64::NEG_INFINITY, 0);
+            for (v, a) in parts {
+                if v > mx {
+                    (mx, am) = (v, a);
+                }
+            }
+            if t + 1 == m_cap || s + 1 == self.s_max {
+                break;
+            }
+            // Above θ the active maximum is the maximum over all rows: its tolerance is known.
+            if mx > theta && opts.tol_max.is_some_and(|tol| mx <= tol) {
+                break;
+            }
+        }
+        prof.step_s += tt.elapsed().as_secs_f64();
+    }
+
+    /// Brings every row to the end of the block: the other rows' factor entries for the block's
+    /// pivots (GEMM, then the in-block triangle), the active rows' entries from the panel.
+    /// Returns the statistics of every row chunk after every block step.
+    fn catch_up(
+        &self,
+        prob: &Problem<'_>,
+        st: &mut State,
+        r: &mut [f64],
+        ns: usize,
+        apos: &[usize],
+        prof: &mut Profile,
+    ) -> Vec<Vec<Stats>> {
+        let tt = Instant::now();
+        let n = st.n;
+        let na = self.active.len();
+        let t0 = self.t0;
+        let s = self.piv.len();
+        let dim = prob.x.d;
+        let chunk = prob.chunk;
+        // The partial columns of the pivots over all rows (slot c: the c-th pivot).
+        let mut sl: Vec<usize> = (0..s).collect();
         while !sl.len().is_multiple_of(GROUP) {
-            sl.push(*slots.last().expect("non-empty"));
+            sl.push(s - 1);
         }
         let nc = sl.len();
-        self.work_gemm += (n * (t1 - from) * nc) as f64 * 2.0;
-        if kernel {
-            self.work_kernel += (n * dim * nc) as f64 * 2.0;
-        }
-        let frame: Vec<usize> = sl
-            .iter()
-            .map(|&s| self.slot[s].expect("occupied slot"))
-            .collect();
-        // Packed candidate data: factor rows (t1 - from) × nc, coordinates d × nc, norms.
-        let mut bp = vec![0.0; (t1 - from) * nc];
-        for j in from..t1 {
-            for (c, &i) in frame.iter().enumerate() {
-                bp[(j - from) * nc + c] = st.cols[j * n + i];
+        let frame: Vec<usize> = sl.iter().map(|&c| self.active[self.piv[c].0]).collect();
+        let mut bp = vec![0.0; t0 * nc];
+        for j in 0..t0 {
+            for (c, &slot) in sl.iter().enumerate() {
+                bp[j * nc + c] = self.pnl[j * na + self.piv[slot].0];
             }
         }
         let mut xcp = vec![0.0; dim * nc];
@@ -254,28 +455,126 @@ impl Blocked {
             }
         }
         let sqc: Vec<f64> = frame.iter().map(|&i| prob.x.sq[i]).collect();
-        let args = Args {
-            kern: prob.kern,
-            x: prob.x.data,
-            sq: prob.x.sq,
-            dim,
-            cols: &st.cols[..n * t1],
-            n,
-            j0: from,
-            t1,
-            kernel,
-            bp: &bp,
-            xcp: &xcp,
-            sqc: &sqc,
-            nc,
-            slots: &sl,
-            ns: self.slot.len(),
-        };
-        let chunk = prob.chunk;
-        self.r
-            .par_chunks_mut(chunk * args.ns)
+        {
+            let args = Args {
+                kern: prob.kern,
+                x: prob.x.data,
+                sq: prob.x.sq,
+                dim,
+                cols: &st.cols[..n * t0],
+                n,
+                j0: 0,
+                t1: t0,
+                kernel: true,
+                bp: &bp,
+                xcp: &xcp,
+                sqc: &sqc,
+                nc,
+                slots: &sl,
+                ns,
+            };
+            r.par_chunks_mut(chunk * ns)
+                .enumerate()
+                .for_each(|(ci, rc)| fill_chunk(&args, ci * chunk, rc));
+        }
+        prof.gemm_flop += (2 * n * t0 * nc) as f64;
+        prof.kernel_flop += (2 * n * dim * nc) as f64;
+        prof.gemm_s += tt.elapsed().as_secs_f64();
+        let tt = Instant::now();
+        // The in-block triangle: bn[c·s + j] = G[p_c, t0 + j] for j < c.
+        let mut bn = vec![0.0; s * s];
+        for c in 0..s {
+            for j in 0..c {
+                bn[c * s + j] = self.pnl[(t0 + j) * na + self.piv[c].0];
+            }
+        }
+        let nchunks = n.div_ceil(chunk);
+        let mut per: Vec<Vec<&mut [f64]>> = (0..nchunks).map(|_| Vec::with_capacity(s)).collect();
+        for col in st.cols[t0 * n..(t0 + s) * n].chunks_exact_mut(n) {
+            for (k, part) in col.chunks_mut(chunk).enumerate() {
+                per[k].push(part);
+            }
+        }
+        let selected = &st.selected;
+        let rank_tol = st.rank_tol;
+        let stats = per
+            .into_par_iter()
+            .zip(st.d.par_chunks_mut(chunk))
+            .zip(r.par_chunks_mut(chunk * ns))
             .enumerate()
-            .for_each(|(ci, rc)| fill_chunk(&args, ci * chunk, rc));
+            .map(|(ci, ((mut gcols, dc), rc))| {
+                let r0 = ci * chunk;
+                let len = dc.len();
+                let lo = self.active.partition_point(|&i| i < r0);
+                let hi = self.active.partition_point(|&i| i < r0 + len);
+                let mut out = Vec::with_capacity(s);
+                for c in 0..s {
+                    let (done, cur) = gcols.split_at_mut(c);
+                    let o = &mut *cur[0];
+                    o.copy_from_slice(&rc[c * len..(c + 1) * len]);
+                    for (j, gj) in done.iter().enumerate() {
+                        let b = bn[c * s + j];
+                        for (v, &cv) in o.iter_mut().zip(gj.iter()) {
+                            *v -= cv * b;
+                        }
+                    }
+                    let sdp = self.piv[c].1;
+                    for (v, dv) in o.iter_mut().zip(dc.iter_mut()) {
+                        *v /= sdp;
+                        *dv = (*dv - *v * *v).max(0.0);
+                    }
+                    // Rows selected before the block: 0; active rows: their block values.
+                    for (l, (v, dv)) in o.iter_mut().zip(dc.iter_mut()).enumerate() {
+                        if selected[r0 + l] && apos[r0 + l] == usize::MAX {
+                            *v = 0.0;
+                            *dv = 0.0;
+                        }
+                    }
+                    for &i in &self.active[lo..hi] {
+                        let a = apos[i];
+                        o[i - r0] = self.pnl[(t0 + c) * na + a];
+                        dc[i - r0] = self.hist[c * na + a];
+                    }
+                    let mut stt = Stats::EMPTY;
+                    for (l, &v) in dc.iter().enumerate() {
+                        let i = r0 + l;
+                        let sel =
+                            selected[i] && (apos[i] == usize::MAX || self.sel_step[apos[i]] <= c);
+                        stt.push(i, v, sel, rank_tol);
+                    }
+                    out.push(stt);
+                }
+                out
+            })
+            .collect();
+        prof.tri_s += tt.elapsed().as_secs_f64();
+        stats
+    }
+}
+
+/// `out[l] = k(x_{rows[l]}, x_p)`, each dot product summed in order from `-0.0` as
+/// `kernel::dot` (eight rows at a time for independent chains).
+fn kernel_values(prob: &Problem<'_>, rows: &[usize], xp: &[f64], sqp: f64, out: &mut [f64]) {
+    let dim = prob.x.d;
+    let x = prob.x.data;
+    let mut i = 0;
+    while i + 8 <= rows.len() {
+        let xr: [&[f64]; 8] =
+            std::array::from_fn(|l| &x[rows[i + l] * dim..(rows[i + l] + 1) * dim]);
+        let mut acc = [-0.0f64; 8];
+        for (k, &pk) in xp.iter().enumerate() {
+            for l in 0..8 {
+                acc[l] += xr[l][k] * pk;
+            }
+        }
+        out[i..i + 8].copy_from_slice(&acc);
+        i += 8;
+    }
+    for l in i..rows.len() {
+        out[l] = kernel::dot(&x[rows[l] * dim..(rows[l] + 1) * dim], xp);
+    }
+    for (l, v) in out.iter_mut().enumerate() {
+        *v = prob.kern.eval_dot(*v, prob.x.sq[rows[l]], sqp);
     }
 }
 

@@ -964,6 +964,49 @@ mod tests {
             }
         }
 
+        /// Blocked greedy equals step-by-step greedy bit for bit (indices, factor, residuals,
+        /// both curves, stop reason) for random data, block sizes and active-row counts (blocks
+        /// ending on the threshold, on their size and on the count; ties handled by plain
+        /// steps), chunk sizes, thread counts and residual tolerances (a mean tolerance that
+        /// holds inside a block undoes the block's later steps).
+        #[test]
+        fn blocked_order_equals_plain_greedy(n in 5usize..160, d in 1usize..5, seed in 0u64..10_000,
+                                             sigma in 0.2f64..3.0, active in 1usize..80,
+                                             steps in 1usize..40, chunk in 1usize..70,
+                                             threads in 1usize..4, m_frac in 0.05f64..1.0,
+                                             tol in proptest::option::of(1e-4f64..0.3),
+                                             tol_mean in proptest::option::of(1e-4f64..0.3),
+                                             dup in 0usize..3) {
+            let mut x = data(n, d, seed);
+            if dup > 0 {
+                // Duplicated and lattice-like frames: exact ties and exhausted spans.
+                for i in 0..n / 3 {
+                    let src = x.row((i * 7) % n).to_owned();
+                    x.row_mut(n - 1 - i).assign(&src);
+                }
+                if dup == 2 {
+                    x.mapv_inplace(|v| v.round());
+                }
+            }
+            let m = ((m_frac * n as f64).ceil() as usize).clamp(1, n);
+            let o = SelectOptions { tol_max: tol, tol_mean, ..opts(Selection::Greedy, Some(m)) };
+            let tune = blocked::Tune { active: Some(active), steps: Some(steps) };
+            let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+            let k = gauss(sigma);
+            let (a, b) = pool.install(|| {
+                (
+                    select_tuned(x.view(), &k, &o, chunk, Some(tune)).unwrap(),
+                    select_tuned(x.view(), &k, &o, chunk, None).unwrap(),
+                )
+            });
+            prop_assert_eq!(&a.indices, &b.indices);
+            prop_assert_eq!(&a.factor, &b.factor);
+            prop_assert_eq!(&a.residuals, &b.residuals);
+            prop_assert_eq!(&a.residual_max, &b.residual_max);
+            prop_assert_eq!(&a.residual_mean, &b.residual_mean);
+            prop_assert_eq!(a.stop, b.stop);
+        }
+
         /// Stopping with n_basis = t yields the first t frames of the longer run, and each
         /// stopping rule is respected at the first step where it holds.
         #[test]

@@ -37,7 +37,7 @@ const S_MIN: usize = 16;
 const R_FRACTION: usize = 10;
 const R_BYTES: usize = 1 << 30;
 /// Active rows per block: `N / ACTIVE_DIV`, at least [`ACTIVE_MIN`].
-const ACTIVE_DIV: usize = 32;
+const ACTIVE_DIV: usize = 64;
 const ACTIVE_MIN: usize = 512;
 /// Active rows processed together, sequentially, by one task of a block step.
 const ACHUNK: usize = 256;
@@ -175,6 +175,12 @@ pub(super) fn greedy(
             }
             prof.undone += s - last - 1;
             recompute_residuals(prob, st);
+            let chunk = prob.chunk;
+            st.chunks =
+                st.d.chunks(chunk)
+                    .enumerate()
+                    .map(|(c, dc)| Stats::of(dc, c * chunk, &st.selected, st.rank_tol))
+                    .collect();
         }
         if stop_at.is_some() {
             break;
@@ -286,8 +292,10 @@ fn recompute_residuals(prob: &Problem<'_>, st: &mut State) {
 /// One block: the active rows' panel and the block's pivots.
 struct Block<'a> {
     active: &'a [usize],
-    /// The active rows' factor, column-major (`active.len()` rows, `t0 + s_max` columns).
+    /// The active rows' factor (`t0 + s_max` columns) in tiles of [`ACHUNK`] rows, each tile
+    /// column-major and contiguous (see [`Block::at`]).
     pnl: Vec<f64>,
+    cap: usize,
     /// The active rows' residuals and their value after each block step (`s_max × |A|`).
     da: Vec<f64>,
     hist: Vec<f64>,
@@ -300,20 +308,31 @@ struct Block<'a> {
 }
 
 impl<'a> Block<'a> {
+    /// The panel position of active row `a`, column `j`.
+    #[inline]
+    fn at(&self, a: usize, j: usize) -> usize {
+        let a0 = a - a % ACHUNK;
+        let lk = ACHUNK.min(self.active.len() - a0);
+        a0 * self.cap + j * lk + (a - a0)
+    }
+
     /// Copies the factor rows of `active` (in parallel over columns).
     fn start(st: &State, active: &'a [usize], s_max: usize, prof: &mut Profile) -> Block<'a> {
         let tt = Instant::now();
         let n = st.n;
         let na = active.len();
         let t0 = st.t;
-        let mut pnl = vec![0.0; na * (t0 + s_max)];
-        pnl[..na * t0]
-            .par_chunks_mut(na)
-            .enumerate()
-            .for_each(|(j, pc)| {
-                let col = &st.cols[j * n..(j + 1) * n];
-                for (v, &i) in pc.iter_mut().zip(active) {
-                    *v = col[i];
+        let cap = t0 + s_max;
+        let mut pnl = vec![0.0; na * cap];
+        pnl.par_chunks_mut(ACHUNK * cap)
+            .zip(active.par_chunks(ACHUNK))
+            .for_each(|(tile, rows)| {
+                let lk = rows.len();
+                for j in 0..t0 {
+                    let col = &st.cols[j * n..(j + 1) * n];
+                    for (v, &i) in tile[j * lk..(j + 1) * lk].iter_mut().zip(rows) {
+                        *v = col[i];
+                    }
                 }
             });
         let da = active.iter().map(|&i| st.d[i]).collect();
@@ -321,6 +340,7 @@ impl<'a> Block<'a> {
         Block {
             active,
             pnl,
+            cap,
             da,
             hist: vec![0.0; na * s_max],
             sel_step: vec![usize::MAX; na],
@@ -358,24 +378,26 @@ impl<'a> Block<'a> {
             self.sel_step[pa] = s;
             let sdp = self.da[pa].sqrt();
             self.piv.push((pa, sdp));
-            let gp: Vec<f64> = (0..t).map(|j| self.pnl[j * na + pa]).collect();
+            let gp: Vec<f64> = (0..t).map(|j| self.pnl[self.at(pa, j)]).collect();
             let xp = &prob.x.data[p * dim..(p + 1) * dim];
             let sqp = prob.x.sq[p];
-            let (old, rest) = self.pnl.split_at_mut(t * na);
-            let old: &[f64] = old;
             let selected = &st.selected;
             let active = self.active;
-            let parts: Vec<(f64, usize)> = rest[..na]
-                .par_chunks_mut(ACHUNK)
+            let cap = self.cap;
+            let parts: Vec<(f64, usize)> = self
+                .pnl
+                .par_chunks_mut(ACHUNK * cap)
                 .zip(self.da.par_chunks_mut(ACHUNK))
                 .zip(self.hist[s * na..(s + 1) * na].par_chunks_mut(ACHUNK))
                 .enumerate()
-                .map(|(ci, ((o, dc), hc))| {
+                .map(|(ci, ((tile, dc), hc))| {
                     let a0 = ci * ACHUNK;
-                    let rows = &active[a0..a0 + o.len()];
+                    let lk = dc.len();
+                    let rows = &active[a0..a0 + lk];
+                    let (old, rest) = tile.split_at_mut(t * lk);
+                    let o = &mut rest[..lk];
                     kernel_values(prob, rows, xp, sqp, o);
-                    for (j, &g) in gp.iter().enumerate() {
-                        let col = &old[j * na + a0..j * na + a0 + o.len()];
+                    for (col, &g) in old.chunks_exact(lk).zip(&gp) {
                         for (v, &cv) in o.iter_mut().zip(col) {
                             *v -= cv * g;
                         }
@@ -445,7 +467,7 @@ impl<'a> Block<'a> {
         let mut bp = vec![0.0; t0 * nc];
         for j in 0..t0 {
             for (c, &slot) in sl.iter().enumerate() {
-                bp[j * nc + c] = self.pnl[j * na + self.piv[slot].0];
+                bp[j * nc + c] = self.pnl[self.at(self.piv[slot].0, j)];
             }
         }
         let mut xcp = vec![0.0; dim * nc];
@@ -485,7 +507,7 @@ impl<'a> Block<'a> {
         let mut bn = vec![0.0; s * s];
         for c in 0..s {
             for j in 0..c {
-                bn[c * s + j] = self.pnl[(t0 + j) * na + self.piv[c].0];
+                bn[c * s + j] = self.pnl[self.at(self.piv[c].0, t0 + j)];
             }
         }
         let nchunks = n.div_ceil(chunk);
@@ -507,6 +529,10 @@ impl<'a> Block<'a> {
                 let len = dc.len();
                 let lo = self.active.partition_point(|&i| i < r0);
                 let hi = self.active.partition_point(|&i| i < r0 + len);
+                // Rows selected before the block (their later entries and residuals are 0).
+                let pre: Vec<usize> = (0..len)
+                    .filter(|&l| selected[r0 + l] && apos[r0 + l] == usize::MAX)
+                    .collect();
                 let mut out = Vec::with_capacity(s);
                 for c in 0..s {
                     let (done, cur) = gcols.split_at_mut(c);
@@ -523,26 +549,29 @@ impl<'a> Block<'a> {
                         *v /= sdp;
                         *dv = (*dv - *v * *v).max(0.0);
                     }
-                    // Rows selected before the block: 0; active rows: their block values.
-                    for (l, (v, dv)) in o.iter_mut().zip(dc.iter_mut()).enumerate() {
-                        if selected[r0 + l] && apos[r0 + l] == usize::MAX {
-                            *v = 0.0;
-                            *dv = 0.0;
-                        }
+                    for &l in &pre {
+                        o[l] = 0.0;
+                        dc[l] = 0.0;
                     }
                     for &i in &self.active[lo..hi] {
                         let a = apos[i];
-                        o[i - r0] = self.pnl[(t0 + c) * na + a];
+                        o[i - r0] = self.pnl[self.at(a, t0 + c)];
                         dc[i - r0] = self.hist[c * na + a];
                     }
-                    let mut stt = Stats::EMPTY;
-                    for (l, &v) in dc.iter().enumerate() {
-                        let i = r0 + l;
-                        let sel =
-                            selected[i] && (apos[i] == usize::MAX || self.sel_step[apos[i]] <= c);
-                        stt.push(i, v, sel, rank_tol);
+                    if c + 1 < s {
+                        // Only the sum (in row order, as `Stats::push`) and the maximum are
+                        // used before the block's last step.
+                        let mut stt = Stats::EMPTY;
+                        for &v in dc.iter() {
+                            stt.sum += v;
+                            if v > stt.max {
+                                stt.max = v;
+                            }
+                        }
+                        out.push(stt);
+                    } else {
+                        out.push(Stats::of(dc, r0, selected, rank_tol));
                     }
-                    out.push(stt);
                 }
                 out
             })

@@ -32,9 +32,10 @@ const GROUP: usize = 8;
 const S_MAX: usize = 256;
 /// Smallest block capacity (steps).
 const S_MIN: usize = 16;
-/// The catch-up's `N × s` partial columns may take at most `1/R_FRACTION` of the factor's
-/// memory (and at most [`R_BYTES`]), but room for at least [`S_MIN`] steps.
-const R_FRACTION: usize = 10;
+/// The catch-up's `N × s` partial columns may take about `1/R_FRACTION` of the factor's
+/// memory (and at most [`R_BYTES`]), but room for at least [`S_MIN`] steps. Blocks last about
+/// 20-30 steps with the default active rows, so a larger capacity would mostly cost memory.
+const R_FRACTION: usize = 20;
 const R_BYTES: usize = 1 << 30;
 /// Active rows per block: `N / ACTIVE_DIV`, at least [`ACTIVE_MIN`].
 const ACTIVE_DIV: usize = 64;
@@ -60,7 +61,7 @@ impl Tune {
         }
         let by_mem = (R_BYTES / (8 * n.max(1))).min(m_cap / R_FRACTION);
         let s = by_mem.clamp(S_MIN, S_MAX);
-        (s / GROUP).max(1) * GROUP
+        (s + GROUP / 2) / GROUP * GROUP
     }
 
     fn active_for(&self, n: usize) -> usize {
@@ -80,6 +81,7 @@ fn env_usize(name: &str) -> Option<usize> {
 struct Profile {
     blocks: usize,
     block_steps: usize,
+    longest: usize,
     plain_steps: usize,
     undone: usize,
     active_rows: usize,
@@ -107,12 +109,12 @@ pub(super) fn greedy(
     let debug = std::env::var_os("GKPCA_DEBUG_SELECT").is_some();
     let mut prof = Profile::default();
     let t_all = Instant::now();
-    // The whole factor, zero-filled: the entries of selected rows in later columns stay 0.
-    st.cols.resize(n * m_cap, 0.0);
     let s_cap = tune.steps_for(n, m_cap);
     let a_target = tune.active_for(n);
     let mut r: Vec<f64> = Vec::new();
     let mut apos: Vec<usize> = Vec::new();
+    // The panel and residual history, reused by every block (only grown).
+    let mut bufs: (Vec<f64>, Vec<f64>) = (Vec::new(), Vec::new());
     loop {
         let t0 = st.t;
         if t0 == m_cap {
@@ -142,7 +144,7 @@ pub(super) fn greedy(
             apos = vec![usize::MAX; n];
         }
         let s_max = s_cap.min(m_cap - t0);
-        let mut blk = Block::start(st, &active, s_max, &mut prof);
+        let mut blk = Block::start(st, &active, s_max, std::mem::take(&mut bufs), &mut prof);
         blk.run(prob, st, opts, theta, m_cap, &mut prof);
         for (a, &i) in active.iter().enumerate() {
             apos[i] = a;
@@ -151,11 +153,13 @@ pub(super) fn greedy(
         for &i in &active {
             apos[i] = usize::MAX;
         }
+        let s = blk.piv.len();
+        bufs = (std::mem::take(&mut blk.pnl), std::mem::take(&mut blk.hist));
         prof.blocks += 1;
         prof.block_steps += blk.piv.len();
+        prof.longest = prof.longest.max(blk.piv.len());
         prof.active_rows += active.len();
         // The curves and stopping rules, step by step.
-        let s = blk.piv.len();
         let mut stop_at = None;
         for (c, &(pa, _)) in blk.piv.iter().enumerate() {
             out.indices.push(active[pa]);
@@ -189,13 +193,14 @@ pub(super) fn greedy(
     if debug {
         let p = &prof;
         eprintln!(
-            "select: N {n}, {} steps in {} blocks (mean {:.1} steps, {:.0} active rows), {} plain \
-             steps, {} undone; {:.2} s total: threshold {:.2} s, gather {:.2} s, block steps {:.2} s \
+            "select: N {n}, {} steps in {} blocks (mean {:.1}, longest {} of {s_cap} steps, {:.0} \
+             active rows), {} plain steps, {} undone; {:.2} s total: threshold {:.2} s, gather {:.2} s, block steps {:.2} s \
              ({:.1} GFLOP), catch-up GEMM {:.2} s ({:.1} GFLOP + {:.1} GFLOP kernel), triangle and \
              stats {:.2} s",
             p.block_steps,
             p.blocks,
             p.block_steps as f64 / p.blocks.max(1) as f64,
+            p.longest,
             p.active_rows as f64 / p.blocks.max(1) as f64,
             p.plain_steps,
             p.undone,
@@ -234,6 +239,7 @@ fn plain_step(prob: &Problem<'_>, st: &mut State, p: usize) {
     let n = st.n;
     let t = st.t;
     st.selected[p] = true;
+    st.cols.resize(n * (t + 1), 0.0);
     let (old, rest) = st.cols.split_at_mut(n * t);
     st.chunks = new_column(
         prob,
@@ -317,13 +323,28 @@ impl<'a> Block<'a> {
     }
 
     /// Copies the factor rows of `active` (in parallel over columns).
-    fn start(st: &State, active: &'a [usize], s_max: usize, prof: &mut Profile) -> Block<'a> {
+    fn start(
+        st: &State,
+        active: &'a [usize],
+        s_max: usize,
+        bufs: (Vec<f64>, Vec<f64>),
+        prof: &mut Profile,
+    ) -> Block<'a> {
         let tt = Instant::now();
         let n = st.n;
         let na = active.len();
         let t0 = st.t;
         let cap = t0 + s_max;
-        let mut pnl = vec![0.0; na * cap];
+        // Every entry is written (columns below t0 here, the others by the block's steps)
+        // before it is read, so grown buffers need no clearing.
+        let (mut pnl, mut hist) = bufs;
+        if pnl.len() < na * cap {
+            pnl.resize(na * cap, 0.0);
+        }
+        pnl.truncate(na * cap);
+        if hist.len() < na * s_max {
+            hist.resize(na * s_max, 0.0);
+        }
         pnl.par_chunks_mut(ACHUNK * cap)
             .zip(active.par_chunks(ACHUNK))
             .for_each(|(tile, rows)| {
@@ -342,7 +363,7 @@ impl<'a> Block<'a> {
             pnl,
             cap,
             da,
-            hist: vec![0.0; na * s_max],
+            hist,
             sel_step: vec![usize::MAX; na],
             piv: Vec::with_capacity(s_max),
             t0,
@@ -510,6 +531,9 @@ impl<'a> Block<'a> {
                 bn[c * s + j] = self.pnl[self.at(self.piv[c].0, t0 + j)];
             }
         }
+        // The block's factor columns, first touched in parallel.
+        st.cols.truncate(n * t0);
+        st.cols.par_extend(rayon::iter::repeat_n(0.0, n * s));
         let nchunks = n.div_ceil(chunk);
         let mut per: Vec<Vec<&mut [f64]>> = (0..nchunks).map(|_| Vec::with_capacity(s)).collect();
         for col in st.cols[t0 * n..(t0 + s) * n].chunks_exact_mut(n) {

@@ -328,6 +328,17 @@ pub(crate) fn select_with(
     chunk: usize,
     blocked: bool,
 ) -> Result<Selected> {
+    select_tuned(x, kernel, opts, chunk, blocked.then(blocked::Tune::default))
+}
+
+/// [`select_with`] with the blocked greedy's sizes given (`None`: step by step).
+pub(crate) fn select_tuned(
+    x: ArrayView2<'_, f64>,
+    kernel: &KernelSpec,
+    opts: &SelectOptions,
+    chunk: usize,
+    tune: Option<blocked::Tune>,
+) -> Result<Selected> {
     check_matrix("x", x)?;
     let kernel = kernel.validated()?;
     let n = x.nrows();
@@ -341,8 +352,6 @@ pub(crate) fn select_with(
         chunk: chunk.max(1),
     };
     let mut st = State::new(&prob, m_cap)?;
-    let mut block =
-        (blocked && opts.selection == Selection::Greedy).then(|| blocked::Blocked::new(m_cap));
     let mut rng = SplitMix64::new(opts.seed);
     let mut perm: Vec<usize> = Vec::new();
     let mut perm_pos = 0;
@@ -361,48 +370,49 @@ pub(crate) fn select_with(
         factor: Array2::zeros((0, 0)),
         stop: StopReason::Exhausted,
     };
-    loop {
-        if out.indices.len() == m_cap {
-            out.stop = StopReason::Count;
-            break;
-        }
-        let pivot = match opts.selection {
-            Selection::Greedy => st.greedy_pivot(),
-            Selection::Lookahead { steps } => st.lookahead_pivot(&prob, steps),
-            Selection::RpCholesky => st.sampled_pivot(&prob, &mut rng),
-            Selection::Uniform => {
-                let mut found = None;
-                while perm_pos < n {
-                    let i = perm[perm_pos];
-                    perm_pos += 1;
-                    if st.selectable(i) {
-                        found = Some(i);
-                        break;
-                    }
-                }
-                found
+    if let (Some(tune), Selection::Greedy) = (tune, opts.selection) {
+        blocked::greedy(&prob, &mut st, opts, m_cap, tune, &mut out);
+    } else {
+        loop {
+            if out.indices.len() == m_cap {
+                out.stop = StopReason::Count;
+                break;
             }
-        };
-        let Some(p) = pivot else {
-            out.stop = StopReason::Exhausted;
-            break;
-        };
-        match block.as_mut() {
-            Some(b) => b.commit(&mut st, &prob, p),
-            None => st.commit(&prob, p),
-        }
-        let total = st.total();
-        let mean = total.sum / n as f64;
-        out.indices.push(p);
-        out.residual_mean.push(mean);
-        out.residual_max.push(total.max);
-        if opts.tol_max.is_some_and(|t| total.max <= t) {
-            out.stop = StopReason::TolMax;
-            break;
-        }
-        if opts.tol_mean.is_some_and(|t| mean <= t) {
-            out.stop = StopReason::TolMean;
-            break;
+            let pivot = match opts.selection {
+                Selection::Greedy => st.greedy_pivot(),
+                Selection::Lookahead { steps } => st.lookahead_pivot(&prob, steps),
+                Selection::RpCholesky => st.sampled_pivot(&prob, &mut rng),
+                Selection::Uniform => {
+                    let mut found = None;
+                    while perm_pos < n {
+                        let i = perm[perm_pos];
+                        perm_pos += 1;
+                        if st.selectable(i) {
+                            found = Some(i);
+                            break;
+                        }
+                    }
+                    found
+                }
+            };
+            let Some(p) = pivot else {
+                out.stop = StopReason::Exhausted;
+                break;
+            };
+            st.commit(&prob, p);
+            let total = st.total();
+            let mean = total.sum / n as f64;
+            out.indices.push(p);
+            out.residual_mean.push(mean);
+            out.residual_max.push(total.max);
+            if opts.tol_max.is_some_and(|t| total.max <= t) {
+                out.stop = StopReason::TolMax;
+                break;
+            }
+            if opts.tol_mean.is_some_and(|t| mean <= t) {
+                out.stop = StopReason::TolMean;
+                break;
+            }
         }
     }
     let m = st.t;
@@ -952,6 +962,49 @@ mod tests {
                     prop_assert_eq!(s.indices[t], order[0]);
                 }
             }
+        }
+
+        /// Blocked greedy equals step-by-step greedy bit for bit (indices, factor, residuals,
+        /// both curves, stop reason) for random data, block sizes and active-row counts (blocks
+        /// ending on the threshold, on their size and on the count; ties handled by plain
+        /// steps), chunk sizes, thread counts and residual tolerances (a mean tolerance that
+        /// holds inside a block undoes the block's later steps).
+        #[test]
+        fn blocked_order_equals_plain_greedy(n in 5usize..160, d in 1usize..5, seed in 0u64..10_000,
+                                             sigma in 0.2f64..3.0, active in 1usize..80,
+                                             steps in 1usize..40, chunk in 1usize..70,
+                                             threads in 1usize..4, m_frac in 0.05f64..1.0,
+                                             tol in proptest::option::of(1e-4f64..0.3),
+                                             tol_mean in proptest::option::of(1e-4f64..0.3),
+                                             dup in 0usize..3) {
+            let mut x = data(n, d, seed);
+            if dup > 0 {
+                // Duplicated and lattice-like frames: exact ties and exhausted spans.
+                for i in 0..n / 3 {
+                    let src = x.row((i * 7) % n).to_owned();
+                    x.row_mut(n - 1 - i).assign(&src);
+                }
+                if dup == 2 {
+                    x.mapv_inplace(|v| v.round());
+                }
+            }
+            let m = ((m_frac * n as f64).ceil() as usize).clamp(1, n);
+            let o = SelectOptions { tol_max: tol, tol_mean, ..opts(Selection::Greedy, Some(m)) };
+            let tune = blocked::Tune { active: Some(active), steps: Some(steps) };
+            let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+            let k = gauss(sigma);
+            let (a, b) = pool.install(|| {
+                (
+                    select_tuned(x.view(), &k, &o, chunk, Some(tune)).unwrap(),
+                    select_tuned(x.view(), &k, &o, chunk, None).unwrap(),
+                )
+            });
+            prop_assert_eq!(&a.indices, &b.indices);
+            prop_assert_eq!(&a.factor, &b.factor);
+            prop_assert_eq!(&a.residuals, &b.residuals);
+            prop_assert_eq!(&a.residual_max, &b.residual_max);
+            prop_assert_eq!(&a.residual_mean, &b.residual_mean);
+            prop_assert_eq!(a.stop, b.stop);
         }
 
         /// Stopping with n_basis = t yields the first t frames of the longer run, and each

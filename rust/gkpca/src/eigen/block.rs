@@ -220,6 +220,7 @@ pub(super) fn block_krylov(m: MatRef<'_, f64>, k: usize) -> Option<(Array1<f64>,
     let mut next = Mat::<f64>::from_fn(n, b, |_, _| rng.next());
     let keep = s - b;
     let mut products = 0usize;
+    let started = std::time::Instant::now();
     for cycle in 0..MAX_CYCLES {
         while used < s {
             let want = b.min(s - used);
@@ -254,8 +255,10 @@ pub(super) fn block_krylov(m: MatRef<'_, f64>, k: usize) -> Option<(Array1<f64>,
             .collect();
         if super::debug() {
             eprintln!(
-                "block krylov: n={n} k={k} b={b} s={s} cycle={cycle} products={products} open={}",
-                open.len()
+                "block krylov: n={n} k={k} b={b} s={s} cycle={cycle} products={products} open={} \
+                 elapsed={:?}",
+                open.len(),
+                started.elapsed()
             );
         }
         if open.is_empty() || scale == 0.0 {

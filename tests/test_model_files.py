@@ -288,25 +288,75 @@ def test_numpy_scalar_params_are_saved_and_others_refused(tmp_path):
     assert not (tmp_path / "bad.gkpca").exists()
 
 
-@pytest.mark.parametrize(
-    ("make", "setting"),
-    [
-        (lambda: PCADenoiser(n_components=3), {"window": 3}),
-        (lambda: KernelPCADenoiser(n_components=6), {"window": 2}),
-        (lambda: KernelPCADenoiser(n_components=6), {"preimage": "kwok-tsang"}),
-        (lambda: KernelPCADenoiser(n_components=6), {"preimage_lambda": 0.1}),
-    ],
-)
-def test_settings_rust_does_not_implement_are_refused(bins, tmp_path, make, setting):
-    """The Rust ``Model`` de-noises single frames with the plain fixed point: a model saved
-    with other settings must fail there by name, never give a different answer."""
-    est = make()
-    (key,) = setting
-    if key not in est.get_params():
-        pytest.skip(f"{type(est).__name__} has no parameter {key} in this checkout")
-    est.set_params(**setting).fit(X_TRAIN)
+WINDOWED = {
+    "pca_w3": lambda: PCADenoiser(n_components=3, window=3),
+    "kpca_w3": lambda: KernelPCADenoiser(n_components=8, window=3),
+    "kpca_w3_learned": lambda: KernelPCADenoiser(
+        n_components=8, window=3, preimage="learned", preimage_alpha=1e-3
+    ),
+    "kpca_w3_kwok_tsang": lambda: KernelPCADenoiser(
+        n_components=8, window=3, preimage="kwok-tsang", n_neighbors=12
+    ),
+    "kpca_w3_regularised": lambda: KernelPCADenoiser(
+        n_components=8, window=3, preimage_lambda=0.05, init="kwok-tsang", n_neighbors=6
+    ),
+    "kpca_learned": lambda: KernelPCADenoiser(n_components=8, preimage="learned"),
+    "kpca_kwok_tsang": lambda: KernelPCADenoiser(n_components=8, preimage="kwok-tsang"),
+    "kpca_regularised": lambda: KernelPCADenoiser(n_components=8, preimage_lambda=0.1),
+    "greedy_w3_learned": lambda: GreedyKernelPCADenoiser(
+        n_components=6, window=3, preimage="learned", random_state=1, fraction=0.3
+    ),
+    "greedy_w3_kwok_tsang": lambda: GreedyKernelPCADenoiser(
+        n_components=6, window=3, preimage="kwok-tsang", random_state=2, fraction=0.3
+    ),
+    "greedy_regularised": lambda: GreedyKernelPCADenoiser(
+        n_components=6, preimage_lambda=0.05, random_state=3, fraction=0.3
+    ),
+}
+
+
+@pytest.mark.parametrize("name", list(WINDOWED))
+def test_windows_and_every_preimage_denoised_by_rust(bins, tmp_path, name):
+    """A model saved with a temporal window and/or another pre-image de-noises in the Rust
+    example exactly as in Python (and not as the per-frame seed's fixed point would)."""
+    est = WINDOWED[name]().fit(X_TRAIN)
     est.save(tmp_path / "m.gkpca")
     np.save(tmp_path / "in.npy", X_NOISY)
     r = run_denoise(bins, tmp_path / "m.gkpca", tmp_path / "in.npy", tmp_path / "out.npy")
-    assert r.returncode == 1 and key in r.stderr and "Python package" in r.stderr, r.stderr
+    assert r.returncode == 0, r.stderr
+    Z_rust = np.load(tmp_path / "out.npy")
+    Z_py = est.denoise(X_NOISY)
+    assert Z_rust.shape == X_NOISY.shape
+    diff = float(np.max(np.abs(Z_rust - Z_py)))
+    assert diff <= TOL, f"{name}: max |Rust - Python| = {diff:.3g}"
+    seed = {"window": 1, "preimage": "fixed-point", "preimage_lambda": 0.0, "init": "input"}
+    params = est.get_params()
+    plain = type(est)(**{**params, **{k: v for k, v in seed.items() if k in params}})
+    Z_plain = plain.fit(X_TRAIN).denoise(X_NOISY)
+    assert float(np.max(np.abs(Z_py - Z_plain))) > 1e-6  # the setting mattered
+
+
+@pytest.mark.parametrize(
+    ("key", "value"),
+    [("preimage", "spline"), ("init", "random"), ("preimage_lambda", -1.0)],
+)
+def test_settings_rust_does_not_know_are_refused_by_name(bins, tmp_path, key, value):
+    """A file whose settings the Rust ``Model`` does not know (edited by hand: Python would
+    not write them) fails there by name, never gives a different answer."""
+    KernelPCADenoiser(n_components=6).fit(X_TRAIN).save(tmp_path / "ok.gkpca")
+    m, v, h, d = _parts((tmp_path / "ok.gkpca").read_bytes())
+    h["params"][key] = value
+    (tmp_path / "m.gkpca").write_bytes(_join(m, v, h, d))
+    np.save(tmp_path / "in.npy", X_NOISY)
+    r = run_denoise(bins, tmp_path / "m.gkpca", tmp_path / "in.npy", tmp_path / "out.npy")
+    assert r.returncode == 1 and key in r.stderr, r.stderr
+    assert "panicked" not in r.stderr
+    assert not (tmp_path / "out.npy").exists()
+
+
+def test_a_windowed_model_needs_window_frames_in_rust(bins, tmp_path):
+    KernelPCADenoiser(n_components=6, window=5).fit(X_TRAIN).save(tmp_path / "m.gkpca")
+    np.save(tmp_path / "in.npy", X_NOISY[:4])
+    r = run_denoise(bins, tmp_path / "m.gkpca", tmp_path / "in.npy", tmp_path / "out.npy")
+    assert r.returncode == 1 and "window" in r.stderr, r.stderr
     assert not (tmp_path / "out.npy").exists()

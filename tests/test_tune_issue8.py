@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from gkpca import GreedyKernelPCADenoiser, KernelPCADenoiser, PCADenoiser, tuning
-from gkpca.tuning import _expand_grid, default_param_grid, tune
+from gkpca.tuning import KT_NEIGHBORS, WINDOWS, _expand_grid, default_param_grid, tune
 
 
 def motion(n: int = 150, d: int = 6, seed: int = 0) -> np.ndarray:
@@ -22,7 +22,12 @@ def test_default_grid_covers_every_preimage_and_window():
     grid = default_param_grid(KernelPCADenoiser(), X)
     cands = _expand_grid(grid, list(KernelPCADenoiser().get_params()))
     assert {c["preimage"] for c in cands} == {"fixed-point", "learned", "kwok-tsang"}
-    assert {c["window"] for c in cands} == {1, 3, 5}
+    # every default window up to a quarter of a held-out block (150 / 3 frames)
+    assert {c["window"] for c in cands} == {w for w in WINDOWS if 4 * w <= 50}
+    assert {c["window"] for c in cands} >= {1, 3, 5, 7, 9}
+    kt = [c for c in cands if c["preimage"] == "kwok-tsang"]
+    assert {c["n_neighbors"] for c in kt} == set(KT_NEIGHBORS)
+    assert all("n_neighbors" not in c for c in cands if c["preimage"] == "learned")
     learned = [c for c in cands if c["preimage"] == "learned"]
     assert len({c["preimage_alpha"] for c in learned}) >= 2
     assert len({c["preimage_sigma"] for c in learned}) >= 2
@@ -36,15 +41,13 @@ def test_default_grid_covers_every_preimage_and_window():
     w5 = {c["sigma"] for c in cands if c["window"] == 5}
     assert min(w5) == pytest.approx(0.5 * median_distance(stack_windows(X, 5)))
     # bounded: far below the product of every value of every parameter
-    assert len(cands) < 600
+    assert len(cands) < 1200
     g = default_param_grid(GreedyKernelPCADenoiser(), X)
-    assert {c["window"] for c in _expand_grid(g, list(GreedyKernelPCADenoiser().get_params()))} == {
-        1,
-        3,
-        5,
-    }
+    gk = _expand_grid(g, list(GreedyKernelPCADenoiser().get_params()))
+    assert {c["window"] for c in gk} == {w for w in WINDOWS if 4 * w <= 50}
     p = _expand_grid(default_param_grid(PCADenoiser(), X), ["n_components", "window"])
-    assert {c["window"] for c in p} == {1, 3, 5} and "preimage" not in p[0]
+    assert {c["window"] for c in p} == {w for w in WINDOWS if 4 * w <= 50}
+    assert "preimage" not in p[0]
 
 
 def test_short_motions_drop_long_windows():

@@ -162,7 +162,9 @@ class Config:
     issue8_max_frames: int = 600
     issue8_sigma_factors: tuple[float, ...] = (0.5, 1.0, 2.0, 4.0)
     issue8_k_values: tuple[int, ...] = (8, 16, 32, 64, 128, 256)
-    issue8_windows: tuple[int, ...] = (1, 3, 5)
+    issue8_windows: tuple[int, ...] = (1, 3, 5, 7, 9)
+    issue8_window_sigma_factors: tuple[float, ...] = (0.5, 1.0, 2.0, 4.0, 8.0)
+    issue8_kt_neighbors: tuple[int, ...] = (10, 20, 40, 80)
     issue8_alphas: tuple[float, ...] = (1e-4, 1e-2)
     issue8_sklearn_alphas: tuple[float, ...] = (1e-4, 1e-3, 1e-2, 1e-1, 1.0)
 
@@ -185,6 +187,8 @@ QUICK = Config(
     issue8_sigma_factors=(1.0, 2.0),
     issue8_k_values=(8, 32),
     issue8_windows=(1, 3),
+    issue8_window_sigma_factors=(1.0, 2.0),
+    issue8_kt_neighbors=(5, 10),
     issue8_alphas=(1e-3,),
     issue8_sklearn_alphas=(1e-3, 1.0),
 )
@@ -809,9 +813,21 @@ def _issue8_grids(X: NDArray[np.float64], config: Config) -> dict[str, tuple[Any
         for w in config.issue8_windows:
             med = median_distance(stack_windows(X, w))
             sig = [f * med for f in config.issue8_sigma_factors]
-            pres = ("fixed-point", "kwok-tsang") if name == "KPCA" else ("fixed-point",)
-            for pre in pres:
-                grids.append({"window": [w], "preimage": [pre], "sigma": sig, "n_components": ks})
+            # windows are far apart relative to frames: their fixed point gets wider kernels
+            wsig = sig if w == 1 else [f * med for f in config.issue8_window_sigma_factors]
+            grids.append(
+                {"window": [w], "preimage": ["fixed-point"], "sigma": wsig, "n_components": ks}
+            )
+            if name == "KPCA" and w == 1:
+                grids.append(
+                    {
+                        "window": [w],
+                        "preimage": ["kwok-tsang"],
+                        "n_neighbors": list(config.issue8_kt_neighbors),
+                        "sigma": sig,
+                        "n_components": ks,
+                    }
+                )
             for sg in sig:
                 fm = _feature_median(sg, med)
                 grids.append(
@@ -1381,7 +1397,9 @@ def _issue8_markdown(
         "on the whole training trial and applied once to the noisy test trial. Grids: sigma "
         f"factors {list(config.issue8_sigma_factors)} of the median distance (between windows "
         f"for windowed models), k in {list(config.issue8_k_values)}, windows "
-        f"{list(config.issue8_windows)}, learned pre-image width 1 or 2 x the median "
+        f"{list(config.issue8_windows)} (the windowed fixed point with sigma factors "
+        f"{list(config.issue8_window_sigma_factors)}), Kwok-Tsang per frame with n_neighbors "
+        f"in {list(config.issue8_kt_neighbors)}, learned pre-image width 1 or 2 x the median "
         f"feature-space distance and alpha in {list(config.issue8_alphas)}; scikit-learn "
         "KernelPCA (rbf, fit_inverse_transform=True): gamma = 1/(2 sigma^2) on the same sigma "
         f"factors, alpha in {list(config.issue8_sklearn_alphas)}, the same k. 'gkpca tuned' is "

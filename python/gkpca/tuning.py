@@ -71,7 +71,7 @@ _GKPCA_PARAMS = frozenset(
 )
 
 #: Default temporal windows (those longer than a quarter of a held-out block are dropped).
-WINDOWS: tuple[int, ...] = (1, 3, 5)
+WINDOWS: tuple[int, ...] = (1, 3, 5, 7, 9)
 
 #: Sigma factors (of the median distance between the samples) and ``n_components`` values the
 #: other pre-images are searched over (the seed's fixed point gets the full grid).
@@ -87,6 +87,12 @@ PREIMAGE_ALPHAS: tuple[float, ...] = (1e-4, 1e-2)
 #: it gets the smallest grid: these sigma factors and ``n_components`` values.
 LEARNED_SIGMA_FACTORS: tuple[float, ...] = (1.0, 2.0, 4.0)
 LEARNED_K_LADDER: tuple[int, ...] = (16, 64, 256)
+
+#: Neighbours of the Kwok–Tsang pre-image searched: the paper's 10 confine the pre-image to a
+#: 9-dimensional neighbourhood, too few for motion unlike the training frames (CMU boxing:
+#: MSE 6.2 with 10, 0.89 with 80, the noisy input 1.48); more neighbours need cleaner
+#: distances, so the best count falls with the noise.
+KT_NEIGHBORS: tuple[int, ...] = (10, 20, 40, 80)
 
 #: The regularised fixed point's lambda searched besides the seed's lambda = 0.
 PREIMAGE_LAMBDAS: tuple[float, ...] = (0.0, 0.05)
@@ -190,7 +196,8 @@ def default_param_grid(
     kernel, the pre-image: the seed's per-frame fixed point on the full grid above; on a
     smaller grid (sigma factors :data:`SUB_SIGMA_FACTORS`, k in :data:`SUB_K_LADDER`) the
     windowed fixed point, the regularised one (per frame, ``preimage_lambda`` in
-    :data:`PREIMAGE_LAMBDAS`) and ``"kwok-tsang"``; and ``"learned"`` (sigma factors
+    :data:`PREIMAGE_LAMBDAS`) and ``"kwok-tsang"`` (``n_neighbors`` over
+    :data:`KT_NEIGHBORS`); and ``"learned"`` (sigma factors
     :data:`LEARNED_SIGMA_FACTORS`, k in :data:`LEARNED_K_LADDER`) with ``preimage_sigma``
     over :data:`PREIMAGE_SIGMA_FACTORS` times the median feature-space distance between
     samples and ``preimage_alpha`` over :data:`PREIMAGE_ALPHAS`.
@@ -276,7 +283,15 @@ def default_param_grid(
                     "n_components": sub_ks,
                 }
             )
-        grids.append({**win, "preimage": ["kwok-tsang"], "sigma": sub, "n_components": sub_ks})
+        grids.append(
+            {
+                **win,
+                "preimage": ["kwok-tsang"],
+                "n_neighbors": list(KT_NEIGHBORS),
+                "sigma": sub,
+                "n_components": sub_ks,
+            }
+        )
         learned_ks = [k for k in LEARNED_K_LADDER if k <= cap] or ks[-1:]
         for sg in (f * med for f in LEARNED_SIGMA_FACTORS):
             fm = _feature_median(sg, med)

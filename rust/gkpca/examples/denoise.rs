@@ -6,9 +6,11 @@
 //! ```
 //!
 //! INPUT.npy holds a 2-D float64 matrix (poses × values, as `np.save` writes it); OUTPUT.npy
-//! receives the de-noised poses, written atomically. The pre-image settings (`max_iter`, `tol`,
-//! `init`, `n_jobs`) are the ones stored in the model, so the result equals Python's
-//! `gkpca.load(MODEL).denoise(np.load(INPUT))`. The input is never overwritten.
+//! receives the de-noised poses, written atomically. The settings (temporal `window`, the
+//! pre-image — `preimage` "fixed-point", "learned" or "kwok-tsang", `preimage_lambda`,
+//! `n_neighbors`, `init`, `max_iter`, `tol` — and `n_jobs`) are the ones stored in the model,
+//! so the result equals Python's `gkpca.load(MODEL).denoise(np.load(INPUT))`. The input is
+//! never overwritten.
 
 use std::error::Error;
 use std::path::Path;
@@ -44,7 +46,7 @@ fn run(model: &Path, input: &Path, output: &Path) -> Result<(), Box<dyn Error>> 
         .into());
     }
     let model = Model::load(model)?;
-    model.check_supported()?; // settings only the Python package implements fail by name
+    model.check_supported()?; // settings this crate does not know fail by name
     let x = npy::read(input)?;
     if x.ncols() != model.n_features() {
         return Err(format!(

@@ -52,6 +52,8 @@ use crate::kpca::KernelPca;
 use crate::parallel::with_threads;
 use crate::pca::Pca;
 use crate::preimage::{self, Denoised, PreimageInit, PreimageOptions};
+use crate::preimage_learned::LearnedPreimage;
+use crate::preimages::{self, BasisCoordinates, FixedPointOptions, KwokTsangOptions, Start};
 use crate::select::{Selection, StopReason};
 use crate::validate::check_matrix;
 
@@ -127,6 +129,8 @@ pub enum Model {
         model: Pca,
         /// The estimator's parameters.
         params: Params,
+        /// Frames per sample (the temporal window, 1: single frames).
+        window: usize,
     },
     /// Kernel PCA with the fixed-point pre-image (Python's `KernelPCADenoiser`).
     KernelPca {
@@ -134,6 +138,10 @@ pub enum Model {
         model: KernelPca,
         /// The estimator's parameters (`max_iter`, `tol`, `init`, `n_jobs`, ...).
         params: Params,
+        /// Frames per sample (the temporal window, 1: single frames).
+        window: usize,
+        /// The learned pre-image (`preimage="learned"`), when stored.
+        learned: Option<LearnedPreimage>,
     },
     /// Greedy (reduced-set) kernel PCA (Python's `GreedyKernelPCADenoiser`).
     GreedyKpca {
@@ -143,6 +151,10 @@ pub enum Model {
         params: Params,
         /// The seed the selection used.
         seed: u64,
+        /// Frames per sample (the temporal window, 1: single frames).
+        window: usize,
+        /// The learned pre-image (`preimage="learned"`), when stored.
+        learned: Option<LearnedPreimage>,
     },
 }
 
@@ -207,7 +219,11 @@ impl Model {
     pub fn pca(model: Pca) -> Model {
         let mut params = Params::new();
         params.set("n_components", model.n_components());
-        Model::Pca { model, params }
+        Model::Pca {
+            model,
+            params,
+            window: 1,
+        }
     }
 
     /// Wraps a fitted kernel PCA with the options it was fitted with and the pre-image settings
@@ -238,7 +254,12 @@ impl Model {
         params.set("init", init_name(preimage.init));
         params.set("eigen_solver", solver_name(opts.eigen_solver));
         params.set("n_jobs", Value::Null);
-        Model::KernelPca { model, params }
+        Model::KernelPca {
+            model,
+            params,
+            window: 1,
+            learned: None,
+        }
     }
 
     /// Wraps a fitted greedy kernel PCA with the options it was fitted with and the pre-image
@@ -287,6 +308,8 @@ impl Model {
             model,
             params,
             seed: s.seed,
+            window: 1,
+            learned: None,
         }
     }
 
@@ -327,12 +350,224 @@ impl Model {
         }
     }
 
-    /// Number of values per pose the model expects.
+    /// Number of values per pose (frame) the model expects: the fitted sample size divided
+    /// by the [`Model::window`].
+    ///
+    /// # Example
+    /// ```
+    /// use ndarray::array;
+    /// let p = gkpca::Pca::fit(array![[0.0, 1.0], [1.0, 0.0], [2.0, 2.0]].view(), 1).unwrap();
+    /// assert_eq!(gkpca::Model::pca(p).n_features(), 2);
+    /// ```
     pub fn n_features(&self) -> usize {
-        match self {
+        let width = match self {
             Model::Pca { model, .. } => model.mean().len(),
             Model::KernelPca { model, .. } => model.n_features(),
             Model::GreedyKpca { model, .. } => model.n_features(),
+        };
+        width / self.window()
+    }
+
+    /// Frames per sample: the temporal window the model was fitted with (Python's
+    /// `window_`; 1 for single frames). A windowed model de-noises every run of `window`
+    /// consecutive frames and averages each frame's copies (see [`denoise_windowed`]).
+    ///
+    /// # Example
+    /// ```
+    /// use ndarray::array;
+    /// let p = gkpca::Pca::fit(array![[0.0, 1.0], [1.0, 0.0], [2.0, 2.0]].view(), 1).unwrap();
+    /// assert_eq!(gkpca::Model::pca(p).window(), 1);
+    /// ```
+    pub fn window(&self) -> usize {
+        match self {
+            Model::Pca { window, .. }
+            | Model::KernelPca { window, .. }
+            | Model::GreedyKpca { window, .. } => *window,
+        }
+    }
+
+    /// Declares the model's samples windows of `window` frames (the model must have been
+    /// fitted on such windows, `window · d` values each); stored in the file's scalars.
+    ///
+    /// # Errors
+    /// `window` 0 or not dividing the model's sample size.
+    ///
+    /// # Example
+    /// ```
+    /// use ndarray::array;
+    /// // PCA of 2-frame windows of a 1-value motion
+    /// let w = array![[0.0, 1.0], [1.0, 2.0], [2.0, 3.5], [3.5, 4.0]];
+    /// let mut m = gkpca::Model::pca(gkpca::Pca::fit(w.view(), 1).unwrap());
+    /// m.set_window(2).unwrap();
+    /// assert_eq!((m.window(), m.n_features()), (2, 1));
+    /// assert!(m.set_window(3).is_err());
+    /// ```
+    pub fn set_window(&mut self, window: usize) -> Result<()> {
+        let width = self.n_features() * self.window();
+        if window == 0 || !width.is_multiple_of(window) {
+            return Err(GkpcaError::InvalidParameter {
+                name: "window",
+                reason: format!(
+                    "must be >= 1 and divide the model's {width} values per sample, got {window}"
+                ),
+            });
+        }
+        match self {
+            Model::Pca { window: w, .. }
+            | Model::KernelPca { window: w, .. }
+            | Model::GreedyKpca { window: w, .. } => *w = window,
+        }
+        self.params_mut().set("window", window);
+        Ok(())
+    }
+
+    /// Stores a learned pre-image with a kernel model and sets `preimage` to `"learned"`
+    /// (`None`: removes it and sets `"fixed-point"`).
+    ///
+    /// # Errors
+    /// A PCA model, or a regression to another pose size than the model's samples.
+    pub fn set_learned_preimage(&mut self, learned: Option<LearnedPreimage>) -> Result<()> {
+        let width = self.n_features() * self.window();
+        if let Some(l) = &learned
+            && l.mean().len() != width
+        {
+            return Err(GkpcaError::ShapeMismatch {
+                what: "learned pre-image",
+                expected: format!("{width} values per sample"),
+                got: format!("{}", l.mean().len()),
+            });
+        }
+        let name = if learned.is_some() {
+            "learned"
+        } else {
+            "fixed-point"
+        };
+        match self {
+            Model::Pca { .. } => {
+                return Err(GkpcaError::InvalidParameter {
+                    name: "learned",
+                    reason: "PCA models have no pre-image".into(),
+                });
+            }
+            Model::KernelPca { learned: l, .. } | Model::GreedyKpca { learned: l, .. } => {
+                *l = learned
+            }
+        }
+        self.params_mut().set("preimage", name);
+        Ok(())
+    }
+
+    /// The learned pre-image stored with a kernel model (`preimage="learned"`), if any.
+    pub fn learned_preimage(&self) -> Option<&LearnedPreimage> {
+        match self {
+            Model::Pca { .. } => None,
+            Model::KernelPca { learned, .. } | Model::GreedyKpca { learned, .. } => {
+                learned.as_ref()
+            }
+        }
+    }
+
+    /// The pre-image method and its settings stored in the parameters (Python's
+    /// `preimage`, `preimage_lambda`, `n_neighbors`, `init`, `max_iter`, `tol`), with
+    /// Python's defaults for missing ones: the plan [`Model::denoise`] follows.
+    ///
+    /// # Errors
+    /// A stored value Python would reject (an unknown pre-image or start, a negative
+    /// `preimage_lambda`, `n_neighbors` 0), or `preimage="learned"` without the stored
+    /// regression.
+    ///
+    /// # Example
+    /// ```
+    /// use ndarray::array;
+    /// let p = gkpca::Pca::fit(array![[0.0, 1.0], [1.0, 0.0], [2.0, 2.0]].view(), 1).unwrap();
+    /// let mut m = gkpca::Model::pca(p);
+    /// assert!(m.preimage_method().is_ok());
+    /// m.params_mut().set("preimage", "magic");
+    /// assert!(m.preimage_method().unwrap_err().to_string().contains("preimage"));
+    /// ```
+    pub fn preimage_method(&self) -> Result<PreimageMethod> {
+        let p = self.params();
+        let init = match p.get("init") {
+            None | Some(Value::Null) => "input".to_string(),
+            Some(Value::String(s)) => s.clone(),
+            Some(v) => return Err(fmt_err(format!("parameter init must be a string, got {v}"))),
+        };
+        let start = Start::parse(&init).map_err(|_| {
+            fmt_err(format!(
+                "parameter init is {init:?}; expected \"input\", \"nearest\" or \"kwok-tsang\""
+            ))
+        })?;
+        let lambda = match p.get("preimage_lambda") {
+            None | Some(Value::Null) => 0.0,
+            Some(v) => v
+                .as_f64()
+                .filter(|l| l.is_finite() && *l >= 0.0)
+                .ok_or_else(|| {
+                    fmt_err(format!(
+                        "parameter preimage_lambda must be a finite number >= 0, got {v}"
+                    ))
+                })?,
+        };
+        let n_neighbors = match p.get("n_neighbors") {
+            None | Some(Value::Null) => KwokTsangOptions::default().n_neighbors,
+            Some(v) => v
+                .as_u64()
+                .filter(|&n| n >= 1)
+                .and_then(|n| usize::try_from(n).ok())
+                .ok_or_else(|| {
+                    fmt_err(format!(
+                        "parameter n_neighbors must be an integer >= 1, got {v}"
+                    ))
+                })?,
+        };
+        let seed = self.seed_options()?;
+        let method = match p.get("preimage") {
+            None | Some(Value::Null) => "fixed-point",
+            Some(Value::String(s)) => s.as_str(),
+            Some(v) => {
+                return Err(fmt_err(format!(
+                    "parameter preimage must be a string, got {v}"
+                )));
+            }
+        };
+        match method {
+            "fixed-point" if lambda == 0.0 && start != Start::KwokTsang => {
+                let init = if start == Start::Nearest {
+                    PreimageInit::Nearest
+                } else {
+                    PreimageInit::Input
+                };
+                Ok(PreimageMethod::Seed(PreimageOptions { init, ..seed }))
+            }
+            "fixed-point" => Ok(PreimageMethod::FixedPoint(FixedPointOptions {
+                max_iter: seed.max_iter,
+                tol: seed.tol,
+                start,
+                lambda,
+                n_neighbors,
+                n_components: None,
+            })),
+            "kwok-tsang" => Ok(PreimageMethod::KwokTsang(KwokTsangOptions {
+                n_neighbors,
+                n_components: None,
+            })),
+            "learned" => {
+                if matches!(self, Model::Pca { .. }) || self.learned_preimage().is_some() {
+                    Ok(PreimageMethod::Learned)
+                } else {
+                    Err(fmt_err(
+                        "parameter preimage is \"learned\" but the file holds no learned \
+                         pre-image (arrays preimage_beta, preimage_coef, preimage_mean)",
+                    ))
+                }
+            }
+            other => Err(GkpcaError::InvalidParameter {
+                name: "preimage",
+                reason: format!(
+                    "the model was saved with preimage={other:?}; gkpca::Model implements \
+                     \"fixed-point\", \"learned\" and \"kwok-tsang\""
+                ),
+            }),
         }
     }
 
@@ -350,6 +585,22 @@ impl Model {
     /// assert_eq!(gkpca::Model::pca(p).preimage_options().unwrap().max_iter, 500);
     /// ```
     pub fn preimage_options(&self) -> Result<PreimageOptions> {
+        let seed = self.seed_options()?;
+        let init = match self.params().get("init") {
+            None => seed.init,
+            Some(Value::String(s)) => PreimageInit::parse(s).map_err(|_| {
+                fmt_err(format!(
+                    "parameter init is {s:?}; the seed's fixed point starts at the \"input\" \
+                     or the \"nearest\" training pose only (see Model::preimage_method)"
+                ))
+            })?,
+            Some(v) => return Err(fmt_err(format!("parameter init must be a string, got {v}"))),
+        };
+        Ok(PreimageOptions { init, ..seed })
+    }
+
+    /// `max_iter` and `tol` from the parameters (init: the default).
+    fn seed_options(&self) -> Result<PreimageOptions> {
         let p = self.params();
         let tol_key = match self {
             Model::GreedyKpca { .. } => "preimage_tol",
@@ -379,29 +630,19 @@ impl Model {
                     ))
                 })?,
         };
-        let init = match p.get("init") {
-            None => d.init,
-            Some(Value::String(s)) => PreimageInit::parse(s).map_err(|_| {
-                fmt_err(format!(
-                    "parameter init is {s:?}; gkpca::Model starts the pre-image at the \"input\" \
-                     or the \"nearest\" training pose only"
-                ))
-            })?,
-            Some(v) => return Err(fmt_err(format!("parameter init must be a string, got {v}"))),
-        };
         Ok(PreimageOptions {
             max_iter,
             tol,
-            init,
+            init: d.init,
             n_components: None,
         })
     }
 
-    /// Checks that the stored parameters ask for what [`Model::denoise`] computes: one frame
-    /// per sample (`window` 1) and the plain fixed-point pre-image (`preimage`
-    /// "fixed-point", `preimage_lambda` 0). Python estimators may store other settings
-    /// (temporal windows, other pre-images) that this crate's `Model` does not implement;
-    /// de-noising such a model here fails instead of computing something else.
+    /// Checks that the stored settings are ones [`Model::denoise`] implements: every
+    /// temporal window, and the pre-images `"fixed-point"` (with any `preimage_lambda` and
+    /// `init` "input", "nearest" or "kwok-tsang"), `"learned"` (from the regression stored in
+    /// the file) and `"kwok-tsang"` — Python's settings (see [`Model::preimage_method`]). A
+    /// setting this crate does not know fails by name instead of computing something else.
     ///
     /// # Example
     /// ```
@@ -409,37 +650,11 @@ impl Model {
     /// let p = gkpca::Pca::fit(array![[0.0, 1.0], [1.0, 0.0], [2.0, 2.0]].view(), 1).unwrap();
     /// let mut m = gkpca::Model::pca(p);
     /// assert!(m.check_supported().is_ok());
-    /// m.params_mut().set("window", 5);
-    /// assert!(m.check_supported().unwrap_err().to_string().contains("window"));
+    /// m.params_mut().set("preimage", "spline");
+    /// assert!(m.check_supported().unwrap_err().to_string().contains("preimage"));
     /// ```
     pub fn check_supported(&self) -> Result<()> {
-        let p = self.params();
-        let unsupported = |name: &'static str, v: &Value, what: &str| {
-            Err(GkpcaError::InvalidParameter {
-                name,
-                reason: format!(
-                    "the model was saved with {name}={v}; gkpca::Model de-noises {what} only                      (use the Python package for this model)"
-                ),
-            })
-        };
-        match p.get("window") {
-            None | Some(Value::Null) => {}
-            Some(v) if v.as_u64() == Some(1) => {}
-            Some(v) => return unsupported("window", v, "single frames (window=1)"),
-        }
-        match p.get("preimage") {
-            None | Some(Value::Null) => {}
-            Some(Value::String(s)) if s == "fixed-point" => {}
-            Some(v) => return unsupported("preimage", v, "with the fixed-point pre-image"),
-        }
-        match p.get("preimage_lambda") {
-            None | Some(Value::Null) => {}
-            Some(v) if v.as_f64() == Some(0.0) => {}
-            Some(v) => {
-                return unsupported("preimage_lambda", v, "without a pre-image penalty (0)");
-            }
-        }
-        Ok(())
+        self.preimage_method().map(|_| ())
     }
 
     /// The thread count stored in `n_jobs`: `None` (rayon's current pool) for `null` or -1,
@@ -464,15 +679,18 @@ impl Model {
         }
     }
 
-    /// De-noises the rows of `x` with the stored settings ([`Model::preimage_options`], on
-    /// [`Model::n_jobs`] threads): the same computation as Python's `est.denoise(x)`.
+    /// De-noises the frames (rows) of `x` with the stored settings
+    /// ([`Model::preimage_method`], on [`Model::n_jobs`] threads, window by window with the
+    /// overlaps averaged when [`Model::window`] > 1): the same computation as Python's
+    /// `est.denoise(x)`.
     ///
     /// For PCA the reconstruction is exact: `n_iter` is 0, `converged` true and
-    /// `feature_distance` 0 for every pose.
+    /// `feature_distance` 0 for every pose. With a window the diagnostics are per window
+    /// (`n - window + 1` of them), the poses per frame.
     ///
     /// # Errors
-    /// `x` empty, non-finite or with a feature count unlike the model's; invalid stored
-    /// settings; a polynomial kernel (no pre-image).
+    /// `x` empty, non-finite, with a feature count unlike the model's or fewer frames than the
+    /// window; invalid stored settings; a polynomial kernel (no pre-image).
     ///
     /// # Example
     /// ```
@@ -483,13 +701,15 @@ impl Model {
     /// assert_eq!(z.poses.shape(), x.shape());
     /// ```
     pub fn denoise(&self, x: ArrayView2<'_, f64>) -> Result<Denoised> {
-        self.check_supported()?;
-        let opts = self.preimage_options()?;
-        self.denoise_with(x, &opts, self.n_jobs()?)
+        let method = match self {
+            Model::Pca { .. } => PreimageMethod::Seed(self.preimage_options()?),
+            _ => self.preimage_method()?,
+        };
+        self.run(x, &method, self.n_jobs()?)
     }
 
-    /// [`Model::denoise`] with explicit pre-image settings and thread count (ignored by PCA,
-    /// except `n_jobs`).
+    /// [`Model::denoise`] with the seed's fixed point and explicit settings and thread count
+    /// (ignored by PCA, except `n_jobs`).
     ///
     /// # Example
     /// ```
@@ -505,8 +725,105 @@ impl Model {
         opts: &PreimageOptions,
         n_jobs: Option<usize>,
     ) -> Result<Denoised> {
+        self.run(x, &PreimageMethod::Seed(*opts), n_jobs)
+    }
+
+    /// [`Model::denoise`] with an explicit plan and thread count.
+    ///
+    /// # Example
+    /// ```
+    /// use gkpca::model::PreimageMethod;
+    /// use gkpca::preimages::KwokTsangOptions;
+    /// use gkpca::{EigenSolver, KernelPca, KernelSpec, KpcaOptions, Model, PreimageOptions};
+    /// use ndarray::array;
+    /// let x = array![[0.0, 0.0], [1.0, 0.3], [2.0, 0.1], [3.0, 0.4], [4.0, 0.0]];
+    /// let opts = KpcaOptions { n_components: 3, eigen_solver: EigenSolver::Dense };
+    /// let k = KernelPca::fit(x.view(), KernelSpec::gaussian(1.5).unwrap(), opts).unwrap();
+    /// let m = Model::kernel_pca(k, &opts, &PreimageOptions::default());
+    /// let plan = PreimageMethod::KwokTsang(KwokTsangOptions { n_neighbors: 3, n_components: None });
+    /// assert_eq!(m.denoise_method(x.view(), &plan, None).unwrap().poses.shape(), x.shape());
+    /// ```
+    ///
+    /// # Errors
+    /// As [`Model::denoise`]; [`PreimageMethod::Learned`] on a model without a learned
+    /// pre-image.
+    pub fn denoise_method(
+        &self,
+        x: ArrayView2<'_, f64>,
+        method: &PreimageMethod,
+        n_jobs: Option<usize>,
+    ) -> Result<Denoised> {
+        self.run(x, method, n_jobs)
+    }
+
+    fn run(
+        &self,
+        x: ArrayView2<'_, f64>,
+        method: &PreimageMethod,
+        n_jobs: Option<usize>,
+    ) -> Result<Denoised> {
         check_matrix("x", x)?;
-        with_threads(n_jobs, || match self {
+        let w = self.window();
+        if w > 1 && x.ncols() != self.n_features() {
+            return Err(GkpcaError::ShapeMismatch {
+                what: "x",
+                expected: format!("{} values per frame", self.n_features()),
+                got: format!("{} values", x.ncols()),
+            });
+        }
+        with_threads(n_jobs, || {
+            let coords = self.coordinates_for(method)?;
+            denoise_windowed(x, w, WINDOW_CHUNK, |rows| {
+                self.denoise_samples(rows, method, coords.as_ref())
+            })
+        })?
+    }
+
+    /// The basis coordinates the Kwok–Tsang pre-image or start needs (once per call).
+    fn coordinates_for(&self, method: &PreimageMethod) -> Result<Option<BasisCoordinates>> {
+        let needed = match method {
+            PreimageMethod::KwokTsang(_) => true,
+            PreimageMethod::FixedPoint(o) => o.start == Start::KwokTsang,
+            _ => false,
+        };
+        Ok(match (self, needed) {
+            (Model::KernelPca { model, .. }, true) => Some(BasisCoordinates::compute(model, None)?),
+            (Model::GreedyKpca { model, .. }, true) => {
+                Some(BasisCoordinates::compute(model, None)?)
+            }
+            _ => None,
+        })
+    }
+
+    /// De-noises samples (windows, or frames) of the model's width.
+    fn denoise_samples(
+        &self,
+        x: ArrayView2<'_, f64>,
+        method: &PreimageMethod,
+        coords: Option<&BasisCoordinates>,
+    ) -> Result<Denoised> {
+        fn kernel<P: preimages::Coordinates + Sync>(
+            model: &P,
+            learned: Option<&LearnedPreimage>,
+            x: ArrayView2<'_, f64>,
+            method: &PreimageMethod,
+            coords: Option<&BasisCoordinates>,
+        ) -> Result<Denoised> {
+            match method {
+                PreimageMethod::Seed(o) => preimage::denoise(model, x, o),
+                PreimageMethod::FixedPoint(o) => preimages::fixed_point(model, x, o, coords),
+                PreimageMethod::KwokTsang(o) => preimages::kwok_tsang(model, x, o, coords),
+                PreimageMethod::Learned => match learned {
+                    Some(l) => l.denoise(model, x),
+                    None => Err(GkpcaError::InvalidParameter {
+                        name: "preimage",
+                        reason: "\"learned\" needs a learned pre-image, and this model has none"
+                            .into(),
+                    }),
+                },
+            }
+        }
+        match self {
             Model::Pca { model, .. } => {
                 let poses = model.denoise(x)?;
                 let n = poses.nrows();
@@ -519,9 +836,13 @@ impl Model {
                     feature_distance: vec![0.0; n],
                 })
             }
-            Model::KernelPca { model, .. } => preimage::denoise(model, x, opts),
-            Model::GreedyKpca { model, .. } => preimage::denoise(model, x, opts),
-        })?
+            Model::KernelPca { model, learned, .. } => {
+                kernel(model, learned.as_ref(), x, method, coords)
+            }
+            Model::GreedyKpca { model, learned, .. } => {
+                kernel(model, learned.as_ref(), x, method, coords)
+            }
+        }
     }
 
     /// Reads a model file (any estimator). Errors name the file.
@@ -625,6 +946,17 @@ impl Model {
                 })
             }
         };
+        let mut scalars = scalars;
+        if let Value::Object(map) = &mut scalars {
+            map.insert("window".into(), Value::from(self.window()));
+            if let Some(l) = self.learned_preimage() {
+                w.f64_2("preimage_beta", l.beta());
+                w.f64_2("preimage_coef", l.coef());
+                w.f64_1("preimage_mean", &l.mean().to_vec());
+                map.insert("preimage_sigma".into(), Value::from(l.sigma()));
+                map.insert("preimage_alpha".into(), Value::from(l.alpha()));
+            }
+        }
         let crc = crc32(&w.data);
         let header = serde_json::json!({
             "format": "gkpca-model",
@@ -665,6 +997,30 @@ impl Model {
             GkpcaError::Format(m) => fmt_err(format!("inconsistent contents: {m}")),
             other => fmt_err(format!("inconsistent contents: {other}")),
         };
+        let window = match file.scalars.get("window") {
+            None | Some(Value::Null) => 1,
+            Some(v) => v
+                .as_u64()
+                .filter(|&n| n >= 1)
+                .and_then(|n| usize::try_from(n).ok())
+                .ok_or_else(|| {
+                    fmt_err(format!("scalar window must be an integer >= 1, got {v}"))
+                })?,
+        };
+        let learned = if file.arrays.contains_key("preimage_coef") {
+            Some(
+                LearnedPreimage::from_parts(
+                    file.f64_2("preimage_beta")?,
+                    file.f64_2("preimage_coef")?,
+                    file.f64_1("preimage_mean")?,
+                    file.scalar_f64("preimage_sigma")?,
+                    file.scalar_f64("preimage_alpha")?,
+                )
+                .map_err(inconsistent)?,
+            )
+        } else {
+            None
+        };
         let model = match file.estimator.as_str() {
             "PCADenoiser" => {
                 let model = Pca::from_parts(
@@ -676,6 +1032,7 @@ impl Model {
                 Model::Pca {
                     model,
                     params: file.params,
+                    window,
                 }
             }
             "KernelPCADenoiser" => {
@@ -693,6 +1050,8 @@ impl Model {
                 Model::KernelPca {
                     model,
                     params: file.params,
+                    window,
+                    learned,
                 }
             }
             "GreedyKernelPCADenoiser" => {
@@ -734,21 +1093,37 @@ impl Model {
                     model,
                     params: file.params,
                     seed,
+                    window,
+                    learned,
                 }
             }
             other => return Err(fmt_err(format!("unknown estimator {other:?}"))),
         };
+        let width = match &model {
+            Model::Pca { model, .. } => model.mean().len(),
+            Model::KernelPca { model, .. } => model.n_features(),
+            Model::GreedyKpca { model, .. } => model.n_features(),
+        };
+        if !width.is_multiple_of(window) {
+            return Err(fmt_err(format!(
+                "inconsistent contents: samples of {width} values are not windows of {window} \
+                 frames"
+            )));
+        }
+        if let Some(l) = model.learned_preimage()
+            && l.mean().len() != width
+        {
+            return Err(fmt_err(format!(
+                "inconsistent contents: the learned pre-image maps to {} values, the model's \
+                 samples have {width}",
+                l.mean().len()
+            )));
+        }
         if !matches!(model, Model::Pca { .. }) {
             model.n_jobs()?;
-            // Settings Python has and this crate does not (another `init`) are reported when
+            // Settings this crate does not know (another pre-image) are reported when
             // de-noising, not here: the model itself is valid.
-            let known_init = match model.params().get("init") {
-                Some(Value::String(s)) => PreimageInit::parse(s).is_ok(),
-                _ => true,
-            };
-            if known_init {
-                model.preimage_options()?;
-            }
+            model.seed_options()?;
         }
         Ok(model)
     }
@@ -1061,6 +1436,134 @@ impl<'a> RawFile<'a> {
         )
         .map_err(|e| fmt_err(format!("kernel_params: {e}")))
     }
+}
+
+/// How [`Model::denoise`] maps samples back to poses (Python's `preimage` and its settings).
+#[derive(Debug, Clone, Copy)]
+#[non_exhaustive]
+pub enum PreimageMethod {
+    /// The seed's fixed point ([`preimage::denoise`]; also PCA's exact reconstruction).
+    Seed(PreimageOptions),
+    /// The regularised fixed point or the Kwok–Tsang start ([`preimages::fixed_point`]).
+    FixedPoint(FixedPointOptions),
+    /// The Kwok–Tsang pre-image ([`preimages::kwok_tsang`]).
+    KwokTsang(KwokTsangOptions),
+    /// The learned pre-image stored with the model ([`LearnedPreimage::denoise`]).
+    Learned,
+}
+
+/// Windows de-noised per call of the sample de-noiser in [`denoise_windowed`] (Python's
+/// `gkpca._windows.WINDOW_CHUNK`; a multiple of the engine's batch of 64 rows).
+pub const WINDOW_CHUNK: usize = 4096;
+
+/// De-noises the motion `x` (`n × d`) window by window: the `n - w + 1` runs of `w`
+/// consecutive frames, each flattened frame by frame into `w·d` values, are passed to
+/// `denoise_rows` in chunks of at most `chunk` windows, and every output frame is the mean
+/// of its de-noised copies, summed in window order — Python's
+/// `gkpca._windows.denoise_windowed`, bit for bit. With `w = 1` it is `denoise_rows(x)`.
+/// The diagnostics are those of every window, in order.
+///
+/// # Errors
+/// `window` or `chunk` 0, fewer frames than `window`, or an error of `denoise_rows`.
+///
+/// # Example
+/// ```
+/// use gkpca::model::denoise_windowed;
+/// use gkpca::Denoised;
+/// use ndarray::array;
+/// let x = array![[0.0, 1.0], [2.0, 3.0], [4.0, 5.0], [6.0, 7.0]];
+/// let same = |w: ndarray::ArrayView2<'_, f64>| -> gkpca::Result<Denoised> {
+///     let n = w.nrows();
+///     Ok(Denoised { poses: w.to_owned(), n_iter: vec![0; n], converged: vec![true; n],
+///         restarted: vec![false; n], flagged: vec![false; n], feature_distance: vec![0.0; n] })
+/// };
+/// let z = denoise_windowed(x.view(), 3, 1, same).unwrap();
+/// assert_eq!(z.poses, x); // an undisturbed motion comes back exactly
+/// assert_eq!(z.n_iter.len(), 2); // one diagnostic per window
+/// ```
+pub fn denoise_windowed<F>(
+    x: ArrayView2<'_, f64>,
+    window: usize,
+    chunk: usize,
+    mut denoise_rows: F,
+) -> Result<Denoised>
+where
+    F: FnMut(ArrayView2<'_, f64>) -> Result<Denoised>,
+{
+    if window == 0 {
+        return Err(GkpcaError::InvalidParameter {
+            name: "window",
+            reason: "must be >= 1, got 0".into(),
+        });
+    }
+    if chunk == 0 {
+        return Err(GkpcaError::InvalidParameter {
+            name: "chunk",
+            reason: "must be >= 1, got 0".into(),
+        });
+    }
+    if window == 1 {
+        return denoise_rows(x);
+    }
+    let (n, d) = x.dim();
+    if n < window {
+        return Err(GkpcaError::InvalidParameter {
+            name: "window",
+            reason: format!(
+                "x has {n} frames, fewer than window={window}; a motion needs at least window \
+                 frames"
+            ),
+        });
+    }
+    let n_windows = n - window + 1;
+    let mut out = Array2::<f64>::zeros((n, d));
+    let mut diag = Denoised {
+        poses: Array2::zeros((0, d)),
+        n_iter: Vec::with_capacity(n_windows),
+        converged: Vec::with_capacity(n_windows),
+        restarted: Vec::with_capacity(n_windows),
+        flagged: Vec::with_capacity(n_windows),
+        feature_distance: Vec::with_capacity(n_windows),
+    };
+    let mut s0 = 0;
+    while s0 < n_windows {
+        let s1 = n_windows.min(s0 + chunk);
+        let m = s1 - s0;
+        let mut w = Array2::<f64>::zeros((m, window * d));
+        for i in 0..m {
+            let mut row = w.row_mut(i);
+            for j in 0..window {
+                row.slice_mut(ndarray::s![j * d..(j + 1) * d])
+                    .assign(&x.row(s0 + i + j));
+            }
+        }
+        let z = denoise_rows(w.view())?;
+        if z.poses.dim() != (m, window * d) {
+            return Err(GkpcaError::ShapeMismatch {
+                what: "de-noised windows",
+                expected: format!("({m}, {})", window * d),
+                got: format!("{:?}", z.poses.shape()),
+            });
+        }
+        // offsets from the last to the first: every frame sums its windows in window order
+        for j in (0..window).rev() {
+            let mut dst = out.slice_mut(ndarray::s![s0 + j..s1 + j, ..]);
+            dst += &z.poses.slice(ndarray::s![.., j * d..(j + 1) * d]);
+        }
+        diag.n_iter.extend(z.n_iter);
+        diag.converged.extend(z.converged);
+        diag.restarted.extend(z.restarted);
+        diag.flagged.extend(z.flagged);
+        diag.feature_distance.extend(z.feature_distance);
+        s0 = s1;
+    }
+    for (t, mut row) in out.rows_mut().into_iter().enumerate() {
+        let last = n - window;
+        let count = (t.min(last) - t.saturating_sub(window - 1) + 1) as f64;
+        row.mapv_inplace(|v| v / count);
+    }
+    diag.poses = out;
+    Ok(diag)
 }
 
 /// Writes `data` to `path` through a new temporary file in the same folder and a rename, so

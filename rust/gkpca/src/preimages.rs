@@ -65,10 +65,15 @@ pub const KT_LOG_FLOOR: f64 = 1e-12;
 
 /// Relative eigenvalue threshold of the neighbours' Gram matrix in the Kwok–Tsang scaling:
 /// directions of the neighbourhood whose eigenvalue is below `KT_EIG_RTOL · λ_max` (spread
-/// below 10 % of the largest) are not used. The full pseudo-inverse amplifies the
-/// inconsistencies of the estimated distances along the nearly flat directions of a
-/// neighbourhood (errors of many times the pose spread on motion and on curves).
-pub const KT_EIG_RTOL: f64 = 1e-2;
+/// below about 3 % of the largest) are not used. Kwok & Tsang keep every direction of the
+/// centred neighbours (the full rank); the exact pseudo-inverse amplifies the inconsistencies
+/// of the estimated distances along nearly flat directions (errors of hundreds of times the
+/// pose spread with 80 neighbours on CMU motion), so the numerically flat ones are dropped.
+/// The threshold used to be `1e-2` (spread below 10 %), which dropped genuine directions of
+/// the neighbourhood and confined the pre-image to a few of them: on CMU walking at noise
+/// 0.25 × sd it made the pre-image worse than the noisy input (MSE 0.447 against 0.40, the
+/// full rank 0.35 with the same 10 neighbours), and on boxing four times worse.
+pub const KT_EIG_RTOL: f64 = 1e-3;
 
 /// A [`Projector`] that also gives the coordinates β on its principal axes, which are
 /// orthonormal in feature space, with `PΦ(x) = μ + Σ_k β_k V_k` an orthogonal projection onto an

@@ -444,30 +444,28 @@ fn header_tampering_is_named() {
     );
     fails(&edit(&|h| h["params"]["max_iter"] = 0.into()), "max_iter");
     fails(&edit(&|h| h["params"]["tol"] = (-1.0).into()), "tol");
-    // Settings this crate does not implement load, but de-noising refuses them.
+    // Settings this crate does not know load, but de-noising refuses them by name.
     let x = poses(5, 9, 0.1);
     for (key, value, phrase) in [
-        (
-            "init",
-            JsonValue::from("kwok-tsang"),
-            "init is \"kwok-tsang\"",
-        ),
-        ("window", JsonValue::from(5), "window=5"),
+        ("init", JsonValue::from("random"), "init is \"random\""),
+        ("preimage", JsonValue::from("spline"), "preimage=\"spline\""),
         (
             "preimage",
             JsonValue::from("learned"),
-            "preimage=\"learned\"",
+            "no learned pre-image",
         ),
-        (
-            "preimage_lambda",
-            JsonValue::from(0.1),
-            "preimage_lambda=0.1",
-        ),
+        ("preimage_lambda", JsonValue::from(-0.1), "preimage_lambda"),
+        ("n_neighbors", JsonValue::from(0), "n_neighbors"),
     ] {
         let m = Model::from_bytes(&edit(&|h| h["params"][key] = value.clone())).unwrap();
         let msg = m.denoise(x.view()).unwrap_err().to_string();
         assert!(msg.contains(phrase), "{msg}");
     }
+    fails(&edit(&|h| h["scalars"]["window"] = 0.into()), "window");
+    fails(
+        &edit(&|h| h["scalars"]["window"] = 3.into()),
+        "windows of 3",
+    );
     fails(&edit(&|h| h["params"]["n_jobs"] = 0.into()), "n_jobs");
     // data_nbytes and data_crc32 themselves
     let mut h = header.clone();
@@ -553,4 +551,114 @@ fn npy_errors_are_clear() {
     assert!(e(&swap("<f8", "<f4")).contains("float64"));
     let one_d = swap("(3, 5)", "(15,  )");
     assert!(e(&one_d).contains("2-D"));
+}
+
+// ------------------------------------------------------------------------------------------
+// windows and the further pre-images
+// ------------------------------------------------------------------------------------------
+
+/// The `n - w + 1` windows of `w` consecutive frames, one per row (frame by frame).
+fn stack(x: &Array2<f64>, w: usize) -> Array2<f64> {
+    let (n, d) = x.dim();
+    Array2::from_shape_fn((n - w + 1, w * d), |(i, c)| x[[i + c / d, c % d]])
+}
+
+/// Overlap averaging written out directly: frame t is the mean of the copies of it in
+/// every window that holds it.
+fn average(z: &Array2<f64>, n: usize, w: usize, d: usize) -> Array2<f64> {
+    Array2::from_shape_fn((n, d), |(t, j)| {
+        let lo = t.saturating_sub(w - 1);
+        let hi = t.min(n - w);
+        let s: f64 = (lo..=hi).map(|i| z[[i, (t - i) * d + j]]).sum();
+        s / (hi - lo + 1) as f64
+    })
+}
+
+#[test]
+fn windows_and_every_preimage_round_trip_and_match_the_engine() {
+    use gkpca::model::PreimageMethod;
+    use gkpca::preimage_learned::{LearnedOptions, LearnedPreimage};
+    use gkpca::preimages::{self, FixedPointOptions, KwokTsangOptions, Start};
+    let x = poses(60, 2, 0.0);
+    let noisy = poses(40, 3, 0.15);
+    let gauss = KernelSpec::gaussian(1.2).unwrap();
+    let kopts = KpcaOptions {
+        n_components: 8,
+        eigen_solver: EigenSolver::Dense,
+    };
+    for w in [1usize, 3] {
+        let xw = stack(&x, w);
+        let nw = stack(&noisy, w);
+        let kp = KernelPca::fit(xw.view(), gauss, kopts).unwrap();
+        let kt = KwokTsangOptions {
+            n_neighbors: 7,
+            n_components: None,
+        };
+        let fp = FixedPointOptions {
+            start: Start::KwokTsang,
+            lambda: 0.05,
+            n_neighbors: 7,
+            ..Default::default()
+        };
+        let learned = LearnedPreimage::fit(&kp, &LearnedOptions::default()).unwrap();
+        let cases: Vec<(&str, Array2<f64>)> = vec![
+            (
+                "kwok-tsang",
+                preimages::kwok_tsang(&kp, nw.view(), &kt, None)
+                    .unwrap()
+                    .poses,
+            ),
+            (
+                "fixed-point",
+                preimages::fixed_point(&kp, nw.view(), &fp, None)
+                    .unwrap()
+                    .poses,
+            ),
+            ("learned", learned.denoise(&kp, nw.view()).unwrap().poses),
+        ];
+        for (name, engine) in cases {
+            let mut m = Model::kernel_pca(kp.clone(), &kopts, &PreimageOptions::default());
+            m.set_window(w).unwrap();
+            match name {
+                "learned" => m.set_learned_preimage(Some(learned.clone())).unwrap(),
+                "kwok-tsang" => {
+                    m.params_mut().set("preimage", "kwok-tsang");
+                    m.params_mut().set("n_neighbors", 7);
+                }
+                _ => {
+                    m.params_mut().set("preimage", "fixed-point");
+                    m.params_mut().set("init", "kwok-tsang");
+                    m.params_mut().set("preimage_lambda", 0.05);
+                    m.params_mut().set("n_neighbors", 7);
+                }
+            }
+            let back = Model::from_bytes(&m.to_bytes().unwrap()).unwrap();
+            assert_eq!(back.window(), w);
+            assert_eq!(back.n_features(), x.ncols());
+            let got = back.denoise(noisy.view()).unwrap();
+            let want = average(&engine, noisy.nrows(), w, x.ncols());
+            let err = (&got.poses - &want)
+                .iter()
+                .fold(0.0f64, |a, v| a.max(v.abs()));
+            assert!(err < 1e-12, "{name} w={w}: {err}");
+            assert_eq!(got.n_iter.len(), noisy.nrows() - w + 1);
+            // the explicit plan gives the same
+            let plan = back.preimage_method().unwrap();
+            let again = back.denoise_method(noisy.view(), &plan, None).unwrap();
+            assert_eq!(again.poses, got.poses);
+            if name == "learned" {
+                assert!(matches!(plan, PreimageMethod::Learned));
+            }
+        }
+    }
+    // PCA with a window, and too short a motion
+    let p = Pca::fit(stack(&x, 4).view(), 3).unwrap();
+    let mut m = Model::pca(p.clone());
+    m.set_window(4).unwrap();
+    let back = Model::from_bytes(&m.to_bytes().unwrap()).unwrap();
+    let got = back.denoise(noisy.view()).unwrap().poses;
+    let want = average(&p.denoise(stack(&noisy, 4).view()).unwrap(), 40, 4, 5);
+    assert!((&got - &want).iter().all(|v| v.abs() < 1e-12));
+    let e = back.denoise(noisy.slice(ndarray::s![..3, ..])).unwrap_err();
+    assert!(e.to_string().contains("window"), "{e}");
 }

@@ -21,14 +21,16 @@
 //! - `"params"`: the estimator's constructor parameters (Python's `get_params()`);
 //! - `"scalars"`: fitted scalars (for kernel models `kernel_params`, an object with `kernel`,
 //!   `sigma`, `degree`, `gamma`, `coef0`; `k_mean` for kernel PCA; `basis`, `stop` and `seed`
-//!   for greedy kernel PCA);
+//!   for greedy kernel PCA; `window`, the frames per sample, for every estimator, 1 when
+//!   missing; `preimage_sigma` and `preimage_alpha` with a learned pre-image);
 //! - `"arrays"`: name → `{"dtype": "<f8" | "<i8", "shape": [...], "offset": n}`, the offset
 //!   relative to the start of the data section and a multiple of 8, C order;
 //! - `"data_nbytes"`: the length of the data section; `"data_crc32"`: its CRC-32 (zlib's).
 //!
 //! The arrays are `mean`, `components`, `explained_variance` (PCA); `x_train`, `alpha`,
 //! `eigenvalues`, `col_mean` (kernel PCA); `x_basis`, `alpha`, `eigenvalues`, `mean_coef`,
-//! `basis_indices` (`<i8`), `residual_mean`, `residual_max` (greedy kernel PCA). Readers ignore
+//! `basis_indices` (`<i8`), `residual_mean`, `residual_max` (greedy kernel PCA), plus
+//! `preimage_beta`, `preimage_coef`, `preimage_mean` for a learned pre-image. Readers ignore
 //! header keys and arrays they do not know; anything that changes the meaning of a file bumps
 //! the version, and a reader refuses a version newer than its own.
 //!

@@ -320,7 +320,9 @@ mod tests {
         #![proptest_config(ProptestConfig::with_cases(32))]
 
         /// Against the dense solver on matrices with a known spectrum: decaying, clustered
-        /// (repeated values) and rank-deficient (zeros beyond the rank).
+        /// (repeated values) and rank-deficient (zeros beyond the rank). With a relative gap of
+        /// at least 3% between successive distinct values it must converge; with smaller gaps it
+        /// may give up, and `top_eigenpairs` then falls back to the dense solver.
         #[test]
         fn matches_dense(n in 280usize..420, k in 1usize..24, rate in 0.85f64..0.999,
                          repeat in 1usize..4, rank in 2usize..200, seed in 1u64..1000) {
@@ -328,20 +330,27 @@ mod tests {
                 .map(|i| if i < rank { 10.0 * rate.powi((i / repeat) as i32) } else { 0.0 })
                 .collect();
             let a = with_spectrum(&vals, seed);
-            let (got, vecs) = block_krylov(view(&a), k).expect("converges");
             let (want, _) = top_eigenpairs(a.view(), k, EigenSolver::Dense).unwrap();
+            let (via, _) = top_eigenpairs(a.view(), k, EigenSolver::Block).unwrap();
             for j in 0..k {
-                prop_assert!((got[j] - want[j]).abs() <= 1e-9 * want[0], "{j}: {} vs {}", got[j], want[j]);
-                // A true eigenpair: residual and unit norm.
-                let v = vecs.column(j);
-                let av = a.dot(&v);
-                let r = (&av - &(&v * got[j])).mapv(|e| e * e).sum().sqrt();
-                prop_assert!(r <= 1e-9 * want[0], "residual {r}");
-                prop_assert!((v.dot(&v) - 1.0).abs() < 1e-10);
+                prop_assert!((via[j] - want[j]).abs() <= 1e-9 * want[0]);
             }
-            // Orthonormal columns.
-            let g = vecs.t().dot(&vecs) - Array2::<f64>::eye(k);
-            prop_assert!(g.iter().all(|e| e.abs() < 1e-10));
+            let got = block_krylov(view(&a), k);
+            prop_assert!(got.is_some() || rate > 0.97, "no convergence with rate {rate}");
+            if let Some((got, vecs)) = got {
+                for j in 0..k {
+                    prop_assert!((got[j] - want[j]).abs() <= 1e-9 * want[0], "{j}: {} vs {}", got[j], want[j]);
+                    // A true eigenpair: residual and unit norm.
+                    let v = vecs.column(j);
+                    let av = a.dot(&v);
+                    let r = (&av - &(&v * got[j])).mapv(|e| e * e).sum().sqrt();
+                    prop_assert!(r <= 1e-9 * want[0], "residual {r}");
+                    prop_assert!((v.dot(&v) - 1.0).abs() < 1e-10);
+                }
+                // Orthonormal columns.
+                let g = vecs.t().dot(&vecs) - Array2::<f64>::eye(k);
+                prop_assert!(g.iter().all(|e| e.abs() < 1e-10));
+            }
         }
     }
 

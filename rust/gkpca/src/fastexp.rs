@@ -11,7 +11,9 @@ pub const EXP_MIN_ARG: f64 = -708.0;
 /// `exp(x)` for `x ≤ 0`, within a few ulp of the correctly rounded value; 0 below
 /// [`EXP_MIN_ARG`] (where the true value is under 3.3e-308); `x > 0` is treated as 0.
 ///
-/// Cody–Waite reduction `x = n ln 2 + r`, `|r| ≤ ln2/2`, and a degree-13 Taylor polynomial.
+/// Cody–Waite reduction `x = n ln 2 + r`, `|r| ≤ ln2/2`, and a degree-13 Taylor polynomial
+/// evaluated with fused multiply-adds (`f64::mul_add`, exactly rounded, so SIMD and scalar
+/// paths give the same bits).
 ///
 /// # Example
 /// ```
@@ -24,20 +26,20 @@ pub fn exp_nonpos(x: f64) -> f64 {
     let t = x * LOG2E + SHIFTER;
     let n = t - SHIFTER;
     let r = (x - n * LN2_HI) - n * LN2_LO;
-    let mut p = 1.0 / 6_227_020_800.0;
-    p = p * r + 1.0 / 479_001_600.0;
-    p = p * r + 1.0 / 39_916_800.0;
-    p = p * r + 1.0 / 3_628_800.0;
-    p = p * r + 1.0 / 362_880.0;
-    p = p * r + 1.0 / 40_320.0;
-    p = p * r + 1.0 / 5_040.0;
-    p = p * r + 1.0 / 720.0;
-    p = p * r + 1.0 / 120.0;
-    p = p * r + 1.0 / 24.0;
-    p = p * r + 1.0 / 6.0;
-    p = p * r + 0.5;
-    p = p * r + 1.0;
-    p = p * r + 1.0;
+    let mut p: f64 = 1.0 / 6_227_020_800.0;
+    p = p.mul_add(r, 1.0 / 479_001_600.0);
+    p = p.mul_add(r, 1.0 / 39_916_800.0);
+    p = p.mul_add(r, 1.0 / 3_628_800.0);
+    p = p.mul_add(r, 1.0 / 362_880.0);
+    p = p.mul_add(r, 1.0 / 40_320.0);
+    p = p.mul_add(r, 1.0 / 5_040.0);
+    p = p.mul_add(r, 1.0 / 720.0);
+    p = p.mul_add(r, 1.0 / 120.0);
+    p = p.mul_add(r, 1.0 / 24.0);
+    p = p.mul_add(r, 1.0 / 6.0);
+    p = p.mul_add(r, 0.5);
+    p = p.mul_add(r, 1.0);
+    p = p.mul_add(r, 1.0);
     // 2^n from the rounded value's low mantissa bits (n in [-1022, 0]).
     let ni = (t.to_bits() as i64).wrapping_sub(SHIFTER.to_bits() as i64);
     let scale = f64::from_bits(((ni + 1023) as u64) << 52);

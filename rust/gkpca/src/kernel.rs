@@ -194,7 +194,7 @@ impl Kernel for KernelSpec {
         match *self {
             KernelSpec::Gaussian { sigma } => {
                 let d2 = (sq_x + sq_y - 2.0 * dot).max(0.0);
-                crate::fastexp::exp_nonpos(-d2 / (2.0 * sigma * sigma))
+                crate::fastexp::exp_nonpos(d2 * gaussian_scale(sigma))
             }
             KernelSpec::Linear => dot,
             KernelSpec::Polynomial {
@@ -220,33 +220,44 @@ impl Kernel for KernelSpec {
     }
 }
 
+/// `-1 / (2σ²)`: the Gaussian's exponent is `d² · gaussian_scale(σ)` (a multiply, not a divide).
+#[inline(always)]
+fn gaussian_scale(sigma: f64) -> f64 {
+    -1.0 / (2.0 * sigma * sigma)
+}
+
 /// `dots[i] ← exp(-max(|x|² + |y_i|² - 2 dots[i], 0) / (2σ²))`, element by element exactly as
-/// [`Kernel::eval_dot`]; compiled for the widest SIMD the CPU offers (the operations are the
-/// same IEEE operations, without fused multiply-add, so every path gives the same bits).
+/// [`Kernel::eval_dot`]; compiled for the widest SIMD the CPU offers (the same IEEE operations
+/// in every path, the exponential's fused multiply-adds exactly rounded, so every path gives
+/// the same bits).
 fn gaussian_map(dots: &mut [f64], sq_x: f64, sq_y: &[f64], sigma: f64) {
     #[inline(always)]
     fn map(dots: &mut [f64], sq_x: f64, sq_y: &[f64], sigma: f64) {
+        let scale = gaussian_scale(sigma);
         for (v, &sy) in dots.iter_mut().zip(sq_y) {
             let d2 = (sq_x + sy - 2.0 * *v).max(0.0);
-            *v = crate::fastexp::exp_nonpos(-d2 / (2.0 * sigma * sigma));
+            *v = crate::fastexp::exp_nonpos(d2 * scale);
         }
     }
     #[cfg(target_arch = "x86_64")]
     {
-        #[target_feature(enable = "avx512f")]
+        #[target_feature(enable = "avx512f,fma")]
         fn map_avx512(dots: &mut [f64], sq_x: f64, sq_y: &[f64], sigma: f64) {
             map(dots, sq_x, sq_y, sigma)
         }
-        #[target_feature(enable = "avx2")]
+        #[target_feature(enable = "avx2,fma")]
         fn map_avx2(dots: &mut [f64], sq_x: f64, sq_y: &[f64], sigma: f64) {
             map(dots, sq_x, sq_y, sigma)
         }
-        if std::arch::is_x86_feature_detected!("avx512f") {
-            // SAFETY: the CPU supports AVX-512F (checked just above).
+        if std::arch::is_x86_feature_detected!("avx512f")
+            && std::arch::is_x86_feature_detected!("fma")
+        {
+            // SAFETY: the CPU supports AVX-512F and FMA (checked just above).
             return unsafe { map_avx512(dots, sq_x, sq_y, sigma) };
         }
-        if std::arch::is_x86_feature_detected!("avx2") {
-            // SAFETY: the CPU supports AVX2 (checked just above).
+        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
+        {
+            // SAFETY: the CPU supports AVX2 and FMA (checked just above).
             return unsafe { map_avx2(dots, sq_x, sq_y, sigma) };
         }
     }

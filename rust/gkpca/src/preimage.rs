@@ -8,10 +8,9 @@
 
 use faer::{Accum, MatMut, MatRef, Par, linalg::matmul::matmul};
 use ndarray::{Array2, ArrayView1, ArrayView2};
-use rayon::prelude::*;
 
 use crate::error::{GkpcaError, Result, invalid};
-use crate::kernel::{self, Kernel, KernelSpec, Rows, TILE};
+use crate::kernel::{self, Kernel, KernelSpec, Rows};
 use crate::kpca::KernelPca;
 use crate::preimages::BatchOut;
 use crate::validate::check_features;
@@ -206,24 +205,14 @@ pub fn denoise<P: Projector + ?Sized>(
         });
     }
     let x = x.as_standard_layout();
-    let sq = kernel::row_sq_norms(x.view());
     let scale = rms_spread(basis);
-    let n = x.nrows();
-    let nb = n.div_ceil(TILE);
-    let parts: Vec<BatchOut> = (0..nb)
-        .into_par_iter()
-        .map(|t| {
-            let (r0, r1) = (t * TILE, ((t + 1) * TILE).min(n));
-            let xb = x.slice(ndarray::s![r0..r1, ..]);
-            let sb = sq.slice(ndarray::s![r0..r1]);
-            let e = model.expand(xb, sb, k);
-            match kern {
-                KernelSpec::Linear => exact_linear(model, e),
-                _ => fixed_point(model, xb, e, opts, scale),
-            }
-        })
-        .collect();
-    Ok(crate::preimages::assemble(parts, x.ncols()))
+    Ok(crate::preimages::batches(x.view(), |xb, sb| {
+        let e = model.expand(xb, sb, k);
+        match kern {
+            KernelSpec::Linear => exact_linear(model, e),
+            _ => fixed_point(model, xb, e, opts, scale),
+        }
+    }))
 }
 
 /// Root mean squared distance of the rows to their mean (1 when it is 0).

@@ -427,17 +427,21 @@ pub(crate) fn assemble(parts: Vec<BatchOut>, d: usize) -> Denoised {
     out
 }
 
-/// Runs `f` on every fixed batch of `TILE` rows of `x` (standard layout) in parallel.
+/// Poses per pre-image batch: each batch is one task, its kernel rows GEMM-shaped.
+const POSE_BATCH: usize = 128;
+
+/// Runs `f` on every fixed batch of [`POSE_BATCH`] rows of `x` (standard layout) in parallel;
+/// batches do not depend on the thread count.
 pub(crate) fn batches<F>(x: ArrayView2<'_, f64>, f: F) -> Denoised
 where
     F: Fn(ArrayView2<'_, f64>, ArrayView1<'_, f64>) -> BatchOut + Sync,
 {
     let sq = kernel::row_sq_norms(x);
     let n = x.nrows();
-    let parts: Vec<BatchOut> = (0..n.div_ceil(TILE))
+    let parts: Vec<BatchOut> = (0..n.div_ceil(POSE_BATCH))
         .into_par_iter()
         .map(|t| {
-            let (r0, r1) = (t * TILE, ((t + 1) * TILE).min(n));
+            let (r0, r1) = (t * POSE_BATCH, ((t + 1) * POSE_BATCH).min(n));
             f(x.slice(s![r0..r1, ..]), sq.slice(s![r0..r1]))
         })
         .collect();

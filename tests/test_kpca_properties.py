@@ -231,7 +231,7 @@ def _everything(est, X, Y):
     ],
 )
 def test_results_do_not_depend_on_thread_count(n, kw):
-    """Several 64-row tiles and pre-image batches, so the threads really split the work."""
+    """Several 64-row kernel tiles and 128-row pre-image batches, so the threads split the work."""
     rng = np.random.default_rng(11)
     X = _curve(rng, n)
     Y = X[rng.permutation(n)[:150]] + 0.2 * rng.normal(size=(150, X.shape[1]))

@@ -86,8 +86,8 @@ def test_chunking_does_not_change_the_result(cls, monkeypatch):
     X, noisy = _motion(300), _motion(300, seed=3, noise=0.2)
     est = _small(cls, window=4).fit(X)
     whole = est.denoise(noisy)
-    # chunks that are multiples of the engine's 64-row batches: bit for bit
-    monkeypatch.setattr(_windows, "WINDOW_CHUNK", 64)
+    # chunks that are multiples of the engine's 128-row pre-image batches: bit for bit
+    monkeypatch.setattr(_windows, "WINDOW_CHUNK", 128)
     np.testing.assert_array_equal(est.denoise(noisy), whole)
     # any chunk size: the same up to rounding
     monkeypatch.setattr(_windows, "WINDOW_CHUNK", 7)

@@ -8,7 +8,7 @@ the input's frames (the first and last ``w - 1`` frames are covered by fewer win
 
 De-noising runs over chunks of at most :data:`WINDOW_CHUNK` windows, carrying the ``w - 1``
 frames of overlap, so a long motion never has all its windows in memory; the chunk size is a
-multiple of the engine's batch of 64 rows and the overlaps are summed in window order, so the
+multiple of the engine's batch of 128 rows and the overlaps are summed in window order, so the
 result does not depend on it.
 """
 
@@ -23,7 +23,7 @@ from numpy.typing import NDArray
 from ._base import check_int
 from .exceptions import InputError
 
-#: Windows de-noised per engine call (a multiple of the engine's batch of 64 rows).
+#: Windows de-noised per engine call (a multiple of the engine's batch of 128 rows).
 WINDOW_CHUNK = 4096
 
 

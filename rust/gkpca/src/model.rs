@@ -1456,7 +1456,7 @@ pub enum PreimageMethod {
 }
 
 /// Windows de-noised per call of the sample de-noiser in [`denoise_windowed`] (Python's
-/// `gkpca._windows.WINDOW_CHUNK`; a multiple of the engine's batch of 64 rows).
+/// `gkpca._windows.WINDOW_CHUNK`; a multiple of the engine's batch of 128 rows).
 pub const WINDOW_CHUNK: usize = 4096;
 
 /// De-noises the motion `x` (`n × d`) window by window: the `n - w + 1` runs of `w`

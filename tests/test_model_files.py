@@ -80,18 +80,24 @@ def run_denoise(bins, model, inp, out) -> subprocess.CompletedProcess[str]:
     )
 
 
-@pytest.mark.parametrize("name", list(ESTIMATORS))
-def test_python_file_denoised_by_rust(bins, tmp_path, name):
-    est = ESTIMATORS[name]().fit(X_TRAIN)
+def rust_matches_python(bins, tmp_path, est, name: str) -> np.ndarray:
+    """Saves the fitted ``est``, de-noises X_NOISY with the Rust example, checks it against
+    Python's result (shape, dtype, TOL) and returns Python's."""
     est.save(tmp_path / "m.gkpca")
     np.save(tmp_path / "in.npy", X_NOISY)
     r = run_denoise(bins, tmp_path / "m.gkpca", tmp_path / "in.npy", tmp_path / "out.npy")
     assert r.returncode == 0, r.stderr
     Z_rust = np.load(tmp_path / "out.npy")
     Z_py = est.denoise(X_NOISY)
-    assert Z_rust.shape == Z_py.shape and Z_rust.dtype == np.float64
+    assert Z_rust.shape == Z_py.shape == X_NOISY.shape and Z_rust.dtype == np.float64
     diff = float(np.max(np.abs(Z_rust - Z_py)))
     assert diff <= TOL, f"{name}: max |Rust - Python| = {diff:.3g}"
+    return Z_py
+
+
+@pytest.mark.parametrize("name", list(ESTIMATORS))
+def test_python_file_denoised_by_rust(bins, tmp_path, name):
+    Z_py = rust_matches_python(bins, tmp_path, ESTIMATORS[name]().fit(X_TRAIN), name)
     # the de-noising did something: the test cannot pass on a copy of the input
     assert float(np.max(np.abs(Z_py - X_NOISY))) > 1e-3
     assert sorted(p.name for p in tmp_path.iterdir()) == ["in.npy", "m.gkpca", "out.npy"]
@@ -320,15 +326,7 @@ def test_windows_and_every_preimage_denoised_by_rust(bins, tmp_path, name):
     """A model saved with a temporal window and/or another pre-image de-noises in the Rust
     example exactly as in Python (and not as the per-frame seed's fixed point would)."""
     est = WINDOWED[name]().fit(X_TRAIN)
-    est.save(tmp_path / "m.gkpca")
-    np.save(tmp_path / "in.npy", X_NOISY)
-    r = run_denoise(bins, tmp_path / "m.gkpca", tmp_path / "in.npy", tmp_path / "out.npy")
-    assert r.returncode == 0, r.stderr
-    Z_rust = np.load(tmp_path / "out.npy")
-    Z_py = est.denoise(X_NOISY)
-    assert Z_rust.shape == X_NOISY.shape
-    diff = float(np.max(np.abs(Z_rust - Z_py)))
-    assert diff <= TOL, f"{name}: max |Rust - Python| = {diff:.3g}"
+    Z_py = rust_matches_python(bins, tmp_path, est, name)
     seed = {"window": 1, "preimage": "fixed-point", "preimage_lambda": 0.0, "init": "input"}
     params = est.get_params()
     plain = type(est)(**{**params, **{k: v for k, v in seed.items() if k in params}})

@@ -164,6 +164,30 @@ fn fmt_err(msg: impl Into<String>) -> GkpcaError {
     GkpcaError::Format(msg.into())
 }
 
+/// A stored integer `>= 1` (`what` names it in the error), or `default` when absent or null.
+fn positive_int(v: Option<&Value>, what: &str, default: usize) -> Result<usize> {
+    match v {
+        None | Some(Value::Null) => Ok(default),
+        Some(v) => v
+            .as_u64()
+            .filter(|&n| n >= 1)
+            .and_then(|n| usize::try_from(n).ok())
+            .ok_or_else(|| fmt_err(format!("{what} must be an integer >= 1, got {v}"))),
+    }
+}
+
+/// A stored finite number `>= 0` (`what` names it in the error), or `default` when absent or
+/// null.
+fn nonneg_number(v: Option<&Value>, what: &str, default: f64) -> Result<f64> {
+    match v {
+        None | Some(Value::Null) => Ok(default),
+        Some(v) => v
+            .as_f64()
+            .filter(|x| x.is_finite() && *x >= 0.0)
+            .ok_or_else(|| fmt_err(format!("{what} must be a finite number >= 0, got {v}"))),
+    }
+}
+
 fn solver_name(s: EigenSolver) -> &'static str {
     match s {
         EigenSolver::Auto => "auto",
@@ -500,29 +524,12 @@ impl Model {
                 "parameter init is {init:?}; expected \"input\", \"nearest\" or \"kwok-tsang\""
             ))
         })?;
-        let lambda = match p.get("preimage_lambda") {
-            None | Some(Value::Null) => 0.0,
-            Some(v) => v
-                .as_f64()
-                .filter(|l| l.is_finite() && *l >= 0.0)
-                .ok_or_else(|| {
-                    fmt_err(format!(
-                        "parameter preimage_lambda must be a finite number >= 0, got {v}"
-                    ))
-                })?,
-        };
-        let n_neighbors = match p.get("n_neighbors") {
-            None | Some(Value::Null) => KwokTsangOptions::default().n_neighbors,
-            Some(v) => v
-                .as_u64()
-                .filter(|&n| n >= 1)
-                .and_then(|n| usize::try_from(n).ok())
-                .ok_or_else(|| {
-                    fmt_err(format!(
-                        "parameter n_neighbors must be an integer >= 1, got {v}"
-                    ))
-                })?,
-        };
+        let lambda = nonneg_number(p.get("preimage_lambda"), "parameter preimage_lambda", 0.0)?;
+        let n_neighbors = positive_int(
+            p.get("n_neighbors"),
+            "parameter n_neighbors",
+            KwokTsangOptions::default().n_neighbors,
+        )?;
         let seed = self.seed_options()?;
         let method = match p.get("preimage") {
             None | Some(Value::Null) => "fixed-point",
@@ -610,29 +617,8 @@ impl Model {
             _ => "tol",
         };
         let d = PreimageOptions::default();
-        let max_iter = match p.get("max_iter") {
-            None => d.max_iter,
-            Some(v) => v
-                .as_u64()
-                .filter(|&n| n >= 1)
-                .and_then(|n| usize::try_from(n).ok())
-                .ok_or_else(|| {
-                    fmt_err(format!(
-                        "parameter max_iter must be an integer >= 1, got {v}"
-                    ))
-                })?,
-        };
-        let tol = match p.get(tol_key) {
-            None => d.tol,
-            Some(v) => v
-                .as_f64()
-                .filter(|t| t.is_finite() && *t >= 0.0)
-                .ok_or_else(|| {
-                    fmt_err(format!(
-                        "parameter {tol_key} must be a finite number >= 0, got {v}"
-                    ))
-                })?,
-        };
+        let max_iter = positive_int(p.get("max_iter"), "parameter max_iter", d.max_iter)?;
+        let tol = nonneg_number(p.get(tol_key), &format!("parameter {tol_key}"), d.tol)?;
         Ok(PreimageOptions {
             max_iter,
             tol,
@@ -1000,16 +986,7 @@ impl Model {
             GkpcaError::Format(m) => fmt_err(format!("inconsistent contents: {m}")),
             other => fmt_err(format!("inconsistent contents: {other}")),
         };
-        let window = match file.scalars.get("window") {
-            None | Some(Value::Null) => 1,
-            Some(v) => v
-                .as_u64()
-                .filter(|&n| n >= 1)
-                .and_then(|n| usize::try_from(n).ok())
-                .ok_or_else(|| {
-                    fmt_err(format!("scalar window must be an integer >= 1, got {v}"))
-                })?,
-        };
+        let window = positive_int(file.scalars.get("window"), "scalar window", 1)?;
         let learned = if file.arrays.contains_key("preimage_coef") {
             Some(
                 LearnedPreimage::from_parts(

@@ -10,13 +10,7 @@
 //! the unconverged ones. Every reduction runs over fixed row chunks summed in a fixed order, so
 //! results do not depend on the thread count.
 
-use faer::{
-    Accum, Mat, MatMut, MatRef, Par,
-    diag::Diag,
-    dyn_stack::{MemBuffer, MemStack},
-    linalg::evd::{ComputeEigenvectors, self_adjoint_evd, self_adjoint_evd_scratch},
-    linalg::matmul::matmul,
-};
+use faer::{Accum, Mat, MatMut, MatRef, Par, linalg::matmul::matmul};
 use ndarray::{Array1, Array2};
 use rayon::prelude::*;
 
@@ -177,27 +171,11 @@ fn orthonormalize(mut x: Mat<f64>, v: MatRef<'_, f64>, rng: &mut Stream) -> Opti
 /// Eigenvalues descending and eigenvectors (columns) of the small symmetric matrix `h`.
 fn small_evd(h: MatRef<'_, f64>) -> Option<(Vec<f64>, Mat<f64>)> {
     let s = h.nrows();
-    let mut u = Mat::<f64>::zeros(s, s);
-    let mut d = Diag::<f64>::zeros(s);
-    let par = Par::Seq;
-    let mut buf = MemBuffer::new(self_adjoint_evd_scratch::<f64>(
-        s,
-        ComputeEigenvectors::Yes,
-        par,
-        Default::default(),
-    ));
-    self_adjoint_evd(
-        h,
-        d.as_mut(),
-        Some(u.as_mut()),
-        par,
-        MemStack::new(&mut buf),
-        Default::default(),
-    )
-    .ok()?;
-    let vals = (0..s).map(|i| d[s - 1 - i]).collect();
-    let vecs = Mat::<f64>::from_fn(s, s, |r, c| u[(r, s - 1 - c)]);
-    Some((vals, vecs))
+    let (vals, vecs) = super::dense(h, s).ok()?;
+    Some((
+        vals.to_vec(),
+        Mat::<f64>::from_fn(s, s, |r, c| vecs[[r, c]]),
+    ))
 }
 
 fn set_cols(dst: MatMut<'_, f64>, at: usize, src: MatRef<'_, f64>) {

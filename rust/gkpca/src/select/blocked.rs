@@ -23,7 +23,7 @@ use std::time::Instant;
 
 use rayon::prelude::*;
 
-use super::{Problem, SelectOptions, Selected, State, Stats, StopReason, new_column};
+use super::{Problem, SelectOptions, Selected, State, Stats, StopReason};
 use crate::kernel::{self, Kernel, KernelSpec};
 
 /// Candidates are handled in groups of this many (the widest register tile's width).
@@ -234,25 +234,9 @@ fn record_curve(out: &mut Selected, opts: &SelectOptions, total: Stats, n: usize
     false
 }
 
-/// One step over all rows (as `State::commit`, in the preallocated factor).
+/// One step over all rows: `State::commit` (the factor keeps its preallocated capacity).
 fn plain_step(prob: &Problem<'_>, st: &mut State, p: usize) {
-    let n = st.n;
-    let t = st.t;
-    st.selected[p] = true;
-    st.cols.resize(n * (t + 1), 0.0);
-    let (old, rest) = st.cols.split_at_mut(n * t);
-    st.chunks = new_column(
-        prob,
-        old,
-        t,
-        &[],
-        p,
-        &st.selected,
-        &mut st.d,
-        &mut rest[..n],
-        st.rank_tol,
-    );
-    st.t += 1;
+    st.commit(prob, p);
 }
 
 /// The `(a + 1)`-th largest residual (`-∞` when there are at most `a` rows).

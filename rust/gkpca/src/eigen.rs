@@ -15,6 +15,7 @@ use faer::{
     },
 };
 use ndarray::{Array1, Array2, ArrayView2};
+use rayon::prelude::*;
 
 use crate::error::{GkpcaError, Result, invalid};
 
@@ -107,7 +108,23 @@ pub fn top_eigenpairs(
         return Ok((Array1::zeros(0), Array2::zeros((n, 0))));
     }
     let mut a = a.as_standard_layout();
-    if !a.iter().all(|v| v.is_finite()) {
+    // max |a_ij| in one parallel pass (NaN propagates through `f64::max` only as "not
+    // finite", so finiteness is checked on the same pass).
+    let amax = a
+        .as_slice()
+        .expect("standard layout")
+        .par_chunks(1 << 16)
+        .map(|c| {
+            c.iter().fold(0.0f64, |m, v| {
+                if v.is_finite() {
+                    m.max(v.abs())
+                } else {
+                    f64::INFINITY
+                }
+            })
+        })
+        .reduce(|| 0.0, f64::max);
+    if !amax.is_finite() {
         return Err(GkpcaError::Numerical {
             stage: "eigendecomposition",
             reason: "the matrix holds non-finite values".into(),
@@ -115,7 +132,6 @@ pub fn top_eigenpairs(
     }
     // Rescale by an exact power of two when the entries are far from 1, so that tiny
     // (subnormal) or huge entries do not stall the solver; eigenvalues are scaled back.
-    let amax = a.iter().fold(0.0f64, |m, v| m.max(v.abs()));
     let shift = if amax > 0.0 && !(1e-100..=1e100).contains(&amax) {
         -(amax.log2().floor() as i32)
     } else {

@@ -113,7 +113,12 @@ impl KernelPca {
         // Scale of the uncentred kernel matrix: rounding in K and in the centring perturbs the
         // eigenvalues by about N·ε·max|K|, so when every eigenvalue is that small (e.g. identical
         // poses) they are all noise and must not be kept relative to λ_max alone.
-        let k_scale = k.iter().fold(0.0f64, |a, &v| a.max(v.abs()));
+        let k_scale = k
+            .as_slice_memory_order()
+            .expect("contiguous")
+            .par_chunks(1 << 16)
+            .map(|c| c.iter().fold(0.0f64, |a, &v| a.max(v.abs())))
+            .reduce(|| 0.0, f64::max);
         let (col_mean, k_mean) = center_in_place(&mut k);
         let (vals, vecs) = top_eigenpairs(k.view(), opts.n_components, opts.eigen_solver)?;
         drop(k);

@@ -19,7 +19,7 @@ const TOL: f64 = 1e-10;
 /// Restart cycles before giving up (the caller then falls back to the dense solver).
 const MAX_CYCLES: usize = 60;
 /// Rows per task in the row-parallel products and reductions.
-const ROWS: usize = 256;
+const ROWS: usize = 128;
 
 /// A deterministic xorshift stream of values in [-0.5, 0.5).
 pub(super) struct Stream(u64);
@@ -223,9 +223,9 @@ pub(super) fn block_krylov(m: MatRef<'_, f64>, k: usize) -> Option<(Array1<f64>,
         if theta.iter().any(|t| !t.is_finite()) {
             return None;
         }
-        let y = y.subcols(0, keep);
-        let u = mul_rows(v.as_ref(), y);
-        let ku = mul_rows(w.as_ref(), y);
+        // The k wanted Ritz pairs first: on the last cycle nothing else is needed.
+        let u = mul_rows(v.as_ref(), y.subcols(0, k));
+        let ku = mul_rows(w.as_ref(), y.subcols(0, k));
         let scale = theta[0].abs().max(theta[s - 1].abs());
         let residual = |j: usize, r: usize| ku[(r, j)] - theta[j] * u[(r, j)];
         let open: Vec<usize> = (0..k)
@@ -246,8 +246,19 @@ pub(super) fn block_krylov(m: MatRef<'_, f64>, k: usize) -> Option<(Array1<f64>,
         }
         // Thick restart: keep the leading Ritz vectors, continue from the residuals of the
         // unconverged pairs (then of the next ones).
+        let rest = mul_rows(v.as_ref(), y.subcols(k, keep - k));
+        let ku_rest = mul_rows(w.as_ref(), y.subcols(k, keep - k));
         let cont: Vec<usize> = open.iter().copied().chain(k..keep).take(b).collect();
-        next = Mat::<f64>::from_fn(n, cont.len(), |r, c| residual(cont[c], r));
+        next = Mat::<f64>::from_fn(n, cont.len(), |r, c| {
+            let j = cont[c];
+            if j < k {
+                residual(j, r)
+            } else {
+                ku_rest[(r, j - k)] - theta[j] * rest[(r, j - k)]
+            }
+        });
+        set_cols(v.as_mut(), k, rest.as_ref());
+        set_cols(w.as_mut(), k, ku_rest.as_ref());
         set_cols(v.as_mut(), 0, u.as_ref());
         set_cols(w.as_mut(), 0, ku.as_ref());
         used = keep;

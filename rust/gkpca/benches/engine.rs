@@ -9,33 +9,12 @@ use gkpca::{EigenSolver, KernelPca, KernelSpec, KpcaOptions, PreimageOptions};
 use ndarray::Array2;
 use std::hint::black_box;
 
-/// Smooth motion-like data: `n` frames of `d` values from three latent phases, plus noise.
+#[path = "../examples/common/motion.rs"]
+mod common;
+
+/// Smooth motion-like data: `n` frames of `d` values, one stream per `seed`.
 fn motion(n: usize, d: usize, seed: u64) -> Array2<f64> {
-    let mut s = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
-    let mut rnd = move || {
-        s ^= s << 13;
-        s ^= s >> 7;
-        s ^= s << 17;
-        (s >> 11) as f64 / (1u64 << 53) as f64
-    };
-    let w: Vec<f64> = (0..6 * d).map(|_| rnd() * 2.0 - 1.0).collect();
-    let mut x = Array2::<f64>::zeros((n, d));
-    for i in 0..n {
-        let t = rnd() * std::f64::consts::TAU;
-        let ph = [
-            t.sin(),
-            (2.0 * t).sin(),
-            (3.0 * t).sin(),
-            t.cos(),
-            (2.0 * t).cos(),
-            (3.0 * t).cos(),
-        ];
-        for j in 0..d {
-            let v: f64 = (0..6).map(|k| ph[k] * w[k * d + j]).sum();
-            x[[i, j]] = v.tanh() + 0.05 * (rnd() - 0.5);
-        }
-    }
-    x
+    common::motion_from_state(n, d, seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1)
 }
 
 fn kernel_block(c: &mut Criterion) {

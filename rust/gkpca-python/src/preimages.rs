@@ -75,16 +75,7 @@ impl PyLearnedPreimage {
         beta: PyReadonlyArray2<'py, f64>,
     ) -> PyRes<Bound<'py, PyArray2<f64>>> {
         let b = owned2(&beta);
-        if b.ncols() != self.inner.n_components() {
-            return Err(GkpcaError::ShapeMismatch {
-                what: "beta",
-                expected: format!("(n, {})", self.inner.n_components()),
-                got: format!("{:?}", b.shape()),
-            }
-            .into());
-        }
-        gkpca::validate::check_matrix("beta", b.view())?;
-        let z = compute(py, None, || Ok(self.inner.predict(b.view())))?;
+        let z = compute(py, None, || self.inner.predict(b.view()))?;
         Ok(z.into_pyarray(py))
     }
 

@@ -281,8 +281,37 @@ impl LearnedPreimage {
         self.beta.ncols()
     }
 
-    /// `z = b̄ + K(β, β_train) W` for coordinates `beta` (`b × k`, standard layout), sequential.
-    pub fn predict(&self, beta: ArrayView2<'_, f64>) -> Array2<f64> {
+    /// `z = b̄ + K(β, β_train) W` for coordinates `beta` (`b × k`), sequential.
+    ///
+    /// # Errors
+    /// `beta` without [`LearnedPreimage::n_components`] columns, or with non-finite values.
+    ///
+    /// # Example
+    /// ```
+    /// use gkpca::preimage_learned::LearnedPreimage;
+    /// use ndarray::array;
+    /// let l = LearnedPreimage::from_parts(
+    ///     array![[0.0], [1.0]], array![[1.0, 0.0], [0.0, 1.0]], array![0.0, 0.0], 1.0, 1e-3,
+    /// )
+    /// .unwrap();
+    /// assert_eq!(l.predict(array![[0.5]].view()).unwrap().shape(), &[1, 2]);
+    /// assert!(l.predict(array![[0.5, 0.5]].view()).is_err());
+    /// ```
+    pub fn predict(&self, beta: ArrayView2<'_, f64>) -> Result<Array2<f64>> {
+        if beta.ncols() != self.n_components() {
+            return Err(GkpcaError::ShapeMismatch {
+                what: "beta",
+                expected: format!("(n, {})", self.n_components()),
+                got: format!("{:?}", beta.shape()),
+            });
+        }
+        check_matrix("beta", beta)?;
+        Ok(self.predict_unchecked(beta))
+    }
+
+    /// [`LearnedPreimage::predict`] for coordinates known to have the right width and finite
+    /// values (the model's own projections).
+    fn predict_unchecked(&self, beta: ArrayView2<'_, f64>) -> Array2<f64> {
         let beta = beta.as_standard_layout();
         let bsq = kernel::row_sq_norms(beta.view());
         let n = self.beta.nrows();
@@ -335,7 +364,7 @@ impl LearnedPreimage {
         let x = x.as_standard_layout();
         Ok(batches(x.view(), |xb, sb| {
             let (e, beta) = model.expand_coords(xb, sb, k);
-            let z = self.predict(beta.view());
+            let z = self.predict_unchecked(beta.view());
             let fd = feature_distances(model, &z, &e);
             BatchOut::exact(z, vec![false; xb.nrows()], fd)
         }))
@@ -444,7 +473,7 @@ mod tests {
         assert!((&t - &l.beta).iter().all(|v| v.abs() < 1e-12));
         // far-away coordinates map to the mean pose
         let far = Array2::from_elem((1, 6), 1e3);
-        let z = l.predict(far.view());
+        let z = l.predict(far.view()).unwrap();
         assert!((&z.row(0) - &l.mean).iter().all(|v| v.abs() < 1e-12));
         // round trip through the parts
         let r = LearnedPreimage::from_parts(

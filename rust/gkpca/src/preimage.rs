@@ -9,11 +9,10 @@
 use faer::{Accum, MatMut, MatRef, Par, linalg::matmul::matmul};
 use ndarray::{Array2, ArrayView1, ArrayView2};
 
-use crate::error::{GkpcaError, Result, invalid};
+use crate::error::{Result, invalid};
 use crate::kernel::{self, Kernel, KernelSpec, Rows};
 use crate::kpca::KernelPca;
 use crate::preimages::BatchOut;
-use crate::validate::check_features;
 
 /// A relative collapse threshold: the iteration's denominator `Σ γ_i k(z, x_i)` counts as
 /// collapsed when its magnitude falls below this fraction of `Σ |γ_i| k(z, x_i)`.
@@ -182,28 +181,10 @@ pub fn denoise<P: Projector + ?Sized>(
     opts: &PreimageOptions,
 ) -> Result<Denoised> {
     opts.validate()?;
-    let basis = model.basis();
-    check_features("x", x, basis.ncols())?;
-    let k = match opts.n_components {
-        None => model.max_components(),
-        Some(k) if k <= model.max_components() => k,
-        Some(k) => {
-            return Err(invalid(
-                "n_components",
-                format!(
-                    "at most {} axes were kept at fit, got {k}",
-                    model.max_components()
-                ),
-            ));
-        }
-    };
+    crate::preimages::check_input(model, x)?;
+    let k = crate::preimages::resolve_k(model, opts.n_components)?;
     let kern = *model.kernel();
-    if matches!(kern, KernelSpec::Polynomial { .. }) {
-        return Err(GkpcaError::Unsupported {
-            operation: "the pre-image (denoise)",
-            kernel: kern.name(),
-        });
-    }
+    let basis = model.basis();
     let x = x.as_standard_layout();
     let scale = rms_spread(basis);
     Ok(crate::preimages::batches(x.view(), |xb, sb| {

@@ -5,12 +5,12 @@ Usage::
     python bench/bench_select.py                      # N = 5k, 20k, 50k, 200k; d = 90; M = 1000
     python bench/bench_select.py --sizes 20000 --m 500 --selection rpcholesky
 
-Each size runs in a fresh interpreter so that its peak resident set size (``ru_maxrss``) is its
-own. The frames are synthetic motion-like data (smooth periodic trajectories of a few latent
-phases mapped to d values, plus noise), the Gaussian width is the median pairwise distance, and
-the selection stops at exactly M frames. Printed per size: the selection time, the peak RSS, the
-RSS before selection (data and interpreter), the N x M factor's own size (8 N M bytes), and the
-final mean / max residual.
+Each size runs in a fresh interpreter so that its peak resident set size (VmHWM) is its own.
+The frames are synthetic motion-like data (smooth periodic trajectories of a few latent phases
+mapped to d values, plus noise), the Gaussian width is the median pairwise distance, and the
+selection stops at exactly M frames. Printed per size: the selection time, the peak RSS, the RSS
+before selection (data and interpreter), the N x M factor's own size (8 N M bytes), and the
+final mean / max residual. ``bench/run.py`` (``make bench``) uses the same child.
 """
 
 from __future__ import annotations
@@ -23,12 +23,23 @@ import subprocess
 import sys
 
 CHILD = r"""
-import json, resource, sys, time
+import json, sys, time
 import numpy as np
 import gkpca
+from gkpca import _core
+
+
+def hwm():
+    # Peak resident set of this process (VmHWM; ru_maxrss would include the parent's peak,
+    # which Linux carries over fork and exec).
+    for line in open("/proc/self/status"):
+        if line.startswith("VmHWM:"):
+            return int(line.split()[1]) * 1024
+    return 0
+
 
 n, d, m = (int(v) for v in sys.argv[1:4])
-selection, threads = sys.argv[4], sys.argv[5]
+selection, threads, variant = sys.argv[4:7]
 rng = np.random.default_rng(0)
 t = rng.uniform(0, 2 * np.pi, size=(n, 1))
 phases = np.hstack([np.sin(k * t + rng.uniform(0, 6)) for k in range(1, 4)] +
@@ -36,23 +47,33 @@ phases = np.hstack([np.sin(k * t + rng.uniform(0, 6)) for k in range(1, 4)] +
 X = np.tanh(phases @ rng.normal(size=(6, d))) + 0.05 * rng.normal(size=(n, d))
 X = np.ascontiguousarray(X)
 sigma = gkpca.median_distance(X)
-rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
 n_jobs = None if threads == "all" else int(threads)
+rss0 = hwm()
 t0 = time.perf_counter()
-s = gkpca.greedy_select(
-    X, sigma=sigma, n_basis=m, selection=selection, random_state=0, n_jobs=n_jobs
-)
+if variant == "blocked":
+    s = gkpca.greedy_select(
+        X, sigma=sigma, n_basis=m, selection=selection, random_state=0, n_jobs=n_jobs
+    )
+    idx, mean, mx, stop = s.indices, s.residual_mean[-1], s.residual_max[-1], s.stop
+else:  # plain greedy, step by step (the reference order)
+    r = _core.greedy_select(X, sigma=sigma, n_basis=m, blocked=False)
+    idx, mean, mx, stop = r["indices"], r["residual_mean"][-1], r["residual_max"][-1], r["stop"]
 dt = time.perf_counter() - t0
-peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
-print(json.dumps({"n": n, "d": d, "m": int(len(s.indices)), "seconds": dt, "peak_rss": peak,
-                  "rss_before": rss0, "mean": float(s.residual_mean[-1]),
-                  "max": float(s.residual_max[-1]), "stop": s.stop}))
+peak = hwm()
+print(json.dumps({"n": n, "d": d, "m": int(len(idx)), "seconds": dt, "peak": peak,
+                  "before": rss0, "mean": float(mean), "max": float(mx), "stop": str(stop),
+                  "head": [int(v) for v in idx[:50]]}))
 """
 
 
-def run(n: int, d: int, m: int, selection: str, threads: str) -> dict:
+def run(
+    n: int, d: int, m: int, selection: str = "greedy", threads: str = "all", blocked: bool = True
+) -> dict:
+    """One selection in a fresh interpreter: time, peak and starting resident set (VmHWM),
+    final residuals, stop reason and the first 50 picks."""
     out = subprocess.run(
-        [sys.executable, "-c", CHILD, str(n), str(d), str(m), selection, threads],
+        [sys.executable, "-c", CHILD, str(n), str(d), str(m), selection, threads]
+        + ["blocked" if blocked else "step"],
         check=True,
         capture_output=True,
         text=True,
@@ -84,8 +105,8 @@ def main() -> None:
         rows.append(r)
         gib = 1024.0**3
         print(
-            f"{r['n']:>9} {r['m']:>5} {r['seconds']:>9.2f} {r['peak_rss'] / gib:>9.2f} "
-            f"{r['rss_before'] / gib:>10.2f} {8 * r['n'] * r['m'] / gib:>8.2f} "
+            f"{r['n']:>9} {r['m']:>5} {r['seconds']:>9.2f} {r['peak'] / gib:>9.2f} "
+            f"{r['before'] / gib:>10.2f} {8 * r['n'] * r['m'] / gib:>8.2f} "
             f"{r['mean']:>10.3e} {r['max']:>10.3e}",
             flush=True,
         )

@@ -28,10 +28,8 @@ Usage: ``python bench/run.py [--quick] [--repeat 3] [--out bench/results.md]``
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import platform
-import subprocess
 import sys
 import time
 from collections.abc import Callable
@@ -44,6 +42,9 @@ import gkpca
 from gkpca import _core, mocap
 
 HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
+import bench_select  # noqa: E402  (the selection child lives there)
+
 ROOT = HERE.parent
 GIB = 1024.0**3
 
@@ -360,54 +361,9 @@ def denoise_section(X, noisy, clean, k, repeat, gemm, exps, rep: Report) -> list
 
 
 # -- 5. selection ---------------------------------------------------------------------------------
-SELECT_CHILD = r"""
-import json, sys, time
-import numpy as np
-import gkpca
-from gkpca import _core
-
-
-def hwm():
-    # Peak resident set of this process (VmHWM; ru_maxrss would include the parent's peak,
-    # which Linux carries over fork and exec).
-    for line in open("/proc/self/status"):
-        if line.startswith("VmHWM:"):
-            return int(line.split()[1]) * 1024
-    return 0
-
-
-n, d, m = (int(v) for v in sys.argv[1:4])
-blocked = sys.argv[4] == "blocked"
-rng = np.random.default_rng(0)
-t = rng.uniform(0, 2 * np.pi, size=(n, 1))
-phases = np.hstack([np.sin(k * t + rng.uniform(0, 6)) for k in range(1, 4)] +
-                   [np.cos(k * t) for k in range(1, 4)])
-X = np.tanh(phases @ rng.normal(size=(6, d))) + 0.05 * rng.normal(size=(n, d))
-X = np.ascontiguousarray(X)
-sigma = gkpca.median_distance(X)
-rss0 = hwm()
-t0 = time.perf_counter()
-if blocked:
-    s = gkpca.greedy_select(X, sigma=sigma, n_basis=m)
-    idx = s.indices
-else:
-    idx = _core.greedy_select(X, sigma=sigma, n_basis=m, blocked=False)["indices"]
-dt = time.perf_counter() - t0
-peak = hwm()
-print(json.dumps({"n": n, "m": int(len(idx)), "seconds": dt, "peak": peak, "before": rss0,
-                  "head": [int(v) for v in idx[:50]]}))
-"""
-
-
 def select_one(n: int, m: int, blocked: bool) -> dict[str, Any]:
-    out = subprocess.run(
-        [sys.executable, "-c", SELECT_CHILD, str(n), "90", str(m)]
-        + ["blocked" if blocked else "step"],
-        check=True,
-        capture_output=True,
-        text=True,
-    )
-    return json.loads(out.stdout.strip().splitlines()[-1])
+    """One greedy selection (d = 90) in a fresh interpreter, by bench/bench_select.py."""
+    return bench_select.run(n, 90, m, blocked=blocked)
 
 
 def selection_section(sizes, m, repeat, rep: Report) -> list[dict[str, Any]]:

@@ -395,6 +395,20 @@ def _timed_denoise(
     return Z, best, iters
 
 
+def _timed_result(
+    est: Any, noisy: NDArray[np.float64], clean: NDArray[np.float64], repeats: int
+) -> dict[str, Any]:
+    """The de-noising columns of a result row: error against ``clean`` and the
+    :func:`_timed_denoise` timing of ``est`` on ``noisy``."""
+    Z, sec, iters = _timed_denoise(est, noisy, repeats)
+    return {
+        "mse": mean_squared_error(clean, Z),
+        "seconds": sec,
+        "seconds_per_pose": sec / clean.shape[0],
+        "n_iter": iters,
+    }
+
+
 def _describe(est: Any, X: NDArray[np.float64]) -> dict[str, Any]:
     med = median_distance(X)
     sigma = getattr(est, "sigma_", None)
@@ -608,16 +622,12 @@ def _figure2(
             rows.append({**base, "method": "noisy", "mse": mean_squared_error(P, noisy)})
             for name, models in tuned.items():
                 est = models[li]
-                Z, sec, iters = _timed_denoise(est, noisy, config.timing_repeats)
                 rows.append(
                     {
                         **base,
                         **_describe(est, trial.train),
                         "method": name,
-                        "mse": mean_squared_error(P, Z),
-                        "seconds": sec,
-                        "seconds_per_pose": sec / P.shape[0],
-                        "n_iter": iters,
+                        **_timed_result(est, noisy, P, config.timing_repeats),
                     }
                 )
     return rows
@@ -685,7 +695,6 @@ def _figure3_cost(
                     min(k, m),
                 )
             fit_s = time.perf_counter() - t0
-            Z, sec, iters = _timed_denoise(est, noisy, config.timing_repeats)
             rows.append(
                 {
                     "experiment": "figure3_cost",
@@ -696,10 +705,7 @@ def _figure3_cost(
                     "x": n,
                     "noise_level": config.moderate_level,
                     "noise_std": std,
-                    "mse": mean_squared_error(T, Z),
-                    "seconds": sec,
-                    "seconds_per_pose": sec / T.shape[0],
-                    "n_iter": iters,
+                    **_timed_result(est, noisy, T, config.timing_repeats),
                     "n_test": T.shape[0],
                     "n_values": T.shape[1],
                     "seed": seed,
@@ -730,17 +736,13 @@ def _fraction_sweep(
         "seed": seed,
         "x_name": "fraction",
     }
-    Z, sec, iters = _timed_denoise(kp, noisy, config.timing_repeats)
     rows = [
         {
             **base,
             **_describe(kp, trial.train),
             "method": "KPCA",
             "x": 1.0,
-            "mse": mean_squared_error(P, Z),
-            "seconds": sec,
-            "seconds_per_pose": sec / P.shape[0],
-            "n_iter": iters,
+            **_timed_result(kp, noisy, P, config.timing_repeats),
         }
     ]
     n = trial.train.shape[0]
@@ -749,17 +751,13 @@ def _fraction_sweep(
         est = _fit_fold(
             GreedyKernelPCADenoiser(sigma=sigma, fraction=f), {}, trial.train, min(k, m)
         )
-        Z, sec, iters = _timed_denoise(est, noisy, config.timing_repeats)
         rows.append(
             {
                 **base,
                 **_describe(est, trial.train),
                 "method": "GKPCA",
                 "x": f,
-                "mse": mean_squared_error(P, Z),
-                "seconds": sec,
-                "seconds_per_pose": sec / P.shape[0],
-                "n_iter": iters,
+                **_timed_result(est, noisy, P, config.timing_repeats),
             }
         )
     return rows

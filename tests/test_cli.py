@@ -8,23 +8,11 @@ import sys
 import numpy as np
 import pytest
 
+from cli_helpers import one_error_line, run
 from gkpca import cli
 from gkpca.mocap import load, procedural
 
 WALK = "procedural:walking"
-
-
-def run(capsys, *argv):
-    code = cli.main(list(map(str, argv)))
-    out = capsys.readouterr()
-    return code, out.out, out.err
-
-
-def _one_error_line(err: str) -> str:
-    lines = [ln for ln in err.splitlines() if ln.startswith("gkpca: error:")]
-    assert len(lines) == 1, err
-    assert "Traceback" not in err
-    return lines[0]
 
 
 @pytest.mark.parametrize("sub", [[], ["fit"], ["denoise"], ["noise"], ["view"], ["demo"]])
@@ -88,7 +76,7 @@ def test_kpca_fit_and_pose_size_check(tmp_path, capsys):
     other = tmp_path / "tiny.bvh"
     other.write_text(tiny_bvh_text(4))
     code, _, err = run(capsys, "denoise", other, "-m", model, "-o", tmp_path / "o.bvh")
-    assert code == 1 and "trained on 111-value poses" in _one_error_line(err)
+    assert code == 1 and "trained on 111-value poses" in one_error_line(err)
 
 
 def test_refuses_to_overwrite_inputs(tmp_path, capsys):
@@ -96,7 +84,7 @@ def test_refuses_to_overwrite_inputs(tmp_path, capsys):
     procedural.walking(n_frames=20).save(src)
     before = src.read_bytes()
     code, _, err = run(capsys, "noise", src, "--std", "0.1", "-o", src)
-    assert code == 1 and "refusing to overwrite" in _one_error_line(err)
+    assert code == 1 and "refusing to overwrite" in one_error_line(err)
     code, _, err = run(capsys, "noise", src, "--std", "0.1", "-o", tmp_path / "." / "in.bvh")
     assert code == 1
     model = tmp_path / "m.model"
@@ -125,7 +113,7 @@ def test_errors_are_one_line(tmp_path, capsys, argv, fragment):
     (tmp_path / "bad.bvh").write_text("not a bvh\n")
     code, _, err = run(capsys, *[a.format(tmp=tmp_path) for a in argv])
     assert code == 1
-    assert fragment in _one_error_line(err)
+    assert fragment in one_error_line(err)
     assert not (tmp_path / "o.bvh").exists()
 
 

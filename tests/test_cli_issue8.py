@@ -6,22 +6,11 @@ import numpy as np
 import pytest
 
 import gkpca
+from cli_helpers import one_error_line, run
 from gkpca import cli
 from gkpca.mocap import load, procedural
 
 WALK = "procedural:walking"
-
-
-def run(capsys, *argv):
-    code = cli.main(list(map(str, argv)))
-    out = capsys.readouterr()
-    return code, out.out, out.err
-
-
-def _error(err: str) -> str:
-    lines = [ln for ln in err.splitlines() if ln.startswith("gkpca: error:")]
-    assert len(lines) == 1 and "Traceback" not in err, err
-    return lines[0]
 
 
 @pytest.mark.parametrize(
@@ -92,7 +81,7 @@ def test_windowed_model_denoises_a_file(tmp_path, capsys):
 def test_bad_combinations_are_one_error_line(tmp_path, capsys, extra, word):
     code, _, err = run(capsys, "fit", WALK, "-o", tmp_path / "m.model", *extra)
     assert code == 1
-    assert word in _error(err)
+    assert word in one_error_line(err)
     assert not (tmp_path / "m.model").exists()
 
 
@@ -115,7 +104,7 @@ def test_window_with_several_training_motions_is_refused(tmp_path, capsys):
     code, _, err = run(
         capsys, "fit", WALK, "procedural:walking:5", "-o", tmp_path / "m", "--window", "3"
     )
-    assert code == 1 and "--window" in _error(err)
+    assert code == 1 and "--window" in one_error_line(err)
     assert run(capsys, "-q", "fit", WALK, "procedural:walking:5", "-o", tmp_path / "m")[0] == 0
 
 

@@ -221,6 +221,19 @@ def test_lambda_zero_is_the_seed_and_huge_lambda_the_input(cls):
     Z1, raw = seed._model.denoise_with(noisy, preimage="fixed-point", lam=0.0, **kw)
     np.testing.assert_array_equal(Z0, Z1)
     np.testing.assert_array_equal(i0.n_iter, raw["n_iter"])
+    # ... and that iteration is Mika et al.'s fixed point: a plain NumPy oracle over the
+    # model's expansion (independent of the engine's batched loop).
+    step_tol = {"preimage_tol" if cls is GreedyKernelPCADenoiser else "tol": 1e-12}
+    tight = cls(n_components=8, sigma=0.7, max_iter=2000, **step_tol).fit(X)
+    B = tight.X_fit_
+    g = tight.expansion(noisy)
+    Zt = tight.denoise(noisy)
+    for r in range(len(noisy)):
+        z = noisy[r].copy()
+        for _ in range(2000):
+            w = g[r] * _gauss(z[None], B, 0.7)[0]
+            z = (w @ B) / w.sum()
+        np.testing.assert_allclose(Zt[r], z, atol=1e-8)
     big = cls(n_components=8, sigma=0.7, preimage_lambda=1e12).fit(X)
     np.testing.assert_allclose(big.denoise(noisy), noisy, atol=1e-8)
     mid = cls(n_components=8, sigma=0.7, preimage_lambda=0.5).fit(X).denoise(noisy)

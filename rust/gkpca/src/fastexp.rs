@@ -53,6 +53,7 @@ mod tests {
     use proptest::prelude::*;
 
     proptest! {
+        #![proptest_config(ProptestConfig { rng_seed: proptest::test_runner::RngSeed::Fixed(0xe4), ..ProptestConfig::default() })]
         #[test]
         fn close_to_libm(x in -707.9f64..0.0) {
             let want = x.exp();

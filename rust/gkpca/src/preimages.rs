@@ -1013,6 +1013,68 @@ mod tests {
         );
     }
 
+    /// Mika et al.'s fixed point written out plainly from the model's expansion γ: an oracle
+    /// independent of the engine's batched GEMM iteration (same start, step rule and cap).
+    fn oracle_fixed_point(
+        m: &KernelPca,
+        noisy: &Array2<f64>,
+        sigma: f64,
+        max_iter: usize,
+    ) -> Array2<f64> {
+        let b = m.basis();
+        let sq: Array1<f64> = noisy.rows().into_iter().map(|r| r.dot(&r)).collect();
+        let e = m.expand(noisy.view(), sq.view(), m.n_components());
+        let scale = preimage::rms_spread(b);
+        let tol = PreimageOptions::default().tol * scale;
+        let mut out = noisy.clone();
+        for (p, mut z) in out.rows_mut().into_iter().enumerate() {
+            for _ in 0..max_iter {
+                let (mut num, mut den) = (Array1::<f64>::zeros(b.ncols()), 0.0);
+                for (i, bi) in b.rows().into_iter().enumerate() {
+                    let d2 = (&z - &bi).mapv(|v| v * v).sum();
+                    let w = e.gamma[[p, i]] * (-d2 / (2.0 * sigma * sigma)).exp();
+                    num.scaled_add(w, &bi);
+                    den += w;
+                }
+                let next = num / den;
+                let step = (&next - &z).mapv(|v| v * v).sum().sqrt();
+                z.assign(&next);
+                if step <= tol {
+                    break;
+                }
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn fixed_point_matches_a_plain_oracle() {
+        let x = spiral(150, 0.0);
+        let noisy = spiral(150, 0.15);
+        let m = kpca(&x, 12, 0.9);
+        let want = oracle_fixed_point(&m, &noisy, 0.9, 60);
+        let o = FixedPointOptions {
+            max_iter: 60,
+            ..Default::default()
+        };
+        let seed =
+            preimage::denoise(&m, noisy.view(), &o.seed_options(PreimageInit::Input)).unwrap();
+        let ours = regularised(&m, noisy.view(), &o, None).unwrap();
+        let tol = 1e-5 * preimage::rms_spread(m.basis());
+        for got in [&seed.poses, &ours.poses] {
+            let err = (got - &want).mapv(f64::abs).fold(0.0f64, |a, &v| a.max(v));
+            assert!(
+                err <= tol,
+                "fixed point differs from the oracle by {err} (tol {tol})"
+            );
+        }
+        // The iteration moved the poses: the oracle is not the identity.
+        let moved = (&want - &noisy)
+            .mapv(f64::abs)
+            .fold(0.0f64, |a, &v| a.max(v));
+        assert!(moved > 100.0 * tol, "oracle barely moved ({moved})");
+    }
+
     #[test]
     fn lambda_zero_is_the_seed_bitwise() {
         let x = spiral(150, 0.0);

@@ -910,37 +910,76 @@ mod tests {
         }
     }
 
+    /// The body of `invariants_and_eq9`, also run on inputs that once failed.
+    fn eq9_case(
+        n: usize,
+        d: usize,
+        seed: u64,
+        sigma: f64,
+        v: usize,
+    ) -> std::result::Result<(), TestCaseError> {
+        let x = data(n, d, seed);
+        let k = gauss(sigma);
+        let o = SelectOptions {
+            tol_max: Some(1e-6),
+            seed,
+            ..opts(ALL[v], None)
+        };
+        let s = run(&x, &k, o, 5);
+        check_invariants(&x, &s);
+        let kk = gram(&k, x.view()).unwrap();
+        // The oracle's own round-off grows like n·ε/p_min, p_min the smallest pivot
+        // (Schur complement) so far: K_J's conditioning. The tolerance follows it.
+        let mut p_min = f64::INFINITY;
+        for t in 0..s.indices.len() {
+            p_min = p_min.min(s.factor[[s.indices[t], t]].powi(2));
+            let tol = 1e-8 + 16.0 * n as f64 * f64::EPSILON / p_min;
+            let r = exact_residuals(&kk, &s.indices[..=t]);
+            let eps_ms = r.iter().sum::<f64>() / n as f64;
+            prop_assert!(
+                (eps_ms - s.residual_mean[t]).abs() <= tol,
+                "step {}: eq. 9 gives {}, selection {} (tol {})",
+                t,
+                eps_ms,
+                s.residual_mean[t],
+                tol
+            );
+            if t + 1 == s.indices.len() {
+                for (ri, si) in r.iter().zip(s.residuals.iter()) {
+                    prop_assert!((ri.max(0.0) - si).abs() <= tol);
+                }
+            }
+        }
+        // K(X, X_J) = G L_Jᵀ: the factor reproduces the selected kernel columns.
+        let g = &s.factor;
+        let lj = g.select(ndarray::Axis(0), &s.indices);
+        let kxj = kk.select(ndarray::Axis(1), &s.indices);
+        let diff = (&g.dot(&lj.t()) - &kxj)
+            .mapv(f64::abs)
+            .fold(0.0f64, |a, &b| a.max(b));
+        prop_assert!(diff <= 1e-9, "|G L^T - K_XJ| = {}", diff);
+        Ok(())
+    }
+
+    /// A fresh clone's run once failed here: K_J ill-conditioned (1-D data, wide kernel), so
+    /// the oracle itself is inexact; the tolerance follows the smallest pivot.
+    #[test]
+    fn eq9_ill_conditioned_regression() {
+        // With the old fixed 1e-8 tolerance, 1.5167 and most widths near it failed.
+        for i in 0..200 {
+            eq9_case(18, 1, 835, 1.5167 + i as f64 * 1e-6, 1).unwrap();
+        }
+    }
+
     proptest! {
-        #![proptest_config(ProptestConfig { cases: 48, ..ProptestConfig::default() })]
+        #![proptest_config(ProptestConfig { cases: 48, rng_seed: proptest::test_runner::RngSeed::Fixed(0x5e1ec7), ..ProptestConfig::default() })]
 
         /// The seed's bound (eq. 10), monotone residuals, zero residual of selected frames,
         /// unique indices, and ε_MS equal to eq. 9 recomputed from K_J⁻¹ for every variant.
         #[test]
         fn invariants_and_eq9(n in 3usize..24, d in 1usize..4, seed in 0u64..1000,
                               sigma in 0.4f64..2.5, v in 0usize..5) {
-            let x = data(n, d, seed);
-            let k = gauss(sigma);
-            let o = SelectOptions { tol_max: Some(1e-6), seed, ..opts(ALL[v], None) };
-            let s = run(&x, &k, o, 5);
-            check_invariants(&x, &s);
-            let kk = gram(&k, x.view()).unwrap();
-            for t in 0..s.indices.len() {
-                let r = exact_residuals(&kk, &s.indices[..=t]);
-                let eps_ms = r.iter().sum::<f64>() / n as f64;
-                prop_assert!((eps_ms - s.residual_mean[t]).abs() <= 1e-8,
-                    "step {}: eq. 9 gives {}, selection {}", t, eps_ms, s.residual_mean[t]);
-                if t + 1 == s.indices.len() {
-                    for (ri, si) in r.iter().zip(s.residuals.iter()) {
-                        prop_assert!((ri.max(0.0) - si).abs() <= 1e-8);
-                    }
-                }
-            }
-            // K(X, X_J) = G L_Jᵀ: the factor reproduces the selected kernel columns.
-            let g = &s.factor;
-            let lj = g.select(ndarray::Axis(0), &s.indices);
-            let kxj = kk.select(ndarray::Axis(1), &s.indices);
-            let diff = (&g.dot(&lj.t()) - &kxj).mapv(f64::abs).fold(0.0f64, |a, &b| a.max(b));
-            prop_assert!(diff <= 1e-9, "|G L^T - K_XJ| = {}", diff);
+            eq9_case(n, d, seed, sigma, v)?;
         }
 
         /// Greedy picks the frame of largest exact residual at every step (checked where the

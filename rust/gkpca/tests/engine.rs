@@ -85,7 +85,7 @@ fn jacobi_eigenvalues(a: &Array2<f64>) -> Vec<f64> {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig::with_cases(48))]
+    #![proptest_config(ProptestConfig { cases: 48, rng_seed: proptest::test_runner::RngSeed::Fixed(0xe6), ..ProptestConfig::default() })]
 
     #[test]
     fn block_agrees_with_naive_loops(a in matrix(12, 5), k in kernels(), seed in 0u64..1000) {

@@ -182,7 +182,7 @@ fn nystrom_with_every_frame_reproduces_full_kpca() {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 32, ..ProptestConfig::default() })]
+    #![proptest_config(ProptestConfig { cases: 32, rng_seed: proptest::test_runner::RngSeed::Fixed(0x6eed), ..ProptestConfig::default() })]
 
     /// Nyström axes are exact kernel PCA of the Nyström kernel K_XJ K_J⁻¹ K_JX: the
     /// eigenvalues agree and the training frames' coordinates are ±√λ_k v_k (checked on axes

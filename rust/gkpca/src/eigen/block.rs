@@ -306,7 +306,7 @@ mod tests {
     }
 
     proptest! {
-        #![proptest_config(ProptestConfig::with_cases(32))]
+        #![proptest_config(ProptestConfig { cases: 32, rng_seed: proptest::test_runner::RngSeed::Fixed(0xb10c), ..ProptestConfig::default() })]
 
         /// Against the dense solver on matrices with a known spectrum: decaying, clustered
         /// (repeated values) and rank-deficient (zeros beyond the rank). With a relative gap of

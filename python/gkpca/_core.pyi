@@ -18,6 +18,14 @@ __all__ = [
     "greedy_select",
     "BasisCoordinates",
     "LearnedPreimageModel",
+    "butterworth",
+    "butter_sos",
+    "winter_analysis",
+    "savgol",
+    "gaussian",
+    "rts_smooth",
+    "estimate_noise",
+    "raw_noise",
 ]
 
 class InputError(ValueError): ...
@@ -302,3 +310,29 @@ class LearnedPreimageModel:
     def n_components(self) -> int: ...
 
 # ---- end further pre-images -------------------------------------------------------------------
+
+# Temporal filters and the noise estimator (rust/gkpca-python/src/temporal.rs).
+def butterworth(
+    x: _F64, fps: float, cutoff: float, order: int = 2, n_jobs: int | None = None
+) -> _F64: ...
+def butter_sos(order: int, cutoff: float, fps: float) -> _F64: ...
+def winter_analysis(
+    x: _F64,
+    fps: float,
+    order: int = 2,
+    n_grid: int = 100,
+    fit_from: float = 0.5,
+    n_jobs: int | None = None,
+) -> tuple[float, dict[str, Any]]: ...
+def savgol(x: _F64, window_length: int, polyorder: int, n_jobs: int | None = None) -> _F64: ...
+def gaussian(x: _F64, sigma: float, n_jobs: int | None = None) -> _F64: ...
+def rts_smooth(
+    x: _F64,
+    fps: float,
+    noise_std: list[float] | None = None,
+    process_std: list[float] | None = None,
+    cutoff: float | None = None,
+    n_jobs: int | None = None,
+) -> _F64: ...
+def estimate_noise(x: _F64, fps: float, n_jobs: int | None = None) -> NDArray[np.float64]: ...
+def raw_noise(x: _F64, n_jobs: int | None = None) -> NDArray[np.float64]: ...

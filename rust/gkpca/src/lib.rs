@@ -11,6 +11,8 @@
 //! - [`pca`]: linear PCA, the baseline de-noiser.
 //! - [`eigen`]: top-k eigenpairs with faer: dense, block Krylov (GEMM-based) or Lanczos.
 //! - [`error`]: the error type; bad input never panics.
+//! - [`temporal`]: zero-lag Butterworth (Winter's cutoff), Savitzky–Golay, Gaussian and RTS
+//!   smoothing along frames; [`noise`]: the noise level of a motion from its high frequencies.
 //! - [`model`]: model files shared with the Python package ([`Model`]); [`npy`]: `.npy` matrices.
 //!
 //! # Example
@@ -33,6 +35,7 @@ pub mod fastexp;
 pub mod kernel;
 pub mod kpca;
 pub mod model;
+pub mod noise;
 pub mod npy;
 pub mod pca;
 pub mod preimage;
@@ -50,3 +53,4 @@ pub use preimage::{Denoised, PreimageInit, PreimageOptions, Projector};
 pub mod greedy;
 pub mod parallel;
 pub mod select;
+pub mod temporal;

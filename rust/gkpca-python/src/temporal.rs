@@ -1,0 +1,163 @@
+//! Bindings of the temporal filters (`gkpca::temporal`) and the noise estimator
+//! (`gkpca::noise`): conversion, GIL release through `compute`, errors only.
+
+use gkpca::temporal::{self, RtsOptions, WinterOptions, winter::winter_analysis as analysis};
+use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray2};
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+
+use crate::{PyRes, compute, owned2};
+
+/// Zero-lag Butterworth low-pass along the frames (scipy's butter + sosfiltfilt).
+#[pyfunction]
+#[pyo3(signature = (x, fps, cutoff, order=2, n_jobs=None))]
+fn butterworth<'py>(
+    py: Python<'py>,
+    x: PyReadonlyArray2<'py, f64>,
+    fps: f64,
+    cutoff: f64,
+    order: usize,
+    n_jobs: Option<usize>,
+) -> PyRes<Bound<'py, PyArray2<f64>>> {
+    let x = owned2(&x);
+    let y = compute(py, n_jobs, || {
+        temporal::filtfilt(x.view(), fps, cutoff, order)
+    })?;
+    Ok(y.into_pyarray(py))
+}
+
+/// Second-order sections of a digital Butterworth low-pass (scipy's butter, output="sos").
+#[pyfunction]
+#[pyo3(signature = (order, cutoff, fps))]
+fn butter_sos<'py>(
+    py: Python<'py>,
+    order: usize,
+    cutoff: f64,
+    fps: f64,
+) -> PyRes<Bound<'py, PyArray2<f64>>> {
+    let sos = temporal::butter_sos(order, cutoff, fps)?;
+    let flat: Vec<f64> = sos.iter().flatten().copied().collect();
+    let arr = ndarray::Array2::from_shape_vec((sos.len(), 6), flat)
+        .expect("six coefficients per section");
+    Ok(arr.into_pyarray(py))
+}
+
+/// Winter's residual analysis: (cutoff, dict of grid, residual, intercept, slope).
+#[pyfunction]
+#[pyo3(signature = (x, fps, order=2, n_grid=100, fit_from=0.5, n_jobs=None))]
+fn winter_analysis<'py>(
+    py: Python<'py>,
+    x: PyReadonlyArray2<'py, f64>,
+    fps: f64,
+    order: usize,
+    n_grid: usize,
+    fit_from: f64,
+    n_jobs: Option<usize>,
+) -> PyResult<(f64, Bound<'py, PyDict>)> {
+    let x = owned2(&x);
+    let opts = WinterOptions {
+        order,
+        n_grid,
+        fit_from,
+    };
+    let a = compute(py, n_jobs, || analysis(x.view(), fps, &opts))?;
+    let info = PyDict::new(py);
+    info.set_item("grid", a.grid.into_pyarray(py))?;
+    info.set_item("residual", a.residual.into_pyarray(py))?;
+    info.set_item("intercept", a.intercept)?;
+    info.set_item("slope", a.slope)?;
+    Ok((a.cutoff, info))
+}
+
+/// Savitzky–Golay smoothing along the frames (scipy's savgol_filter, mode "interp").
+#[pyfunction]
+#[pyo3(signature = (x, window_length, polyorder, n_jobs=None))]
+fn savgol<'py>(
+    py: Python<'py>,
+    x: PyReadonlyArray2<'py, f64>,
+    window_length: usize,
+    polyorder: usize,
+    n_jobs: Option<usize>,
+) -> PyRes<Bound<'py, PyArray2<f64>>> {
+    let x = owned2(&x);
+    let y = compute(py, n_jobs, || {
+        temporal::savgol(x.view(), window_length, polyorder)
+    })?;
+    Ok(y.into_pyarray(py))
+}
+
+/// Gaussian smoothing along the frames (scipy.ndimage.gaussian_filter1d, mode "reflect").
+#[pyfunction]
+#[pyo3(signature = (x, sigma, n_jobs=None))]
+fn gaussian<'py>(
+    py: Python<'py>,
+    x: PyReadonlyArray2<'py, f64>,
+    sigma: f64,
+    n_jobs: Option<usize>,
+) -> PyRes<Bound<'py, PyArray2<f64>>> {
+    let x = owned2(&x);
+    let y = compute(py, n_jobs, || temporal::gaussian(x.view(), sigma))?;
+    Ok(y.into_pyarray(py))
+}
+
+/// Rauch–Tung–Striebel smoothing (constant-velocity Kalman model) along the frames.
+#[pyfunction]
+#[pyo3(signature = (x, fps, noise_std=None, process_std=None, cutoff=None, n_jobs=None))]
+#[allow(clippy::too_many_arguments)]
+fn rts_smooth<'py>(
+    py: Python<'py>,
+    x: PyReadonlyArray2<'py, f64>,
+    fps: f64,
+    noise_std: Option<Vec<f64>>,
+    process_std: Option<Vec<f64>>,
+    cutoff: Option<f64>,
+    n_jobs: Option<usize>,
+) -> PyRes<Bound<'py, PyArray2<f64>>> {
+    let x = owned2(&x);
+    let opts = RtsOptions {
+        noise_std,
+        process_std,
+        cutoff,
+    };
+    let y = compute(py, n_jobs, || temporal::rts_smooth(x.view(), fps, &opts))?;
+    Ok(y.into_pyarray(py))
+}
+
+/// Per-coordinate noise std of a motion (pooled high-frequency estimate).
+#[pyfunction]
+#[pyo3(signature = (x, fps, n_jobs=None))]
+fn estimate_noise<'py>(
+    py: Python<'py>,
+    x: PyReadonlyArray2<'py, f64>,
+    fps: f64,
+    n_jobs: Option<usize>,
+) -> PyRes<Bound<'py, PyArray1<f64>>> {
+    let x = owned2(&x);
+    let s = compute(py, n_jobs, || gkpca::noise::estimate_noise(x.view(), fps))?;
+    Ok(s.into_pyarray(py))
+}
+
+/// Per-coordinate raw (unpooled) noise std: MAD of the 4th difference over √70.
+#[pyfunction]
+#[pyo3(signature = (x, n_jobs=None))]
+fn raw_noise<'py>(
+    py: Python<'py>,
+    x: PyReadonlyArray2<'py, f64>,
+    n_jobs: Option<usize>,
+) -> PyRes<Bound<'py, PyArray1<f64>>> {
+    let x = owned2(&x);
+    let s = compute(py, n_jobs, || gkpca::noise::raw_noise(x.view()))?;
+    Ok(s.into_pyarray(py))
+}
+
+pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_function(wrap_pyfunction!(butterworth, m)?)?;
+    m.add_function(wrap_pyfunction!(butter_sos, m)?)?;
+    m.add_function(wrap_pyfunction!(winter_analysis, m)?)?;
+    m.add_function(wrap_pyfunction!(savgol, m)?)?;
+    m.add_function(wrap_pyfunction!(gaussian, m)?)?;
+    m.add_function(wrap_pyfunction!(rts_smooth, m)?)?;
+    m.add_function(wrap_pyfunction!(estimate_noise, m)?)?;
+    m.add_function(wrap_pyfunction!(raw_noise, m)?)?;
+    Ok(())
+}

@@ -14,7 +14,10 @@
 //! of `ln ŝ` for white noise (measured by simulation; `n` frames), the weight is
 //! `w = τ² / (τ² + v)` with `τ² = max(0, S² − v)` and the estimate `exp(m + w (lⱼ − m))`.
 //! Equal noise on every coordinate gives `w ≈ 0` (every coordinate gets the common level,
-//! within a few per cent); genuinely different levels give `w → 1` (each its own).
+//! within a few per cent); genuinely different levels give `w → 1` (each its own). The
+//! shift is limited to `3 √v` (limited translation, Efron & Morris 1972): a coordinate whose
+//! raw estimate is far from the others (ten times less noise, or only rounding error) is not
+//! pulled to their level, it moves by at most `exp(3 √v)` (≈ 1.3 for 400 frames).
 //! Coordinates with a raw estimate of 0 (constant or polynomial of degree ≤ 3) stay 0 and do
 //! not take part; with fewer than 5 other coordinates the raw estimates are returned.
 //!
@@ -33,6 +36,10 @@ pub const DIFF_ORDER: usize = 4;
 /// `n · var(ln ŝ)` of the raw estimate for white Gaussian noise (simulation, 4000 columns at
 /// n = 100, 400 and 2000 frames: 2.65, 2.49, 2.55).
 pub const LOG_VAR_FACTOR: f64 = 2.55;
+
+/// Limited translation: the pooling moves a log estimate by at most this many sampling
+/// standard deviations `√v` (Efron & Morris, 1972).
+pub const MAX_SHIFT_SD: f64 = 3.0;
 
 /// Fewest coordinates with a positive raw estimate for the pooling step.
 pub const MIN_POOLED: usize = 5;
@@ -141,9 +148,12 @@ pub fn estimate_noise(x: ArrayView2<'_, f64>, fps: f64) -> Result<Array1<f64>> {
     let v = LOG_VAR_FACTOR / n;
     let tau2 = (spread - v).max(0.0);
     let w = tau2 / (tau2 + v);
+    let limit = MAX_SHIFT_SD * v.sqrt();
     Ok(raw.mapv(|s| {
         if s > 0.0 {
-            (m + w * (s.ln() - m)).exp()
+            let l = s.ln();
+            let shift = ((m + w * (l - m)) - l).clamp(-limit, limit);
+            (l + shift).exp()
         } else {
             0.0
         }

@@ -49,7 +49,7 @@ __all__ = [
 
 def __getattr__(name: str) -> Any:
     # Submodules with heavier imports load on first use.
-    if name in ("mocap", "viz", "cli", "experiments"):
+    if name in ("mocap", "viz", "cli", "experiments", "metrics"):
         import importlib
 
         return importlib.import_module(f".{name}", __name__)

@@ -272,8 +272,9 @@ def cmd_denoise(args: argparse.Namespace) -> int:
             f"{args.input} gives {X.shape[1]} (a different skeleton?)"
         )
     Z = _denoise_chunked(est, X, "de-noising", args.quiet)
-    motion.with_poses(Z, twist=args.twist).save(out)
+    motion.with_poses(Z, twist=args.twist).with_reference_frame().save(out)
     if not args.quiet:
+        print(f"reference frame: {motion.reference_frame_summary()}", file=sys.stderr)
         print(f"wrote {out}", file=sys.stderr)
     return 0
 
@@ -285,8 +286,9 @@ def cmd_noise(args: argparse.Namespace) -> int:
     motion = _load_motion(args.input, args.asf, _drop_option(args.drop_reference_frame))
     rng = np.random.default_rng(args.seed)
     noisy = motion.poses + rng.normal(0.0, args.std, motion.poses.shape)
-    motion.with_poses(noisy).save(out)
+    motion.with_poses(noisy).with_reference_frame().save(out)
     if not args.quiet:
+        print(f"reference frame: {motion.reference_frame_summary()}", file=sys.stderr)
         print(f"wrote {out}", file=sys.stderr)
     return 0
 
@@ -299,6 +301,8 @@ def cmd_view(args: argparse.Namespace) -> int:
     labels = args.labels.split(",") if args.labels else None
     if labels is not None and len(labels) != len(args.inputs):
         raise CommandError(f"--labels has {len(labels)} names for {len(args.inputs)} inputs")
+    if bool(args.errors) != bool(args.reference):
+        raise CommandError("--errors and --reference go together")
     motions = [
         _load_motion(s, args.asf, _drop_option(args.drop_reference_frame)) for s in args.inputs
     ]
@@ -306,7 +310,31 @@ def cmd_view(args: argparse.Namespace) -> int:
         motions, out, labels or [Path(s).stem if ":" not in s else s for s in args.inputs], args
     )
     print(out)
+    if args.errors or args.reference:
+        _plot_errors(args, motions, labels)
     return 0
+
+
+def _plot_errors(args: argparse.Namespace, motions: list[Any], labels: list[str] | None) -> None:
+    """``gkpca view --reference CLEAN --errors errors.png``: error per joint and over time."""
+    from . import metrics, viz
+
+    out = _check_output(args.errors, list(args.inputs) + [args.reference, args.asf, args.output])
+    ref = _load_motion(args.reference, args.asf, _drop_option(args.drop_reference_frame))
+    names = labels or [Path(s).stem if ":" not in s else s for s in args.inputs]
+    viz.plot_errors(motions, ref, out, names)
+    unit = "mm" if ref.unit_mm is not None else "file units"
+    for name, m in zip(names, motions, strict=True):
+        s = metrics.summary(m, ref)
+        mm = s.get("mpjpe_mm")
+        print(
+            f"{name}: mean joint error {s['mpjpe']:.4g} file units"
+            + (f" ({mm:.4g} mm)" if mm is not None else "")
+            + f", acceleration error {s.get('acceleration_error', float('nan')):.4g}"
+            + f", bone-length error {s.get('bone_length_error', float('nan')):.4g}",
+            file=sys.stderr,
+        )
+    print(f"{out} (errors in {unit})")
 
 
 def _render(motions: list[Any], out: Path, labels: list[str], args: argparse.Namespace) -> None:
@@ -601,6 +629,14 @@ def build_parser() -> argparse.ArgumentParser:
         "-o", "--output", required=True, metavar="PICTURE", help="anim.gif, anim.mp4 or strip.png"
     )
     p.add_argument("--labels", help="comma-separated panel titles")
+    p.add_argument(
+        "--reference", metavar="CLEAN", help="clean motion to measure the inputs' errors against"
+    )
+    p.add_argument(
+        "--errors",
+        metavar="ERRORS.png",
+        help="with --reference: plot each input's error per joint and over time",
+    )
     _add_input_options(p)
     _add_picture_options(p)
     p.set_defaults(func=cmd_view)

@@ -11,7 +11,6 @@ and clean versions of one motion side by side::
 from __future__ import annotations
 
 import os
-import re
 import shutil
 from collections.abc import Sequence
 from pathlib import Path
@@ -21,14 +20,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ._fsutil import save_atomic
+from .mocap.rig import joint_side
 
 if TYPE_CHECKING:
     from .mocap import Motion
 
-__all__ = ["plot_strip", "animate", "render", "ffmpeg_available", "project"]
+__all__ = ["plot_strip", "animate", "render", "ffmpeg_available", "project", "plot_errors"]
 
-_LEFT = re.compile(r"^(Left|L[A-Z]|l(?!ower))")
-_RIGHT = re.compile(r"^(Right|R[A-Z]|r(?!oot))")
 _COLOURS = {"left": "tab:blue", "right": "tab:red", "centre": "0.15"}
 
 
@@ -56,14 +54,6 @@ def ffmpeg_available() -> bool:
     return shutil.which("ffmpeg") is not None
 
 
-def _side(name: str) -> str:
-    if _LEFT.match(name):
-        return "left"
-    if _RIGHT.match(name):
-        return "right"
-    return "centre"
-
-
 def project(motion: Motion, azimuth: float = 35.0, follow: bool = True) -> NDArray[np.float64]:
     """2-D orthographic view of a motion's world positions, shape (n_frames, n_nodes, 2).
 
@@ -74,7 +64,9 @@ def project(motion: Motion, azimuth: float = 35.0, follow: bool = True) -> NDArr
         Camera angle in degrees about the vertical (+Y) axis; 0 looks at the
         figure's side (screen right = +Z), 90 from its front.
     follow : bool
-        Subtract the root's horizontal position per frame (camera follows).
+        Subtract the body root's horizontal position per frame (camera follows;
+        the body root is ``motion.root_node``, e.g. ``Hips`` under a static
+        dummy root).
 
     Returns
     -------
@@ -88,7 +80,8 @@ def project(motion: Motion, azimuth: float = 35.0, follow: bool = True) -> NDArr
     """
     P = np.array(motion.positions)
     if follow:
-        P[:, :, [0, 2]] -= P[:, :1, [0, 2]]
+        r = int(getattr(motion, "root_node", 0))
+        P[:, :, [0, 2]] -= P[:, r : r + 1, [0, 2]]
     a = np.radians(azimuth)
     x = P[..., 2] * np.cos(a) - P[..., 0] * np.sin(a)
     return np.stack([x, P[..., 1]], axis=-1)
@@ -100,7 +93,7 @@ def _segments(motion: Motion) -> tuple[list[tuple[int, int]], list[str]]:
     for i in range(1, sk.n_nodes):
         if np.linalg.norm(sk.offsets[i]) > 0:
             pairs.append((int(sk.parents[i]), i))
-            colours.append(_COLOURS[_side(sk.names[i])])
+            colours.append(_COLOURS[joint_side(sk.names[i])])
     return pairs, colours
 
 
@@ -319,3 +312,101 @@ def render(
     if Path(path).suffix.lower() in (".gif", ".mp4"):
         return animate(motions, path, labels, **kwargs)
     return plot_strip(motions, path, labels, **kwargs)
+
+
+# --------------------------------------------------------------------------- error plots
+def plot_errors(
+    motions: Sequence[Motion],
+    reference: Motion,
+    path: str | os.PathLike[str],
+    labels: Sequence[str] | None = None,
+    units: str = "auto",
+    dpi: int = 100,
+) -> Path:
+    """Save a figure of each motion's joint position error against ``reference``.
+
+    Top: the mean error of every joint (grouped bars, one colour per motion);
+    bottom: the mean error over joints in every frame (one line per motion).
+    Errors are :func:`gkpca.metrics.joint_errors` (root-relative joint
+    positions), in millimetres when the unit is known, else in file units.
+
+    Parameters
+    ----------
+    motions : sequence of Motion
+        E.g. ``[noisy, denoised]``, each with the reference's skeleton and frame count.
+    reference : Motion
+        The clean motion.
+    path : str or os.PathLike
+        Output picture (``.png``, ``.svg``, ``.pdf``).
+    labels : sequence of str, optional
+        Legend entries (default: the motions' names).
+    units : {"auto", "mm", "file"}
+        ``"auto"``: millimetres when ``reference.unit_mm`` is known.
+    dpi : int
+
+    Returns
+    -------
+    pathlib.Path
+
+    Examples
+    --------
+    >>> import tempfile, pathlib
+    >>> import numpy as np
+    >>> from gkpca.mocap import procedural
+    >>> clean = procedural.walking(n_frames=40)
+    >>> noisy = clean.with_poses(clean.poses + np.random.default_rng(0).normal(0, 0.1, (40, 111)))
+    >>> with tempfile.TemporaryDirectory() as d:
+    ...     out = plot_errors([noisy], clean, pathlib.Path(d) / "e.png", labels=["noisy"])
+    ...     out.read_bytes()[:4]
+    b'\\x89PNG'
+    """
+    from . import metrics
+
+    plt = _pyplot()
+    names = _check_inputs(motions, labels)
+    if units == "auto":
+        units = "mm" if reference.unit_mm is not None else "file"
+    if units not in ("mm", "file"):
+        raise ValueError(f"units must be 'auto', 'mm' or 'file', got {units!r}")
+    errors = []
+    for name, m in zip(names, motions, strict=True):
+        if m.n_frames != reference.n_frames or m.n_pose_features != reference.n_pose_features:
+            raise ValueError(
+                f"{name}: {m.n_frames} frames x {m.n_pose_features} pose values, the reference "
+                f"has {reference.n_frames} x {reference.n_pose_features}"
+            )
+        errors.append(
+            metrics.joint_errors(m, reference, units=units, unit_mm=reference.unit_mm)  # type: ignore[arg-type]
+        )
+    nodes = reference.pose_nodes
+    keep = [k for k, i in enumerate(nodes) if np.any([e[:, k].max() > 0 for e in errors])]
+    if not keep:
+        keep = list(range(len(nodes)))
+    joint_names = [reference.skeleton.names[nodes[k]] for k in keep]
+    unit = "mm" if units == "mm" else "file units"
+    t = np.arange(reference.n_frames) * reference.frame_time
+    fig, (top, bottom) = plt.subplots(
+        2, 1, figsize=(max(7.0, 0.22 * len(keep) + 2.0), 6.5), height_ratios=[1.1, 1.0]
+    )
+    try:
+        width = 0.8 / len(errors)
+        x = np.arange(len(keep))
+        for k, (name, e) in enumerate(zip(names, errors, strict=True)):
+            mean = e[:, keep].mean(axis=0)
+            top.bar(x + (k - (len(errors) - 1) / 2) * width, mean, width, label=name)
+            bottom.plot(t, e.mean(axis=1), lw=1.2, label=f"{name} (mean {e.mean():.3g} {unit})")
+        top.set_xticks(x)
+        top.set_xticklabels(joint_names, rotation=90, fontsize=7)
+        top.set_ylabel(f"mean error ({unit})")
+        top.set_title(f"joint position error against {reference.name or 'the reference'}")
+        top.legend(fontsize=8)
+        bottom.set_xlabel("time (s)")
+        bottom.set_ylabel(f"mean over joints ({unit})")
+        bottom.legend(fontsize=8)
+        bottom.set_xlim(t[0], t[-1] if len(t) > 1 else t[0] + 1)
+        fig.tight_layout()
+        out = Path(path)
+        save_atomic(lambda p: fig.savefig(p, dpi=dpi, format=out.suffix.lstrip(".") or "png"), out)
+    finally:
+        plt.close(fig)
+    return out

@@ -12,11 +12,12 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from . import procedural
+from . import procedural, rig
 from .asf import AsfSkeleton, read_amc, read_asf
 from .bvh import DropReference, read_bvh, write_bvh
 from .errors import MocapFormatError, ParseError
 from .motion import Motion
+from .rig import joint_side
 from .skeleton import Skeleton
 
 __all__ = [
@@ -31,6 +32,8 @@ __all__ = [
     "read_asf",
     "read_amc",
     "procedural",
+    "rig",
+    "joint_side",
 ]
 
 
@@ -97,6 +100,8 @@ def load(
             m.translations,
             m.name,
             m.reference_frame_dropped,
+            reference_frame=m.reference_frame,
+            root_node=m.root_node,
         )
     return m
 
@@ -112,5 +117,5 @@ def _drop_first(m: Motion) -> Motion:
         rest.frame_time,
         rest.translations,
         rest.name,
-        True,
+        reference_frame=m[:1],
     )

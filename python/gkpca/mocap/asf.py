@@ -29,6 +29,7 @@ from numpy.typing import NDArray
 
 from .bvh import read_text
 from .errors import MocapFormatError
+from .rig import asf_unit_mm
 from .rotations import euler_to_matrix
 from .skeleton import Skeleton
 
@@ -147,6 +148,7 @@ def parse_asf(text: str, path: str = "<string>") -> AsfSkeleton:
     section = ""
     angle_unit = "deg"
     length_unit = ""
+    length_mm: float | None = None
     root_order: tuple[str, ...] | None = None
     root_axis = "XYZ"
     root_position = np.zeros(3)
@@ -185,7 +187,7 @@ def parse_asf(text: str, path: str = "<string>") -> AsfSkeleton:
                     raise MocapFormatError(path, no, f"unknown angle unit {words[1]!r}")
                 angle_unit = unit
             elif key == "length":
-                _floats(path, no, words[1:], 1, "length unit")
+                length_mm = asf_unit_mm(float(_floats(path, no, words[1:], 1, "length unit")[0]))
                 length_unit = f"ASF length unit (:units length {words[1]})"
         elif section == ":root":
             if key == "order":
@@ -355,7 +357,9 @@ def parse_asf(text: str, path: str = "<string>") -> AsfSkeleton:
         raise MocapFormatError(
             path, None, "a bone name collides with a generated '<bone>_end' name"
         )
-    sk = Skeleton(names, parents, np.array(offsets), ends, channels, units=length_unit)
+    sk = Skeleton(
+        names, parents, np.array(offsets), ends, channels, units=length_unit, unit_mm=length_mm
+    )
     to_rad = math.pi / 180.0 if angle_unit == "deg" else 1.0
     frames: dict[str, NDArray[np.float64]] = {
         "root": _axis_matrix(root_orientation * to_rad, root_axis)

@@ -360,16 +360,21 @@ def parse_bvh(
                 has_trans = has_trans or i > 0
     root_positions = trans[:, 0].copy()
     trans[:, 0] = sk.offsets[0]
-    dropped = _decide_drop(path, drop_reference_frame, data, chans, rotations)
-    start = 1 if dropped else 0
+    full = Motion(
+        sk, rotations, root_positions, frame_time, trans if has_trans else None, Path(path).name
+    )
+    chain = tuple(range(full.root_node + 1))
+    dropped = _decide_drop(path, drop_reference_frame, data, chans, rotations, chain)
+    if not dropped:
+        return full
     return Motion(
         sk,
-        rotations[start:],
-        root_positions[start:],
+        rotations[1:],
+        root_positions[1:],
         frame_time,
-        trans[start:] if has_trans else None,
-        name=Path(path).name,
-        reference_frame_dropped=dropped,
+        trans[1:] if has_trans else None,
+        Path(path).name,
+        reference_frame=full[:1],
     )
 
 
@@ -379,6 +384,7 @@ def _decide_drop(
     data: NDArray[np.float64],
     chans: list[tuple[str, ...]],
     rotations: NDArray[np.float64],
+    root_chain: tuple[int, ...] = (0,),
 ) -> bool:
     if option is True:
         if len(data) < 2:
@@ -390,31 +396,52 @@ def _decide_drop(
         return False
     if option != "auto":
         raise ValueError(f"drop_reference_frame must be 'auto', True or False, got {option!r}")
-    return looks_like_reference_frame(data, chans, rotations)
+    return looks_like_reference_frame(data, chans, rotations, root_chain)
 
 
 def looks_like_reference_frame(
     data: NDArray[np.float64],
     chans: list[tuple[str, ...]],
     rotations: NDArray[np.float64],
+    root_chain: tuple[int, ...] = (0,),
 ) -> bool:
-    """Heuristic for a cgspeed-style synthetic first frame.
+    """Whether frame 0 is a cgspeed-style synthetic reference pose.
 
-    True when there are at least 3 frames, every rotation channel of frame 0
-    is a whole number of degrees, and the joint rotations jump from frame 0 to
-    frame 1 by more than 5 times the largest frame-to-frame jump among frames
-    1..min(60, n). A captured first frame is never that far from its successor.
+    Recognised by what it is (:func:`gkpca.mocap.rig.is_reference_frame`):
+    whole-degree rotations where the next frame has fractional ones, the rest
+    pose (body root unrotated, most channels 0) and the next frame's root
+    position (``root_chain``: the root and the static nodes above the body's
+    root). As before, also when frame 0 has whole-degree rotations (frame 1
+    not), there are at least 3 frames, and the joint rotations jump from frame 0 to frame 1 by
+    more than 5 times the largest frame-to-frame jump among frames
+    1..min(60, n). A captured first frame, even a glitched one, is neither.
     """
+    from .rig import is_reference_frame
+
+    if len(data) < 2:
+        return False
+    rot_cols: list[int] = []
+    root_pos: list[int] = []
+    root_rot: list[int] = []
+    col = 0
+    for i, ch in enumerate(chans):
+        for k, c in enumerate(ch):
+            is_rot = c in ROTATION_CHANNELS
+            if is_rot:
+                rot_cols.append(col + k)
+            if i in root_chain:
+                (root_rot if is_rot else root_pos).append(col + k)
+        col += len(ch)
+    scale = float(np.max(np.abs(data[:2, root_pos]), initial=1.0))
+    if is_reference_frame(data[:, rot_cols], data[:, root_pos], data[:, root_rot], scale):
+        return True
     if len(data) < 3:
         return False
-    rot_cols = []
-    col = 0
-    for ch in chans:
-        rot_cols += [col + k for k, c in enumerate(ch) if c in ROTATION_CHANNELS]
-        col += len(ch)
-    first = data[0, rot_cols]
+    first, second = data[0, rot_cols], data[1, rot_cols]
     if not np.all(np.abs(first - np.round(first)) < 1e-9):
         return False
+    if np.all(np.abs(second - np.round(second)) < 1e-9):
+        return False  # whole degrees everywhere: a quantised file, nothing synthetic
     R = rotations[: min(len(rotations), 61), 1:]
     steps = np.linalg.norm((R[1:] - R[:-1]).reshape(len(R) - 1, -1), axis=1)
     later = steps[1:].max() if len(steps) > 1 else 0.0

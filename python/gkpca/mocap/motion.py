@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import os
 from functools import cached_property
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -48,6 +48,17 @@ class Motion:
         A label (the file name for loaded motions).
     reference_frame_dropped : bool, optional
         True when the reader dropped a leading reference pose (cgspeed BVH).
+    reference_frame : Motion, optional
+        The dropped reference pose itself (a 1-frame motion on the same
+        skeleton), kept so outputs can put it back
+        (:meth:`with_reference_frame`). Implies ``reference_frame_dropped``.
+    root_node : int, optional
+        Index of the body's root: the node whose world position and
+        orientation are left out of :attr:`poses`. ``None`` (default) finds it:
+        node 0, unless it is static (every channel constant over the take) with
+        exactly one child joint, which then takes the role (repeatedly; see
+        :func:`gkpca.mocap.rig.body_root`). Bandai-Namco: ``Hips`` under the
+        static ``joint_Root``.
 
     Examples
     --------
@@ -68,6 +79,9 @@ class Motion:
         translations: ArrayLike | None = None,
         name: str = "",
         reference_frame_dropped: bool = False,
+        *,
+        reference_frame: Motion | None = None,
+        root_node: int | None = None,
     ) -> None:
         rot = np.array(rotations, dtype=np.float64)
         root = np.array(root_positions, dtype=np.float64)
@@ -101,7 +115,28 @@ class Motion:
         self.frame_time = ft
         self.translations = tr
         self.name = name
+        if reference_frame is not None:
+            if reference_frame.n_frames != 1 or not reference_frame.skeleton.same_structure(
+                skeleton
+            ):
+                raise ValueError("reference_frame must be one frame on the same skeleton")
+            reference_frame_dropped = True
+        self.reference_frame = reference_frame
         self.reference_frame_dropped = bool(reference_frame_dropped)
+        if root_node is None:
+            from .rig import body_root
+
+            full = np.array(self.local_translations)
+            full[:, 0] = self.root_positions
+            root_node = body_root(skeleton.parents, skeleton.end_site, self.rotations, full)
+        root_node = int(root_node)
+        par = skeleton.parents
+        chain = np.array_equal(par[1 : root_node + 1], np.arange(root_node)) and (
+            np.count_nonzero(par < root_node) == root_node + 1
+        )
+        if not (0 <= root_node < n and chain) or skeleton.end_site[root_node]:
+            raise ValueError(f"root_node {root_node} is not on the single-child chain from node 0")
+        self.root_node = root_node
 
     # ------------------------------------------------------------------ basics
     @property
@@ -137,7 +172,22 @@ class Motion:
             None if self.translations is None else self.translations[idx],
             self.name,
             self.reference_frame_dropped,
+            **self._carry(),
         )
+
+    def _carry(self) -> dict[str, Any]:
+        """Keyword arguments that derived motions inherit (reference frame, body root)."""
+        return {"reference_frame": self.reference_frame, "root_node": self.root_node}
+
+    @property
+    def unit_mm(self) -> float | None:
+        """Millimetres per length unit when known (``Skeleton.unit_mm``), else ``None``."""
+        return self.skeleton.unit_mm
+
+    @property
+    def root_name(self) -> str:
+        """Name of the body's root node (see ``root_node``)."""
+        return self.skeleton.names[self.root_node]
 
     @property
     def local_translations(self) -> NDArray[np.float64]:
@@ -154,8 +204,11 @@ class Motion:
         F, n = self.n_frames, self.skeleton.n_nodes
         W = np.empty((F, n, 3, 3))
         rel = np.zeros((F, n, 3))
-        W[:, 0] = self.rotations[:, 0] if with_root else np.eye(3)
-        for i in range(1, n):
+        W[:, 0] = self.rotations[:, 0]
+        b = 0 if with_root else self.root_node
+        if not with_root:
+            W[:, b] = np.eye(3)  # every node after the body root descends from it
+        for i in range(b + 1, n):
             p = par[i]
             rel[:, i] = np.einsum("fij,fj->fi", W[:, p], t[:, i])
             W[:, i] = W[:, p] @ self.rotations[:, i]
@@ -189,7 +242,10 @@ class Motion:
         computed by forward kinematics with the root's translation removed
         and the root's orientation set to the identity. Vectors are in the
         skeleton's (root-aligned) axes and length unit. Column names are in
-        :attr:`pose_columns`.
+        :attr:`pose_columns`. With a static dummy root the body's root is
+        its child (``root_node``): the nodes down to it contribute nothing,
+        so neither the world trajectory nor the body's orientation is in a
+        pose, whatever channels the joints carry.
 
         Examples
         --------
@@ -201,17 +257,57 @@ class Motion:
         True
         """
         _, rel = self._forward(with_root=False)
-        return _readonly(np.ascontiguousarray(rel[:, 1:].reshape(self.n_frames, -1)))
+        b = self.root_node
+        return _readonly(np.ascontiguousarray(rel[:, b + 1 :].reshape(self.n_frames, -1)))
+
+    @property
+    def pose_nodes(self) -> NDArray[np.int64]:
+        """Skeleton index of the node of each pose 3-block (all nodes after ``root_node``)."""
+        return np.arange(self.root_node + 1, self.skeleton.n_nodes)
+
+    @property
+    def pose_parents(self) -> NDArray[np.int64]:
+        """For each pose 3-block, the block of its parent node (``-1``: the body root)."""
+        return self.skeleton.parents[self.pose_nodes] - (self.root_node + 1)
 
     @property
     def pose_columns(self) -> list[str]:
         """Names of the pose columns: ``"<node>.x"``, ``"<node>.y"``, ``"<node>.z"``."""
-        return [f"{nm}.{c}" for nm in self.skeleton.names[1:] for c in "xyz"]
+        names = self.skeleton.names
+        return [f"{names[i]}.{c}" for i in self.pose_nodes for c in "xyz"]
 
     @property
     def n_pose_features(self) -> int:
-        """Length of a pose vector, ``3 * (n_nodes - 1)``."""
-        return 3 * (self.skeleton.n_nodes - 1)
+        """Length of a pose vector, ``3 * (n_nodes - 1 - root_node)``."""
+        return 3 * (self.skeleton.n_nodes - 1 - self.root_node)
+
+    def pose_positions(self, poses: ArrayLike | None = None) -> NDArray[np.float64]:
+        """Node positions relative to the body root, in its axes: shape (frames, blocks, 3).
+
+        One row per pose 3-block (:attr:`pose_nodes`): the bone vectors summed
+        down the tree from the body root. ``poses`` (default: this motion's
+        :attr:`poses`) may be any pose vectors in this layout, e.g. de-noised
+        ones, with any number of frames. Used by :mod:`gkpca.metrics`.
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from gkpca.mocap import procedural
+        >>> m = procedural.walking(n_frames=4, seed=0)
+        >>> P = m.pose_positions()
+        >>> world = m.positions[:, 1:] - m.positions[:, :1]  # same, rotated by the root
+        >>> bool(np.allclose(np.linalg.norm(P, axis=2), np.linalg.norm(world, axis=2)))
+        True
+        """
+        X = np.asarray(self.poses if poses is None else poses, dtype=np.float64)
+        k = len(self.pose_nodes)
+        if X.ndim != 2 or X.shape[1] != 3 * k:
+            raise ValueError(f"poses must have shape (frames, {3 * k}), got {X.shape}")
+        V = X.reshape(len(X), k, 3)
+        P = np.empty_like(V)
+        for j, p in enumerate(self.pose_parents):
+            P[:, j] = V[:, j] if p < 0 else P[:, p] + V[:, j]
+        return P
 
     # ------------------------------------------------------------ poses -> motion
     def with_poses(self, poses: ArrayLike, twist: Twist = "original") -> Motion:
@@ -270,16 +366,17 @@ class Motion:
             raise ValueError(f"twist must be 'original' or 'rest', got {twist!r}")
         sk = self.skeleton
         n, F = sk.n_nodes, self.n_frames
+        b = self.root_node
         target = np.zeros((F, n, 3))
-        target[:, 1:] = X.reshape(F, n - 1, 3)
+        target[:, b + 1 :] = X.reshape(F, n - 1 - b, 3)
         t = self.local_translations
         rest = sk.offsets
         scale = max(float(np.max(np.linalg.norm(rest[1:], axis=1), initial=0.0)), 1e-12)
         eye = np.broadcast_to(np.eye(3), (F, 3, 3))
         Q = np.array(self.rotations)
         W = np.empty((F, n, 3, 3))
-        W[:, 0] = np.eye(3)
-        for j in range(1, n):
+        W[:, b] = np.eye(3)
+        for j in range(b + 1, n):
             p = sk.parents[j]
             if not sk.end_site[j]:
                 kids = [c for c in sk.children(j) if np.linalg.norm(rest[c]) > 1e-9 * scale]
@@ -310,7 +407,63 @@ class Motion:
             self.translations,
             self.name,
             self.reference_frame_dropped,
+            **self._carry(),
         )
+
+    # --------------------------------------------------------- reference frame
+    def with_reference_frame(self) -> Motion:
+        """This motion with its dropped reference frame back in front, unchanged.
+
+        Outputs built from a loaded motion (de-noised, noisy) keep the input's
+        frame count this way: the reader drops a cgspeed reference pose so
+        that it is not treated as motion, and this puts it back as it was.
+        Returns ``self`` when no reference frame was dropped.
+
+        Examples
+        --------
+        >>> from gkpca.mocap import procedural
+        >>> m = procedural.walking(n_frames=6, seed=0)
+        >>> ref = m[:1]
+        >>> cut = Motion(m.skeleton, m.rotations[1:], m.root_positions[1:], m.frame_time,
+        ...              reference_frame=ref)
+        >>> back = cut.with_reference_frame()
+        >>> back.n_frames, back.reference_frame_dropped
+        (6, False)
+        """
+        ref = self.reference_frame
+        if ref is None:
+            return self
+        tr = None
+        if self.translations is not None or ref.translations is not None:
+            tr = np.concatenate([ref.local_translations, self.local_translations])
+        return Motion(
+            self.skeleton,
+            np.concatenate([ref.rotations, self.rotations]),
+            np.concatenate([ref.root_positions, self.root_positions]),
+            self.frame_time,
+            tr,
+            self.name,
+            False,
+            root_node=self.root_node,
+        )
+
+    def reference_frame_summary(self) -> str:
+        """One sentence on the reference frame, for command-line summaries.
+
+        Examples
+        --------
+        >>> from gkpca.mocap import procedural
+        >>> procedural.walking(n_frames=5).reference_frame_summary()
+        'no reference frame: all 5 frames are motion'
+        """
+        if self.reference_frame is not None:
+            return (
+                "frame 1 is a synthetic reference pose: left out of the processing and "
+                f"passed through unchanged ({self.n_frames} + 1 frames)"
+            )
+        if self.reference_frame_dropped:
+            return f"the first frame was dropped as a reference pose ({self.n_frames} frames left)"
+        return f"no reference frame: all {self.n_frames} frames are motion"
 
     # ----------------------------------------------------------------- BVH side
     def _write_layout(self) -> list[tuple[int, tuple[str, ...], str]]:

@@ -41,6 +41,11 @@ class Skeleton:
         the preferred layout (rotation order) when writing BVH.
     units : str, optional
         Free-form description of the length unit.
+    unit_mm : float, optional
+        Millimetres per length unit when known. ``None`` (default) recognises
+        the conventions of known rigs by their joint names (cgspeed CMU BVH,
+        Bandai-Namco; see :func:`gkpca.mocap.rig.known_unit_mm`) and is
+        ``None`` otherwise.
 
     Examples
     --------
@@ -62,6 +67,7 @@ class Skeleton:
     end_site: NDArray[np.bool_]
     channels: tuple[tuple[str, ...], ...]
     units: str = ""
+    unit_mm: float | None = None
     _index: dict[str, int] = field(init=False, repr=False, compare=False)
 
     def __init__(
@@ -72,6 +78,7 @@ class Skeleton:
         end_site: ArrayLike,
         channels: Sequence[Sequence[str]],
         units: str = "",
+        unit_mm: float | None = None,
     ) -> None:
         names_t = tuple(str(n) for n in names)
         par = np.asarray(parents, dtype=np.int64).reshape(-1)
@@ -107,6 +114,13 @@ class Skeleton:
         object.__setattr__(self, "end_site", end)
         object.__setattr__(self, "channels", chans)
         object.__setattr__(self, "units", units)
+        if unit_mm is None:
+            from .rig import known_unit_mm
+
+            unit_mm = known_unit_mm(names_t)
+        elif not (np.isfinite(unit_mm) and unit_mm > 0):
+            raise ValueError(f"unit_mm must be positive, got {unit_mm!r}")
+        object.__setattr__(self, "unit_mm", None if unit_mm is None else float(unit_mm))
         object.__setattr__(self, "_index", {nm: i for i, nm in enumerate(names_t)})
 
     @property

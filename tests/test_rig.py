@@ -286,3 +286,17 @@ def test_reference_frame_passes_through_unchanged(tmp_path):
     assert np.allclose(again.reference_frame.poses, m.reference_frame.poses, atol=1e-6)
     assert m[3:9].with_poses(m[3:9].poses).reference_frame is m.reference_frame
     assert walk.with_reference_frame() is walk
+
+
+def test_pictures_of_a_static_root_rig_follow_the_body_and_colour_its_sides():
+    pytest.importorskip("matplotlib")
+    from gkpca import viz
+
+    m = parse_bvh(static_root_text(30, 6), "take.bvh")
+    pairs, colours = viz._segments(m)
+    assert all(a >= m.root_node for a, _ in pairs)  # nothing drawn from the dummy root
+    assert {"tab:blue", "tab:red"} <= set(colours)
+    v = viz.project(m, azimuth=0.0)
+    # the camera follows the pelvis, not the dummy: the figure stays within its own size
+    assert np.ptp(v[..., 0]) < 3 * 80
+    assert np.allclose(v[:, 0], v[:, 1])  # the dummy is drawn at the body root

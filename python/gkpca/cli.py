@@ -324,15 +324,16 @@ def _plot_errors(args: argparse.Namespace, motions: list[Any], labels: list[str]
     names = labels or [Path(s).stem if ":" not in s else s for s in args.inputs]
     viz.plot_errors(motions, ref, out, names)
     unit = "mm" if ref.unit_mm is not None else "file units"
+    nan = float("nan")
     for name, m in zip(names, motions, strict=True):
         s = metrics.summary(m, ref)
-        mm = s.get("mpjpe_mm")
+        k = "_mm" if "mpjpe_mm" in s else ""
         print(
-            f"{name}: mean joint error {s['mpjpe']:.4g} file units"
-            + (f" ({mm:.4g} mm)" if mm is not None else "")
-            + f", acceleration error {s.get('acceleration_error', float('nan')):.4g}"
-            + f", bone-length error {s.get('bone_length_error', float('nan')):.4g}",
-            file=sys.stderr,
+            f"{name} against {Path(args.reference).name}: mean joint error "
+            f"{s['mpjpe' + k]:.4g} {unit}, acceleration error "
+            f"{s.get('acceleration_error' + k, nan):.4g} {unit}/s^2 (reference's acceleration "
+            f"{s.get('reference_acceleration', nan) * (ref.unit_mm or 1.0):.4g}), "
+            f"bone-length error {s.get('bone_length_error' + k, nan):.3g} {unit}"
         )
     print(f"{out} (errors in {unit})")
 

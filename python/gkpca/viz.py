@@ -79,8 +79,9 @@ def project(motion: Motion, azimuth: float = 35.0, follow: bool = True) -> NDArr
     (3, 38, 2)
     """
     P = np.array(motion.positions)
+    r = int(getattr(motion, "root_node", 0))
+    P[:, :r] = P[:, r : r + 1]  # static dummies above the body root: drawn at the body root
     if follow:
-        r = int(getattr(motion, "root_node", 0))
         P[:, :, [0, 2]] -= P[:, r : r + 1, [0, 2]]
     a = np.radians(azimuth)
     x = P[..., 2] * np.cos(a) - P[..., 0] * np.sin(a)
@@ -90,7 +91,7 @@ def project(motion: Motion, azimuth: float = 35.0, follow: bool = True) -> NDArr
 def _segments(motion: Motion) -> tuple[list[tuple[int, int]], list[str]]:
     sk = motion.skeleton
     pairs, colours = [], []
-    for i in range(1, sk.n_nodes):
+    for i in range(int(getattr(motion, "root_node", 0)) + 1, sk.n_nodes):
         if np.linalg.norm(sk.offsets[i]) > 0:
             pairs.append((int(sk.parents[i]), i))
             colours.append(_COLOURS[joint_side(sk.names[i])])

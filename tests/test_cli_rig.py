@@ -1,4 +1,4 @@
-"""The command line on real rigs: outputs keep the input's frames, error plots against a reference."""
+"""The command line on real rigs: outputs keep all frames; error plots."""
 
 from __future__ import annotations
 

@@ -13,8 +13,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import data_root, require_data
 
+from conftest import data_root, require_data
 from gkpca.mocap import Motion, joint_side, load
 
 

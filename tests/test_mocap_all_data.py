@@ -102,9 +102,10 @@ def test_save_and_load_keep_frames_and_the_reference_frame(motion, path, tmp_pat
     full.save(out)
     again = load(out)
     assert again.n_frames == motion.n_frames
+    cgspeed = path.suffix == ".bvh" and path.parent.name == "cmu"
+    assert (motion.reference_frame is not None) == cgspeed  # only cgspeed has a made-up frame
     assert (again.reference_frame is None) == (motion.reference_frame is None)
-    if path.suffix == ".bvh" and path.parent.name == "cmu":
-        assert motion.reference_frame is not None  # cgspeed: frame 1 is made up
+    if cgspeed:
         raw = load(path, drop_reference_frame=False)
         assert full.n_frames == raw.n_frames
         assert np.allclose(again.reference_frame.positions, raw.positions[:1], atol=1e-6)

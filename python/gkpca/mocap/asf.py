@@ -11,7 +11,8 @@ Conventions (see ``docs/mocap.md``):
   bone points along its ``direction`` (global frame) with its ``length``.
 * Angles are in the ASF ``:units angle`` (``deg`` default, or ``rad``), unless
   the AMC header says ``:DEGREES`` or ``:RADIANS``. Lengths stay in file units
-  (``:units length`` is recorded in ``Skeleton.units``, not applied).
+  (``:units length L`` is recorded in ``Skeleton.units`` and gives
+  ``Skeleton.unit_mm = 25.4 / L``, the CMU inch convention; not applied).
 * Root translation: the AMC ``TX TY TZ`` values are the root's world position;
   axes without a translation dof use the root ``position``.
 """

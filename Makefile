@@ -6,7 +6,7 @@ PIP := $(VENV)/bin/pip
 STAMP := $(VENV)/.deps-stamp
 export VIRTUAL_ENV := $(abspath $(VENV))
 
-.PHONY: demo test test-rust test-python lint build bench clean
+.PHONY: demo test test-rust test-python lint build bench clean wheel docs tools
 
 $(STAMP): pyproject.toml
 	$(PY) -m venv $(VENV)
@@ -14,6 +14,16 @@ $(STAMP): pyproject.toml
 	$(PIP) install --quiet "maturin>=1.14,<2" "numpy>=1.22" "pytest>=8" "hypothesis>=6.100" \
 		"matplotlib>=3.6" "scikit-learn>=1.3" "ruff>=0.6" "mypy>=1.10"
 	touch $(STAMP)
+
+# Release-tooling for `make wheel` and `make docs` (and their tests): zig as the linker of a
+# manylinux2014 (glibc 2.17) wheel, auditwheel to check it, pdoc for the API reference,
+# pandas for the set_output tests.
+TOOLS := $(VENV)/.tools-stamp
+$(TOOLS): $(STAMP)
+	$(PIP) install --quiet "ziglang>=0.13" "auditwheel>=6" "pdoc>=15" "pandas>=2"
+	touch $(TOOLS)
+
+tools: $(TOOLS)
 
 build: $(STAMP)
 	$(VENV)/bin/maturin develop --release --quiet
@@ -25,7 +35,7 @@ demo: build
 test-rust:
 	cargo test --workspace --release
 
-test-python: build
+test-python: build $(TOOLS)
 	$(VPY) -m pytest -q
 
 lint: $(STAMP)
@@ -41,6 +51,16 @@ test: build test-rust test-python lint
 bench: build
 	$(VPY) bench/run.py $(BENCH_ARGS)
 	$(VPY) bench/run.py --update-readme
+
+# The release wheel: abi3, manylinux_2_17 (glibc >= 2.17) through zig, stripped.
+WHEEL_DIR ?= dist
+wheel: $(TOOLS)
+	$(VENV)/bin/maturin build --release --zig --compatibility manylinux2014 --strip --quiet -o $(WHEEL_DIR)
+
+# API reference from the docstrings (pdoc, numpy docstrings; see docs/api.md) into out/api.
+DOCS_DIR ?= out/api
+docs: build $(TOOLS)
+	$(VPY) docs/build_api.py -o $(DOCS_DIR)
 
 clean:
 	rm -rf $(VENV) target

@@ -1,17 +1,20 @@
-"""Packaging: ``pip wheel .`` builds an abi3 wheel that installs into a fresh virtual
-environment with numpy as its only runtime dependency and works there; ``maturin sdist``
-holds both crates and Cargo.lock and builds a wheel too.
+"""Packaging: ``make wheel`` (the release build: ``maturin build --release --zig
+--compatibility manylinux2014 --strip``) gives an abi3 ``manylinux_2_17`` wheel that
+``auditwheel show`` accepts, that carries the LICENSE, and that installs into a fresh virtual
+environment with numpy as its only runtime dependency, where the README's quick start runs
+verbatim; ``maturin sdist`` holds both crates and Cargo.lock and builds a wheel too.
 
-Slow-ish (about a minute when the cargo target dir is warm): the builds reuse the repository's
-``target`` folder (``CARGO_TARGET_DIR``) and run without build isolation, so nothing is compiled
-from scratch or downloaded twice. numpy is installed into the fresh environment from PyPI, or
-from ``$GKPCA_WHEELHOUSE`` (a folder of wheels, ``--find-links``) when that is set.
+Slow (a few minutes on a cold target dir): the builds reuse the repository's ``target`` folder
+(``CARGO_TARGET_DIR``), so nothing is compiled twice. numpy is installed into the fresh
+environment from PyPI, or from ``$GKPCA_WHEELHOUSE`` (a folder of wheels, ``--find-links``)
+when that is set.
 """
 
 from __future__ import annotations
 
 import email.parser
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -51,17 +54,35 @@ def build_env() -> dict[str, str]:
     return _env()
 
 
+def readme_quick_start() -> str:
+    """The python block of the README's "Quick start" section, verbatim."""
+    text = (REPO / "README.md").read_text(encoding="utf-8")
+    section = text.split("\n## Quick start\n", 1)[1].split("\n## ", 1)[0]
+    blocks = re.findall(r"```python\n(.*?)```", section, flags=re.S)
+    assert len(blocks) == 1, "the quick start must hold exactly one python block"
+    return blocks[0]
+
+
 @pytest.fixture(scope="module")
 def wheel(build_env, tmp_path_factory) -> Path:
+    try:
+        import ziglang  # noqa: F401
+    except ImportError:
+        pytest.skip("ziglang is not installed (make tools installs it)")
+    if shutil.which("make") is None:
+        pytest.skip("make is not installed")
     out = tmp_path_factory.mktemp("wheel")
     t0 = time.perf_counter()
+    # the Makefile's release build; -o: never remake the venv from inside a test
+    venv = Path(sys.prefix)
     _run(
-        [sys.executable, "-m", "pip", "wheel", REPO, "-w", out, "--no-deps"]
-        + ["--no-build-isolation", "-q"],
+        ["make", "-s", "wheel", f"WHEEL_DIR={out}", f"VENV={venv}"]
+        + ["-o", venv / ".deps-stamp", "-o", venv / ".tools-stamp"],
         cwd=REPO,
         env=build_env,
+        timeout=1800,
     )
-    print(f"pip wheel: {time.perf_counter() - t0:.1f} s")
+    print(f"make wheel: {time.perf_counter() - t0:.1f} s")
     wheels = list(out.glob("gkpca-*.whl"))
     assert len(wheels) == 1, wheels
     return wheels[0]
@@ -77,6 +98,33 @@ def _metadata(whl: Path):
             parser.parsestr(z.read(wheel_info).decode()),
             z.namelist(),
         )
+
+
+def test_the_release_wheel_is_manylinux2014_stripped_and_auditwheel_accepts_it(wheel, build_env):
+    assert "-cp310-abi3-manylinux_2_17_x86_64" in wheel.name, wheel.name
+    auditwheel = Path(sys.executable).parent / "auditwheel"
+    if not auditwheel.exists():
+        pytest.skip("auditwheel is not installed (make tools installs it)")
+    r = _run([auditwheel, "show", wheel], env=build_env, timeout=300)
+    text = " ".join(r.stdout.split())
+    print(text)
+    assert 'consistent with the following platform tag: "manylinux_2_17_x86_64"' in text, text
+    # stripped: the extension has no symbol table (.symtab) left
+    with zipfile.ZipFile(wheel) as z:
+        lib = next(n for n in z.namelist() if n.startswith("gkpca/_core."))
+        data = z.read(lib)
+    assert b".symtab" not in data and b".debug_info" not in data
+
+
+def test_the_wheel_ships_the_license(wheel):
+    meta, _, names = _metadata(wheel)
+    licenses = [n for n in names if n.endswith("/LICENSE") and ".dist-info/" in n]
+    assert licenses, names
+    with zipfile.ZipFile(wheel) as z:
+        text = z.read(licenses[0]).decode()
+    assert text == (REPO / "LICENSE").read_text()
+    assert "MIT License" in text and "gkpca developers" in text
+    assert meta.get("License-Expression") == "MIT" or meta.get("License") == "MIT"
 
 
 def test_the_wheel_is_abi3_with_numpy_its_only_dependency(wheel):
@@ -156,6 +204,22 @@ def test_the_wheel_works_in_a_fresh_venv(wheel, build_env, tmp_path):
     cli = venv / ("Scripts/gkpca.exe" if os.name == "nt" else "bin/gkpca")
     r = _run([cli, "--help"], cwd=tmp_path, env=env, timeout=120)
     assert "usage" in r.stdout.lower()
+    r = _run([cli, "--version"], cwd=tmp_path, env=env, timeout=120)
+    assert r.stdout.strip() == f"gkpca {gkpca.__version__}"
+
+    # the README's quick start, verbatim, in the fresh environment
+    run_dir = tmp_path / "quick-start"
+    run_dir.mkdir()
+    (run_dir / "quick_start.py").write_text(readme_quick_start())
+    t0 = time.perf_counter()
+    r = _run([py, "quick_start.py"], cwd=run_dir, env=env, timeout=300)
+    print(f"quick start in the fresh venv: {time.perf_counter() - t0:.1f} s\n{r.stdout}")
+    noisy, denoised = (float(v) for v in re.findall(r"MSE (\d+\.\d+)", r.stdout))
+    assert denoised < 0.2 * noisy, r.stdout
+    assert re.search(r"^DenoiseInfo\(poses=480, converged=\d+", r.stdout, flags=re.M), r.stdout
+    assert len(r.stdout.splitlines()) == 3, r.stdout  # a short summary, not arrays
+    assert (run_dir / "walk-denoised.bvh").stat().st_size > 0
+    assert gkpca.load(run_dir / "walk.gkpca").n_features_in_ == 111
 
 
 def test_the_sdist_has_both_crates_and_builds(build_env, tmp_path):

@@ -22,6 +22,7 @@ from ._base import DenoiseInfo, check_array, mean_squared_error, median_distance
 from ._estimators import KernelPCADenoiser, PCADenoiser
 from ._greedy import GreedyKernelPCADenoiser, GreedySelection, greedy_select
 from ._io import load, save
+from ._sklearn import make_denoise_scorer
 from .exceptions import InputError, NotFittedError, NumericalError
 from .tuning import tune, tune_levels
 
@@ -39,6 +40,7 @@ __all__ = [
     "check_array",
     "greedy_select",
     "load",
+    "make_denoise_scorer",
     "mean_squared_error",
     "median_distance",
     "save",

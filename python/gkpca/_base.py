@@ -10,6 +10,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ._sklearn import SklearnMixin, check_not_sparse
 from .exceptions import InputError, NotFittedError
 
 #: Rows sampled (evenly spaced, deterministic) to estimate the median pairwise distance.
@@ -35,23 +36,41 @@ def check_array(X: ArrayLike, name: str = "X") -> NDArray[np.float64]:
     >>> check_array([[1, 2], [3, 4]]).dtype
     dtype('float64')
     """
+    check_not_sparse(X, name)
     arr = np.asarray(X)
+    if arr.dtype.kind == "c":
+        raise InputError(
+            f"{name}: Complex data not supported (dtype {arr.dtype}, shape {arr.shape})"
+        )
+    if arr.dtype.kind == "O":
+        # objects holding numbers convert; anything else raises TypeError/ValueError here
+        arr = arr.astype(np.float64)
     if arr.dtype.kind not in "biuf":
         raise InputError(
             f"{name} must hold real numbers, got dtype {arr.dtype} (shape {arr.shape})"
         )
     if arr.ndim != 2:
-        raise InputError(f"{name} must be 2-D (frames × values), got shape {arr.shape}")
+        raise InputError(
+            f"{name} must be 2-D (frames × values), got shape {arr.shape}. Reshape your data "
+            "either using array.reshape(-1, 1) if it has a single value per pose or "
+            "array.reshape(1, -1) if it is a single pose"
+        )
     if arr.shape[0] == 0:
-        raise InputError(f"{name} has no rows (shape {arr.shape}); at least one pose is required")
+        raise InputError(
+            f"{name} has no rows: 0 sample(s) (shape={arr.shape}) while a minimum of 1 is "
+            "required; at least one pose is required"
+        )
     if arr.shape[1] == 0:
-        raise InputError(f"{name} has no columns (shape {arr.shape})")
+        raise InputError(
+            f"{name} has no columns: 0 feature(s) (shape={arr.shape}) while a minimum of 1 is "
+            "required."
+        )
     out = np.ascontiguousarray(arr, dtype=np.float64)
     bad = ~np.isfinite(out)
     if bad.any():
         r, c = (int(v) for v in np.argwhere(bad)[0])
         raise InputError(
-            f"{name} contains a non-finite value ({out[r, c]}) at row {r}, column {c}"
+            f"{name} contains a non-finite value ({out[r, c]}: NaN or inf) at row {r}, column {c}"
             f" (shape {out.shape})"
         )
     return out
@@ -184,8 +203,29 @@ class DenoiseInfo:
         """Number of flagged poses."""
         return int(np.count_nonzero(self.flagged))
 
+    def __repr__(self) -> str:
+        """One line of counts instead of the per-pose arrays.
 
-class BaseDenoiser:
+        Examples
+        --------
+        >>> import numpy as np
+        >>> DenoiseInfo(np.array([3, 5]), np.array([True, True]), np.array([False, True]),
+        ...             np.array([False, False]), np.array([0.1, 0.3]))
+        DenoiseInfo(poses=2, converged=2, restarted=1, flagged=0, mean_iter=4, mean_fdist=0.2)
+        """
+        n = int(np.size(self.converged))
+        it = float(np.mean(self.n_iter)) if n else 0.0
+        fd = float(np.mean(self.feature_distance)) if n else 0.0
+        return (
+            f"DenoiseInfo(poses={n}, converged={self.n_converged}, "
+            f"restarted={int(np.count_nonzero(self.restarted))}, flagged={self.n_flagged}, "
+            f"mean_iter={it:.4g}, mean_fdist={fd:.4g})"
+        )
+
+    __str__ = __repr__
+
+
+class BaseDenoiser(SklearnMixin):
     """scikit-learn style base: ``get_params``/``set_params`` from the ``__init__`` signature,
     a readable ``repr``, fitted-state checks and the shared ``score``.
 
@@ -236,15 +276,6 @@ class BaseDenoiser:
         ]
         return f"{type(self).__name__}({', '.join(changed)})"
 
-    def __sklearn_tags__(self) -> Any:
-        """Estimator tags for scikit-learn >= 1.6 (``GridSearchCV`` asks for them).
-
-        Only scikit-learn calls this, so importing it here keeps it an optional dependency.
-        """
-        from sklearn.utils import Tags, TargetTags
-
-        return Tags(estimator_type=None, target_tags=TargetTags(required=False))
-
     def _check_fitted(self) -> None:
         if not hasattr(self, "n_features_in_"):
             raise NotFittedError(
@@ -256,19 +287,21 @@ class BaseDenoiser:
         A = check_array(X, name)
         if A.shape[1] != self.n_features_in_:
             raise InputError(
-                f"{name} has {A.shape[1]} values per pose (shape {A.shape}), but "
-                f"{type(self).__name__} was fitted with {self.n_features_in_}"
+                f"{name} has {A.shape[1]} features, but {type(self).__name__} is expecting "
+                f"{self.n_features_in_} features as input (values per pose; shape {A.shape})"
             )
         return A
 
     def denoise(self, X: ArrayLike) -> NDArray[np.float64]:  # pragma: no cover - abstract
         raise NotImplementedError
 
-    def score(self, X_noisy: ArrayLike, X_clean: ArrayLike) -> float:
+    def score(self, X_noisy: ArrayLike, X_clean: ArrayLike | None = None) -> float:
         """Negative mean squared pose error of de-noising ``X_noisy`` against ``X_clean``.
 
         ``-1/N sum_i |x_i - x^_i|^2`` (the seed's C, negated so that larger is better, as
-        scikit-learn's model selection expects).
+        scikit-learn's model selection expects). ``X_clean`` is required: without it (as in
+        ``GridSearchCV(est, grid).fit(X)``) this raises ``InputError`` saying how to
+        grid-search instead (:func:`gkpca.make_denoise_scorer`, :func:`gkpca.tune`).
 
         Examples
         --------
@@ -278,6 +311,8 @@ class BaseDenoiser:
         >>> PCADenoiser(n_components=3).fit(X).score(X, X) > -1e-20
         True
         """
+        if X_clean is None:
+            return self._no_target()  # type: ignore[no-any-return]
         clean = self._check_input(X_clean, "X_clean")
         noisy = self._check_input(X_noisy, "X_noisy")
         if noisy.shape != clean.shape:

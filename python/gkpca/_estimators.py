@@ -46,6 +46,9 @@ class _Persistent(BaseDenoiser):
 
     def __getstate__(self) -> dict[str, Any]:
         state: dict[str, Any] = {"params": self.get_params()}
+        for key in ("feature_names_in_", "_sklearn_output_config"):  # scikit-learn state
+            if key in self.__dict__:
+                state[key] = self.__dict__[key]
         if hasattr(self, "n_features_in_"):
             state["scalars"] = self._state_scalars()
             state["arrays"] = self._state_arrays()
@@ -53,6 +56,9 @@ class _Persistent(BaseDenoiser):
 
     def __setstate__(self, state: dict[str, Any]) -> None:
         self.set_params(**state["params"])
+        for key in ("feature_names_in_", "_sklearn_output_config"):
+            if key in state:
+                self.__dict__[key] = state[key]
         if "arrays" in state:
             self._restore(state["scalars"], state["arrays"])
 

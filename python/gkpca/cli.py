@@ -212,6 +212,53 @@ def _mse(A: NDArray[np.float64], B: NDArray[np.float64]) -> float:
     return float(np.mean(np.sum((A - B) ** 2, axis=1)))
 
 
+#: Suffixes ``denoise`` and ``noise`` write: BVH (the motion), or the pose matrix.
+MOTION_OUTPUTS = (".bvh", ".npy", ".csv")
+
+
+def _check_motion_output(out: Path) -> None:
+    if out.suffix.lower() not in MOTION_OUTPUTS:
+        raise CommandError(
+            f"cannot write {out.name!r}: the output suffix must be .bvh (the motion), .npy or "
+            ".csv (the pose matrix, frames x values)"
+        )
+
+
+def _save_motion(motion: Any, out: Path) -> None:
+    """Write ``motion`` as its suffix says: BVH, or the pose matrix as .npy / .csv."""
+    from ._fsutil import save_atomic, write_atomic
+
+    suffix = out.suffix.lower()
+    if suffix == ".bvh":
+        motion.save(out)
+    elif suffix == ".npy":
+        poses = np.asarray(motion.poses, dtype=np.float64)
+        save_atomic(lambda p: np.save(p, poses, allow_pickle=False), out)
+    else:
+        import csv
+        import io
+
+        buf = io.StringIO()
+        w = csv.writer(buf, lineterminator="\n")
+        w.writerow(motion.pose_columns)
+        w.writerows([repr(float(v)) for v in row] for row in motion.poses)
+        write_atomic(out, buf.getvalue())
+
+
+def _tune(est: Any, X: NDArray[np.float64], noise: float | None, quiet: bool) -> Any:
+    """``gkpca fit --tune``: pick the setting by held-out de-noising of the training motion."""
+    gk = _estimators()
+    if not isinstance(est, (gk.PCADenoiser, gk.KernelPCADenoiser)):
+        raise CommandError(
+            f"--tune applies to --method pca, kpca and gkpca, not {type(est).__name__}"
+        )
+    std = noise if noise is not None else 0.5 * float(np.mean(np.std(X, axis=0)))
+    best = gk.tune(est, X, std, random_state=0)
+    if not quiet:
+        print(f"tuned (noise std {std:.4g}): {best.best_params_}", file=sys.stderr)
+    return best
+
+
 # --------------------------------------------------------------------------- commands
 def cmd_fit(args: argparse.Namespace) -> int:
     out = _check_output(args.output, list(args.train) + [args.asf])
@@ -248,11 +295,14 @@ def cmd_fit(args: argparse.Namespace) -> int:
         preimage=args.preimage,
         preimage_lambda=args.preimage_lambda,
     )
-    with Progress(
-        1, f"fitting {args.method} on {len(X)} poses x {X.shape[1]}", enabled=not args.quiet
-    ) as bar:
-        est.fit(X)
-        bar.advance()
+    if getattr(args, "tune", False):
+        est = _tune(est, X, args.tune_noise, args.quiet)
+    else:
+        with Progress(
+            1, f"fitting {args.method} on {len(X)} poses x {X.shape[1]}", enabled=not args.quiet
+        ) as bar:
+            est.fit(X)
+            bar.advance()
     est.save(str(out))
     if not args.quiet:
         print(f"wrote {out}", file=sys.stderr)
@@ -261,6 +311,7 @@ def cmd_fit(args: argparse.Namespace) -> int:
 
 def cmd_denoise(args: argparse.Namespace) -> int:
     out = _check_output(args.output, [args.input, args.model, args.asf])
+    _check_motion_output(out)
     gk = _estimators()
     est = gk.load(args.model)
     motion = _load_motion(args.input, args.asf, _drop_option(args.drop_reference_frame))
@@ -272,7 +323,7 @@ def cmd_denoise(args: argparse.Namespace) -> int:
             f"{args.input} gives {X.shape[1]} (a different skeleton?)"
         )
     Z = _denoise_chunked(est, X, "de-noising", args.quiet)
-    motion.with_poses(Z, twist=args.twist).save(out)
+    _save_motion(motion.with_poses(Z, twist=args.twist), out)
     if not args.quiet:
         print(f"wrote {out}", file=sys.stderr)
     return 0
@@ -280,12 +331,13 @@ def cmd_denoise(args: argparse.Namespace) -> int:
 
 def cmd_noise(args: argparse.Namespace) -> int:
     out = _check_output(args.output, [args.input, args.asf])
+    _check_motion_output(out)
     if not (np.isfinite(args.std) and args.std >= 0):
         raise CommandError(f"--std must be a non-negative number, got {args.std}")
     motion = _load_motion(args.input, args.asf, _drop_option(args.drop_reference_frame))
     rng = np.random.default_rng(args.seed)
     noisy = motion.poses + rng.normal(0.0, args.std, motion.poses.shape)
-    motion.with_poses(noisy).save(out)
+    _save_motion(motion.with_poses(noisy), out)
     if not args.quiet:
         print(f"wrote {out}", file=sys.stderr)
     return 0
@@ -302,14 +354,28 @@ def cmd_view(args: argparse.Namespace) -> int:
     motions = [
         _load_motion(s, args.asf, _drop_option(args.drop_reference_frame)) for s in args.inputs
     ]
+    ref = getattr(args, "reference", None)
+    if ref is not None and not 1 <= ref <= len(motions):
+        raise CommandError(f"--reference {ref} is not one of the {len(motions)} inputs (1-based)")
     _render(
-        motions, out, labels or [Path(s).stem if ":" not in s else s for s in args.inputs], args
+        motions,
+        out,
+        labels or [Path(s).stem if ":" not in s else s for s in args.inputs],
+        args,
+        reference=None if ref is None else ref - 1,
     )
     print(out)
     return 0
 
 
-def _render(motions: list[Any], out: Path, labels: list[str], args: argparse.Namespace) -> None:
+def _render(
+    motions: list[Any],
+    out: Path,
+    labels: list[str],
+    args: argparse.Namespace,
+    reference: int | None = None,
+    first_frame: int = 0,
+) -> None:
     try:
         from . import viz
     except ImportError as exc:  # pragma: no cover
@@ -318,14 +384,29 @@ def _render(motions: list[Any], out: Path, labels: list[str], args: argparse.Nam
         viz._pyplot()
     except ImportError as exc:
         raise CommandError(str(exc)) from None
+    import warnings
+
+    where = {"reference": reference, "first_frame": first_frame}
     with Progress(1, f"drawing {out.name}", enabled=not args.quiet) as bar:
-        if out.suffix.lower() in (".gif", ".mp4"):
-            viz.animate(
-                motions, out, labels, fps=args.fps, max_frames=args.max_frames, azimuth=args.azimuth
-            )
-        else:
-            viz.plot_strip(motions, out, labels, n_columns=args.columns, azimuth=args.azimuth)
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", UserWarning)
+            if out.suffix.lower() in (".gif", ".mp4"):
+                viz.animate(
+                    motions,
+                    out,
+                    labels,
+                    fps=args.fps,
+                    max_frames=args.max_frames,
+                    azimuth=args.azimuth,
+                    **where,
+                )
+            else:
+                viz.plot_strip(
+                    motions, out, labels, n_columns=args.columns, azimuth=args.azimuth, **where
+                )
         bar.advance()
+    for w in caught:  # e.g. an animation cut short by --max-frames
+        print(f"gkpca: notice: {w.message}", file=sys.stderr)
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
@@ -394,7 +475,14 @@ def cmd_demo(args: argparse.Namespace) -> int:
             labels.append(name)
     panels.append(clean)
     labels.append("clean")
-    _render(panels, out, labels, args)
+    _render(
+        panels,
+        out,
+        labels,
+        args,
+        reference=len(panels) - 1,
+        first_frame=train.n_frames if args.input else 0,
+    )
     print(f"picture: {out}")
     return 0
 
@@ -434,7 +522,10 @@ def _add_input_options(p: argparse.ArgumentParser) -> None:
 def _add_picture_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--fps", type=float, default=30.0, help="animation frame rate (default 30)")
     p.add_argument(
-        "--max-frames", type=int, default=240, help="cap on animation frames (default 240)"
+        "--max-frames",
+        type=int,
+        default=240,
+        help="cap on animation frames; a longer motion is cut with a notice (default 240)",
     )
     p.add_argument("--columns", type=int, default=6, help="frames in a PNG strip (default 6)")
     p.add_argument(
@@ -482,14 +573,49 @@ def _positive_float(text: str) -> float:
     return v
 
 
+class _HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
+    """Every option's default in ``--help``: ``(default: X)`` unless the help already says
+    ``default``; flags say ``(default: off)``."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        if "default" in text or not action.option_strings or action.default is argparse.SUPPRESS:
+            return text
+        if isinstance(action, (argparse._StoreTrueAction, argparse._StoreFalseAction)):
+            return f"{text} (default: {'off' if action.default is False else 'on'})"
+        if action.default is None:
+            return text
+        return f"{text} (default: %(default)s)"
+
+
+class _Parser(argparse.ArgumentParser):
+    """An argument parser (and, through ``add_subparsers``, sub-parsers) showing defaults."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        kwargs.setdefault("formatter_class", _HelpFormatter)
+        super().__init__(*args, **kwargs)
+
+
+def _version() -> str:
+    try:
+        from importlib.metadata import version
+
+        return version("gkpca")
+    except Exception:  # not installed as a distribution (a source checkout)
+        from . import __version__
+
+        return str(__version__)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``gkpca`` command."""
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="gkpca",
         description="De-noise human motion capture with PCA, kernel PCA and greedy kernel PCA.",
         epilog="Inputs: .bvh or .amc files, or procedural:walking / procedural:boxing[:SEED].",
     )
     parser.add_argument("-q", "--quiet", action="store_true", help="no progress output")
+    parser.add_argument("--version", action="version", version=f"gkpca {_version()}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
 
@@ -511,7 +637,7 @@ def build_parser() -> argparse.ArgumentParser:
         type=_positive_int,
         default=None,
         metavar="K",
-        help="principal components kept",
+        help="principal components kept (default: min(32, training frames); with --tune: tuned)",
     )
     p.add_argument(
         "--sigma",
@@ -549,6 +675,19 @@ def build_parser() -> argparse.ArgumentParser:
         help="regularised fixed point: penalty L |z - x|^2 keeping the pre-image near the "
         "noisy pose (default 0, the seed's iteration)",
     )
+    p.add_argument(
+        "--tune",
+        action="store_true",
+        help="choose n_components (and sigma, window) by gkpca.tune: held-out blocks of the "
+        "training motion with synthetic noise, then refit the best setting",
+    )
+    p.add_argument(
+        "--tune-noise",
+        type=_positive_float,
+        default=None,
+        metavar="S",
+        help="noise std for --tune (default: 0.5 x the mean per-value std of the training poses)",
+    )
     _add_input_options(p)
     p.set_defaults(func=cmd_fit)
 
@@ -561,7 +700,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "-m", "--model", required=True, metavar="MODEL", help="model written by 'gkpca fit'"
     )
-    p.add_argument("-o", "--output", required=True, metavar="OUTPUT.bvh", help="BVH file to write")
+    p.add_argument(
+        "-o",
+        "--output",
+        required=True,
+        metavar="OUTPUT",
+        help="file to write: .bvh (the motion), .npy or .csv (the pose matrix)",
+    )
     p.add_argument(
         "--twist",
         choices=("original", "rest"),
@@ -586,7 +731,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="noise standard deviation, in the file's length units",
     )
     p.add_argument("--seed", type=int, default=0, metavar="N", help="random seed (default 0)")
-    p.add_argument("-o", "--output", required=True, metavar="OUTPUT.bvh")
+    p.add_argument(
+        "-o",
+        "--output",
+        required=True,
+        metavar="OUTPUT",
+        help="file to write: .bvh (the motion), .npy or .csv (the pose matrix)",
+    )
     _add_input_options(p)
     p.set_defaults(func=cmd_noise)
 
@@ -600,7 +751,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "-o", "--output", required=True, metavar="PICTURE", help="anim.gif, anim.mp4 or strip.png"
     )
-    p.add_argument("--labels", help="comma-separated panel titles")
+    p.add_argument("--labels", help="comma-separated panel titles (default: the file names)")
+    p.add_argument(
+        "--reference",
+        type=_positive_int,
+        default=None,
+        metavar="N",
+        help="the N-th input (1-based) is the clean motion: the others show their pose error "
+        "against it (default: no errors shown)",
+    )
     _add_input_options(p)
     _add_picture_options(p)
     p.set_defaults(func=cmd_view)
@@ -612,7 +771,11 @@ def build_parser() -> argparse.ArgumentParser:
         "PCA, KPCA and GKPCA trained on the clean motion, print the error table and write "
         "a picture.",
     )
-    p.add_argument("--input", metavar="FILE", help="motion file instead of the procedural motion")
+    p.add_argument(
+        "--input",
+        metavar="FILE",
+        help="motion file instead of the procedural motion (default: the procedural motion)",
+    )
     p.add_argument(
         "--motion",
         choices=("walking", "boxing"),
@@ -628,7 +791,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--std", type=float, default=0.5, metavar="S", help="pose-space noise std (default 0.5)"
     )
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=int, default=0, help="random seed of the noise and motions")
     p.add_argument(
         "--n-components",
         type=_positive_int,
@@ -643,8 +806,16 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="K",
         help="PCA components (default 8)",
     )
-    p.add_argument("--sigma", type=_positive_float, default=None, metavar="S")
-    p.add_argument("--fraction", type=_fraction, default=0.3, metavar="F")
+    p.add_argument(
+        "--sigma",
+        type=_positive_float,
+        default=None,
+        metavar="S",
+        help="KPCA/GKPCA Gaussian width (default: the median distance between training poses)",
+    )
+    p.add_argument(
+        "--fraction", type=_fraction, default=0.3, metavar="F", help="GKPCA reduced-set fraction"
+    )
     p.add_argument(
         "-o",
         "--output",

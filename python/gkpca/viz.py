@@ -13,6 +13,7 @@ from __future__ import annotations
 import os
 import re
 import shutil
+import warnings
 from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -25,7 +26,7 @@ from ._fsutil import save_atomic
 if TYPE_CHECKING:
     from .mocap import Motion
 
-__all__ = ["plot_strip", "animate", "render", "ffmpeg_available", "project"]
+__all__ = ["plot_strip", "animate", "render", "ffmpeg_available", "project", "pose_errors"]
 
 _LEFT = re.compile(r"^(Left|L[A-Z]|l(?!ower))")
 _RIGHT = re.compile(r"^(Right|R[A-Z]|r(?!oot))")
@@ -57,6 +58,12 @@ def ffmpeg_available() -> bool:
 
 
 def _side(name: str) -> str:
+    try:  # the mocap package's rule (handles _L/_R suffixes too) when it has one
+        from .mocap import joint_side
+    except ImportError:
+        joint_side = None
+    if joint_side is not None:
+        return str(joint_side(name))
     if _LEFT.match(name):
         return "left"
     if _RIGHT.match(name):
@@ -113,6 +120,97 @@ def _limits(
     return (centre[0] - half, centre[0] + half), (centre[1] - half, centre[1] + half)
 
 
+def _same_rig(a: Motion, b: Motion) -> bool:
+    sa, sb = a.skeleton, b.skeleton
+    return sa is sb or (
+        list(sa.names) == list(sb.names)
+        and np.shape(sa.offsets) == np.shape(sb.offsets)
+        and bool(np.allclose(sa.offsets, sb.offsets, rtol=1e-6, atol=1e-9))
+    )
+
+
+def _row_limits(
+    motions: Sequence[Motion], views: Sequence[NDArray[np.float64]]
+) -> list[tuple[tuple[float, float], tuple[float, float]]]:
+    """One shared view when every motion has the same rig, else each its own scale."""
+    if all(_same_rig(motions[0], m) for m in motions[1:]):
+        lim = _limits(views)
+        return [lim] * len(views)
+    return [_limits([v]) for v in views]
+
+
+def _nice_length(span: float) -> float:
+    """A round bar length (1, 2 or 5 times a power of ten) near a quarter of ``span``."""
+    target = max(span / 4.0, 1e-12)
+    p = 10.0 ** np.floor(np.log10(target))
+    return float(min((1.0, 2.0, 5.0, 10.0), key=lambda f: abs(f * p - target)) * p)
+
+
+def _units(motion: Motion) -> str:
+    units = getattr(motion.skeleton, "units", "") or ""
+    return "units" if not units or len(units) > 12 else units
+
+
+def _decorate(
+    ax: Any,
+    xlim: tuple[float, float],
+    ylim: tuple[float, float],
+    ground: float,
+    bar: float | None,
+    units: str,
+) -> None:
+    """Ground line at the motion's lowest point; a scale bar (length in file units)."""
+    ax.axhline(ground, color="0.55", linewidth=0.8, zorder=0)
+    if bar is not None:
+        x0 = xlim[0] + 0.06 * (xlim[1] - xlim[0])
+        y0 = ylim[0] + 0.05 * (ylim[1] - ylim[0])
+        ax.plot([x0, x0 + bar], [y0, y0], color="0.2", linewidth=2, solid_capstyle="butt")
+        ax.text(
+            x0 + bar / 2,
+            y0 + 0.02 * (ylim[1] - ylim[0]),
+            f"{bar:g} {units}",
+            ha="center",
+            va="bottom",
+            fontsize=6,
+            color="0.2",
+        )
+
+
+def _legend(fig: Any) -> None:
+    from matplotlib.lines import Line2D
+
+    handles = [Line2D([], [], color=_COLOURS[k], linewidth=2) for k in ("left", "right", "centre")]
+    fig.legend(
+        handles, ["left", "right", "centre"], loc="upper right", fontsize=7, ncol=3, frameon=False
+    )
+
+
+def pose_errors(motions: Sequence[Motion], reference: Motion | int | None) -> list[float | None]:
+    """Per-motion error against ``reference`` (a Motion, or an index into ``motions``): the
+    mean squared pose-vector error per frame (the seed's C, what ``gkpca demo`` prints), over
+    the common frames; ``None`` for the reference itself or a motion of another rig.
+
+    Examples
+    --------
+    >>> from gkpca.mocap import procedural
+    >>> m = procedural.walking(n_frames=5)
+    >>> pose_errors([m, m], 1)
+    [0.0, None]
+    """
+    if reference is None:
+        return [None] * len(motions)
+    ref = motions[reference] if isinstance(reference, (int, np.integer)) else reference
+    out: list[float | None] = []
+    for m in motions:
+        if m is ref or not _same_rig(m, ref):
+            out.append(None)
+            continue
+        n = min(m.n_frames, ref.n_frames)
+        d = np.asarray(m.poses[:n]) - np.asarray(ref.poses[:n])
+        out.append(float(np.mean(np.sum(d * d, axis=1))))
+    return out
+
+
 def _check_inputs(motions: Sequence[Motion], labels: Sequence[str] | None) -> list[str]:
     if len(motions) == 0:
         raise ValueError("nothing to draw: no motions given")
@@ -130,8 +228,15 @@ def plot_strip(
     n_columns: int = 6,
     azimuth: float = 35.0,
     dpi: int = 90,
+    *,
+    reference: Motion | int | None = None,
+    first_frame: int = 0,
 ) -> Path:
     """Save a PNG grid: one row per motion, ``n_columns`` evenly spaced frames.
+
+    Each panel has a ground line (the motion's lowest point) and the first of each row a scale
+    bar in the file's length units; a legend gives the colours of the left, right and centre
+    limbs. Motions of the same rig share one scale; with mixed rigs each row has its own.
 
     Parameters
     ----------
@@ -146,6 +251,12 @@ def plot_strip(
     azimuth : float
         See :func:`project`.
     dpi : int
+    reference : Motion or int, optional
+        The clean motion (or its index in ``motions``): each other row's label gets its pose
+        error (see :func:`pose_errors`).
+    first_frame : int
+        The file's number of the motions' first frame (e.g. where a held-out test part starts),
+        so that titles give frame numbers of the file.
 
     Returns
     -------
@@ -166,31 +277,40 @@ def plot_strip(
     from matplotlib.collections import LineCollection
 
     names = _check_inputs(motions, labels)
+    errors = pose_errors(motions, reference)
     n = min(m.n_frames for m in motions)
     cols = max(1, min(int(n_columns), n))
     frames = np.linspace(0, n - 1, cols).round().astype(int)
-    views = [project(m, azimuth)[frames] for m in motions]
-    xlim, ylim = _limits(views)
+    full = [project(m, azimuth) for m in motions]
+    views = [p[frames] for p in full]
+    limits = _row_limits(motions, views)
     fig, axes = plt.subplots(
-        len(motions), cols, figsize=(1.6 * cols, 1.9 * len(motions)), squeeze=False
+        len(motions), cols, figsize=(1.6 * cols, 1.9 * len(motions) + 0.3), squeeze=False
     )
     try:
         for r, (m, v) in enumerate(zip(motions, views, strict=True)):
             pairs, colours = _segments(m)
+            xlim, ylim = limits[r]
+            ground = float(full[r][..., 1].min())
+            bar = _nice_length(xlim[1] - xlim[0])
             for c, f in enumerate(frames):
                 ax = axes[r, c]
                 segs = [(v[c, a], v[c, b]) for a, b in pairs]
                 ax.add_collection(LineCollection(segs, colors=colours, linewidths=1.6))
+                _decorate(ax, xlim, ylim, ground, bar if c == 0 else None, _units(m))
                 ax.set_xlim(*xlim)
                 ax.set_ylim(*ylim)
                 ax.set_aspect("equal")
                 ax.set_xticks([])
                 ax.set_yticks([])
                 if r == 0:
-                    ax.set_title(f"frame {f}", fontsize=8)
+                    ax.set_title(f"frame {int(f) + int(first_frame)}", fontsize=8)
                 if c == 0:
-                    ax.set_ylabel(names[r], fontsize=9)
-        fig.tight_layout()
+                    err = errors[r]
+                    label = names[r] if err is None else f"{names[r]}\nMSE {err:.3g}"
+                    ax.set_ylabel(label, fontsize=9)
+        fig.tight_layout(rect=(0, 0, 1, 1 - 0.3 / fig.get_figheight()))
+        _legend(fig)
         out = Path(path)
         save_atomic(lambda p: fig.savefig(p, dpi=dpi, format=out.suffix.lstrip(".") or "png"), out)
     finally:
@@ -206,8 +326,15 @@ def animate(
     max_frames: int = 240,
     azimuth: float = 35.0,
     dpi: int = 72,
+    *,
+    reference: Motion | int | None = None,
+    first_frame: int = 0,
 ) -> Path:
     """Save an animation with the motions side by side (``.gif``, or ``.mp4`` with ffmpeg).
+
+    With a ground line, a scale bar, a colour legend and the file's frame number in every
+    picture; when ``max_frames`` cuts the motion short, the pictures say so and a
+    ``UserWarning`` is issued.
 
     Parameters
     ----------
@@ -222,6 +349,10 @@ def animate(
         Cap on animation frames (keeps files small).
     azimuth : float
     dpi : int
+    reference : Motion or int, optional
+        The clean motion (or its index): the other panels' titles get their pose error.
+    first_frame : int
+        The file's number of the first frame (see :func:`plot_strip`).
 
     Returns
     -------
@@ -248,35 +379,58 @@ def animate(
     if suffix == ".mp4" and not ffmpeg_available():
         raise RuntimeError("MP4 output needs ffmpeg on PATH; write a .gif instead")
     names = _check_inputs(motions, labels)
+    errors = pose_errors(motions, reference)
     n = min(m.n_frames for m in motions)
     step = max(1, int(round(motions[0].fps / fps)))
-    frames = np.arange(0, n, step)[: max(1, int(max_frames))]
-    views = [project(m, azimuth)[frames] for m in motions]
-    xlim, ylim = _limits(views)
-    fig, axes = plt.subplots(1, len(motions), figsize=(2.6 * len(motions), 3.0), squeeze=False)
+    every = np.arange(0, n, step)
+    frames = every[: max(1, int(max_frames))]
+    first = int(first_frame)
+    notice = ""
+    if len(frames) < len(every):
+        notice = (
+            f"showing frames {first}-{first + int(frames[-1])} of {first}-{first + n - 1} "
+            f"(max_frames={int(max_frames)})"
+        )
+        warnings.warn(f"animation {out.name}: {notice}", UserWarning, stacklevel=2)
+    full = [project(m, azimuth) for m in motions]
+    views = [p[frames] for p in full]
+    limits = _row_limits(motions, views)
+    fig, axes = plt.subplots(1, len(motions), figsize=(2.6 * len(motions), 3.3), squeeze=False)
     collections = []
     try:
         for k, (m, v) in enumerate(zip(motions, views, strict=True)):
             ax = axes[0, k]
+            xlim, ylim = limits[k]
             pairs, colours = _segments(m)
             lc = LineCollection(
                 [(v[0, a], v[0, b]) for a, b in pairs], colors=colours, linewidths=2
             )
             ax.add_collection(lc)
             collections.append((lc, pairs, v))
+            _decorate(
+                ax,
+                xlim,
+                ylim,
+                float(full[k][..., 1].min()),
+                _nice_length(xlim[1] - xlim[0]),
+                _units(m),
+            )
             ax.set_xlim(*xlim)
             ax.set_ylim(*ylim)
             ax.set_aspect("equal")
             ax.set_xticks([])
             ax.set_yticks([])
-            ax.set_title(names[k], fontsize=10)
+            title = names[k] if errors[k] is None else f"{names[k]} (MSE {errors[k]:.3g})"
+            ax.set_title(title, fontsize=9)
         stamp = fig.text(0.01, 0.01, "", fontsize=7)
-        fig.tight_layout()
+        fig.tight_layout(rect=(0, 0.04, 1, 0.92))
+        _legend(fig)
 
         def update(j: int) -> list[Any]:
             for lc, pairs, v in collections:
                 lc.set_segments([(v[j, a], v[j, b]) for a, b in pairs])
-            stamp.set_text(f"frame {frames[j]}")
+            text = f"frame {first + int(frames[j])}"
+            stamp.set_text(f"{text}; {notice}" if notice else text)
             return [c[0] for c in collections] + [stamp]
 
         anim = FuncAnimation(fig, update, frames=len(frames), blit=False)

@@ -25,7 +25,9 @@ def main() -> int:
     clean = mocap.procedural.generate("walking", n_frames=360, seed=1).poses
     noisy = clean + np.random.default_rng(0).normal(0.0, 0.5, clean.shape)
 
-    pipe = make_pipeline(StandardScaler(), gkpca.KernelPCADenoiser(n_components=16))
+    # Centre only: StandardScaler() works too, but unit variance per value amplifies the noise
+    # of the values that barely move (bone offsets fixed by the skeleton).
+    pipe = make_pipeline(StandardScaler(with_std=False), gkpca.KernelPCADenoiser(n_components=16))
     pipe.fit(train)
     denoised = pipe.inverse_transform(pipe.transform(noisy))  # scale, de-noise, unscale
     print(f"noisy MSE {gkpca.mean_squared_error(noisy, clean):.4f}")

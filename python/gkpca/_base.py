@@ -295,13 +295,18 @@ class BaseDenoiser(SklearnMixin):
     def denoise(self, X: ArrayLike) -> NDArray[np.float64]:  # pragma: no cover - abstract
         raise NotImplementedError
 
-    def score(self, X_noisy: ArrayLike, X_clean: ArrayLike | None = None) -> float:
+    def score(
+        self, X_noisy: ArrayLike, X_clean: ArrayLike | None = None, y: object = None
+    ) -> float:
         """Negative mean squared pose error of de-noising ``X_noisy`` against ``X_clean``.
 
         ``-1/N sum_i |x_i - x^_i|^2`` (the seed's C, negated so that larger is better, as
         scikit-learn's model selection expects). ``X_clean`` is required: without it (as in
-        ``GridSearchCV(est, grid).fit(X)``) this raises ``InputError`` saying how to
-        grid-search instead (:func:`gkpca.make_denoise_scorer`, :func:`gkpca.tune`).
+        ``GridSearchCV(est, grid).fit(X)``) this raises an error saying how to grid-search
+        instead (:func:`gkpca.make_denoise_scorer`, :func:`gkpca.tune`). ``y`` is refused:
+        ``Pipeline.score(X, y)`` passes it on untransformed, which for a de-noiser after a
+        scaler would compare poses in different units; score a pipeline with
+        :func:`gkpca.make_denoise_scorer` instead.
 
         Examples
         --------
@@ -311,15 +316,21 @@ class BaseDenoiser(SklearnMixin):
         >>> PCADenoiser(n_components=3).fit(X).score(X, X) > -1e-20
         True
         """
+        noisy = self._check_input(X_noisy, "X")
+        if y is not None:
+            raise InputError(
+                f"{type(self).__name__}.score(X_noisy, X_clean) got y=: a Pipeline passes its "
+                "target on unscaled, so it would score poses against a clean target in other "
+                "units; score a pipeline with gkpca.make_denoise_scorer(noise_std)"
+            )
         if X_clean is None:
             return self._no_target()  # type: ignore[no-any-return]
         clean = self._check_input(X_clean, "X_clean")
-        noisy = self._check_input(X_noisy, "X_noisy")
         if noisy.shape != clean.shape:
             raise InputError(
                 f"X_noisy and X_clean must have the same shape, got {noisy.shape} and {clean.shape}"
             )
-        return -mean_squared_error(clean, self.denoise(noisy))
+        return -mean_squared_error(clean, np.asarray(self.denoise(noisy)))
 
 
 def mean_squared_error(X: ArrayLike, Y: ArrayLike) -> float:

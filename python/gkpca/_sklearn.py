@@ -40,6 +40,7 @@ from __future__ import annotations
 import functools
 import sys
 import threading
+import weakref
 from typing import Any
 
 import numpy as np
@@ -51,6 +52,9 @@ __all__ = ["SklearnMixin", "make_denoise_scorer", "check_not_sparse"]
 
 _OUTPUTS = ("default", "pandas", "polars")
 _local = threading.local()
+#: estimator -> (output, input) of its last ``transform`` (kept outside the estimator's
+#: ``__dict__``: scikit-learn requires ``transform`` to leave that unchanged)
+_LAST_TRANSFORM: weakref.WeakKeyDictionary[Any, tuple[Any, Any]] = weakref.WeakKeyDictionary()
 
 NO_TARGET_MESSAGE = (
     "score(X_noisy, X_clean) needs the clean poses X_clean, and {name} got none: "
@@ -73,6 +77,13 @@ def check_not_sparse(X: Any, name: str = "X") -> None:
             f"Sparse data was passed for {name} ({type(X).__name__}, shape {X.shape}), but "
             "dense data is required: poses are dense; use X.toarray()"
         )
+
+
+def _same_shape_2d(y: Any, X: Any) -> bool:
+    try:
+        return bool(np.asarray(y).ndim == 2 and np.asarray(y).shape == np.asarray(X).shape)
+    except Exception:  # not array-like: not a target of poses
+        return False
 
 
 def _feature_names(X: Any) -> NDArray[Any] | None:
@@ -158,7 +169,7 @@ class SklearnMixin:
     # -- wrapped calls ---------------------------------------------------------------------
     def _sk_fit(self, method: Any, X: Any, y: Any = None, *args: Any, **kwargs: Any) -> Any:
         check_not_sparse(X)
-        if y is not None and np.ndim(y) == 2 and np.shape(y) == np.shape(X):
+        if y is not None and _same_shape_2d(y, X):
             # fit(X_noisy, X_clean): a de-noiser learns from the clean poses (so that
             # GridSearchCV(est, grid).fit(X_noisy, X_clean) trains on clean folds and scores
             # with score(X_noisy, X_clean)); other targets are ignored, as by transformers
@@ -169,7 +180,7 @@ class SklearnMixin:
             self.feature_names_in_ = names
         elif "feature_names_in_" in self.__dict__:
             del self.feature_names_in_
-        self._last_transform = None
+        _LAST_TRANSFORM.pop(self, None)
         return out
 
     def _check_names(self, X: Any) -> None:
@@ -189,12 +200,15 @@ class SklearnMixin:
         Y = method(self, X, *args, **kwargs)
         if isinstance(Y, np.ndarray):
             # the fixed point starts at the input pose: remember it for inverse_transform
-            self._last_transform = (Y, X)
+            _LAST_TRANSFORM[self] = (Y, X)
         return self._output(Y, self.get_feature_names_out(), getattr(X, "index", None))
 
     def _sk_denoise(self, method: Any, X: Any, *args: Any, **kwargs: Any) -> Any:
         self._check_names(X)
         out = method(self, X, *args, **kwargs)
+        info = self.__dict__.get("denoise_info_")
+        if info is not None:  # the fixed point's iterations (max over poses) of this call
+            self.n_iter_ = int(np.max(info.n_iter)) if np.size(info.n_iter) else 0
         index = getattr(X, "index", None)
         if isinstance(out, tuple):
             return (self._output(out[0], self._pose_names(), index), *out[1:])
@@ -276,7 +290,7 @@ class SklearnMixin:
         self._check_fitted()  # type: ignore[attr-defined]
         check_not_sparse(X)
         Y = np.asarray(X)
-        last = self.__dict__.get("_last_transform")
+        last = _LAST_TRANSFORM.get(self)
         if last is not None and (
             Y is last[0] or (Y.shape == last[0].shape and np.array_equal(Y, last[0]))
         ):
@@ -344,9 +358,13 @@ class SklearnMixin:
         scorer is the caller, return a non-number that makes scikit-learn raise (its scoring
         errors would otherwise become NaN scores and a silently chosen first setting)."""
         msg = NO_TARGET_MESSAGE.format(name=type(self).__name__)
-        caller = sys._getframe(2).f_globals.get("__name__", "")
-        if caller == "sklearn.metrics._scorer":
-            return _NoTarget(msg)
+        frame = sys._getframe(2)
+        for _ in range(4):  # the scorer, or the scorer through Pipeline.score
+            if frame is None:
+                break
+            if frame.f_globals.get("__name__", "") == "sklearn.metrics._scorer":
+                return _NoTarget(msg)
+            frame = frame.f_back
         raise InputError(msg)
 
 

@@ -41,7 +41,8 @@ def test_every_option_shows_its_default_in_help():
             if "default" not in line:
                 missing.append(f"{name} {action.option_strings[-1]}")
     assert not missing, f"options without a default in --help: {missing}"
-    assert "(default: 0.3)" in " ".join(dict(_subparsers(parser))["fit"].format_help().split())
+    demo = " ".join(dict(_subparsers(parser))["demo"].format_help().split())
+    assert "GKPCA reduced-set fraction (default: 0.3)" in demo
 
 
 @pytest.fixture(scope="module")
@@ -108,13 +109,14 @@ def test_view_notices_a_capped_animation_and_numbers_frames_of_the_file(capsys, 
     pytest.importorskip("matplotlib")
     out = tmp_path / "a.gif"
     code, _, err = run(
-        capsys, "-q", "view", "procedural:walking", "procedural:walking:1", "--reference", "2",
-        "--max-frames", "3", "--fps", "30", "-o", out,
+        capsys, "-q", "view", "procedural:walking", "procedural:walking:1",
+        "--reference", "procedural:walking:1", "--max-frames", "3", "--fps", "30", "-o", out,
     )  # fmt: skip
     assert code == 0, err
     step = round(120 / 30)
     assert f"gkpca: notice: animation a.gif: showing frames 0-{2 * step} of 0-479" in err
     code, _, err = run(
-        capsys, "-q", "view", "procedural:walking", "--reference", "3", "-o", tmp_path / "b.png"
-    )
-    assert code == 1 and "--reference 3" in one_error_line(err)
+        capsys, "-q", "view", "procedural:walking", "--errors", tmp_path / "e.png",
+        "-o", tmp_path / "b.png",
+    )  # fmt: skip
+    assert code == 1 and "--errors needs --reference" in one_error_line(err)

@@ -230,7 +230,7 @@ def _save_motion(motion: Any, out: Path) -> None:
 
     suffix = out.suffix.lower()
     if suffix == ".bvh":
-        motion.save(out)
+        motion.with_reference_frame().save(out)  # a dropped reference pose goes back
     elif suffix == ".npy":
         poses = np.asarray(motion.poses, dtype=np.float64)
         save_atomic(lambda p: np.save(p, poses, allow_pickle=False), out)
@@ -325,6 +325,7 @@ def cmd_denoise(args: argparse.Namespace) -> int:
     Z = _denoise_chunked(est, X, "de-noising", args.quiet)
     _save_motion(motion.with_poses(Z, twist=args.twist), out)
     if not args.quiet:
+        print(f"reference frame: {motion.reference_frame_summary()}", file=sys.stderr)
         print(f"wrote {out}", file=sys.stderr)
     return 0
 
@@ -339,6 +340,7 @@ def cmd_noise(args: argparse.Namespace) -> int:
     noisy = motion.poses + rng.normal(0.0, args.std, motion.poses.shape)
     _save_motion(motion.with_poses(noisy), out)
     if not args.quiet:
+        print(f"reference frame: {motion.reference_frame_summary()}", file=sys.stderr)
         print(f"wrote {out}", file=sys.stderr)
     return 0
 
@@ -351,21 +353,49 @@ def cmd_view(args: argparse.Namespace) -> int:
     labels = args.labels.split(",") if args.labels else None
     if labels is not None and len(labels) != len(args.inputs):
         raise CommandError(f"--labels has {len(labels)} names for {len(args.inputs)} inputs")
+    if args.errors and not args.reference:
+        raise CommandError("--errors needs --reference CLEAN")
     motions = [
         _load_motion(s, args.asf, _drop_option(args.drop_reference_frame)) for s in args.inputs
     ]
-    ref = getattr(args, "reference", None)
-    if ref is not None and not 1 <= ref <= len(motions):
-        raise CommandError(f"--reference {ref} is not one of the {len(motions)} inputs (1-based)")
+    reference = None
+    if args.reference:
+        reference = _load_motion(args.reference, args.asf, _drop_option(args.drop_reference_frame))
     _render(
         motions,
         out,
         labels or [Path(s).stem if ":" not in s else s for s in args.inputs],
         args,
-        reference=None if ref is None else ref - 1,
+        reference=reference,
+        first_frame=int(motions[0].reference_frame_dropped),  # frame numbers of the file
     )
     print(out)
+    if args.errors:
+        _plot_errors(args, motions, labels)
     return 0
+
+
+def _plot_errors(args: argparse.Namespace, motions: list[Any], labels: list[str] | None) -> None:
+    """``gkpca view --reference CLEAN --errors errors.png``: error per joint and over time."""
+    from . import metrics, viz
+
+    out = _check_output(args.errors, list(args.inputs) + [args.reference, args.asf, args.output])
+    ref = _load_motion(args.reference, args.asf, _drop_option(args.drop_reference_frame))
+    names = labels or [Path(s).stem if ":" not in s else s for s in args.inputs]
+    viz.plot_errors(motions, ref, out, names)
+    unit = "mm" if ref.unit_mm is not None else "file units"
+    nan = float("nan")
+    for name, m in zip(names, motions, strict=True):
+        s = metrics.summary(m, ref)
+        k = "_mm" if "mpjpe_mm" in s else ""
+        print(
+            f"{name} against {Path(args.reference).name}: mean joint error "
+            f"{s['mpjpe' + k]:.4g} {unit}, acceleration error "
+            f"{s.get('acceleration_error' + k, nan):.4g} {unit}/s^2 (reference's acceleration "
+            f"{s.get('reference_acceleration', nan) * (ref.unit_mm or 1.0):.4g}), "
+            f"bone-length error {s.get('bone_length_error' + k, nan):.3g} {unit}"
+        )
+    print(f"{out} (errors in {unit})")
 
 
 def _render(
@@ -373,7 +403,7 @@ def _render(
     out: Path,
     labels: list[str],
     args: argparse.Namespace,
-    reference: int | None = None,
+    reference: Any = None,
     first_frame: int = 0,
 ) -> None:
     try:
@@ -481,7 +511,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
         labels,
         args,
         reference=len(panels) - 1,
-        first_frame=train.n_frames if args.input else 0,
+        # frame numbers of the file: the test part starts after the training part
+        first_frame=(train.n_frames + int(motion.reference_frame_dropped)) if args.input else 0,
     )
     print(f"picture: {out}")
     return 0
@@ -754,11 +785,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--labels", help="comma-separated panel titles (default: the file names)")
     p.add_argument(
         "--reference",
-        type=_positive_int,
-        default=None,
-        metavar="N",
-        help="the N-th input (1-based) is the clean motion: the others show their pose error "
-        "against it (default: no errors shown)",
+        metavar="CLEAN",
+        help="clean motion to measure the inputs' errors against: each panel shows its pose "
+        "error (default: none)",
+    )
+    p.add_argument(
+        "--errors",
+        metavar="ERRORS.png",
+        help="with --reference: plot each input's error per joint and over time (default: none)",
     )
     _add_input_options(p)
     _add_picture_options(p)

@@ -180,6 +180,22 @@ def test_sparse_input_is_refused_clearly():
         KernelPCADenoiser().fit(sp.csr_matrix(TRAIN))
 
 
+def test_n_iter_is_the_fixed_points_iterations_of_the_last_denoise():
+    est = KernelPCADenoiser(n_components=8).fit(TRAIN)
+    assert not hasattr(est, "n_iter_")
+    est.denoise(NOISY)
+    assert est.n_iter_ == int(est.denoise_info_.n_iter.max()) >= 1
+    est.denoise(NOISY[:3])
+    assert est.n_iter_ == int(est.denoise_info_.n_iter.max())
+
+
+def test_one_sample_fits_are_refused_by_name():
+    with pytest.raises(InputError, match="n_samples = 1"):
+        GreedyKernelPCADenoiser().fit(TRAIN[:1])
+    with pytest.raises(InputError, match="1 window of 4 frames"):
+        KernelPCADenoiser(window=4).fit(TRAIN[:4])
+
+
 def test_denoise_info_has_a_short_repr():
     est = KernelPCADenoiser(n_components=8).fit(TRAIN)
     est.denoise(NOISY)
@@ -191,30 +207,46 @@ def test_denoise_info_has_a_short_repr():
 
 
 # scikit-learn's estimator checks. ``score(X_noisy, X_clean)`` needs the clean poses where
-# scikit-learn's convention is ``score(X, y=None)``: these checks call ``score(X)`` or
-# ``score(X, y)`` with a 1-D label vector and cannot pass.
+# scikit-learn's convention is ``score(X, y=None)``: these checks call ``score(X, y)`` with a
+# 1-D label vector (directly, or through a Pipeline) and cannot pass.
 SCORE_CONVENTION = (
-    "score(X_noisy, X_clean) needs the clean poses (2-D, the shape of X), where "
-    "scikit-learn's convention is score(X, y=None) with an optional 1-D y"
+    "score(X_noisy, X_clean) needs the clean poses (2-D, the shape of X), where scikit-learn's "
+    "convention is score(X, y=None) with an optional 1-D y"
 )
 EXPECTED_FAILED = {
     "check_fit_score_takes_y": SCORE_CONVENTION,
-    "check_requires_y_none": SCORE_CONVENTION,
+    "check_pipeline_consistency": SCORE_CONVENTION + " (the check scores a Pipeline with a 1-D y)",
 }
+# Not a score entry: ``max_iter`` of the kernel de-noisers caps the per-pose fixed point of
+# ``denoise``; ``fit`` runs no iteration it would count, so ``n_iter_`` (the fixed point's
+# iterations) is set by ``denoise``. scikit-learn exempts its own KernelPCA from this check by
+# name (``external_solver`` in ``_yield_transformer_checks``) for the same reason.
+N_ITER = (
+    "max_iter caps the fixed point of denoise, not an iteration of fit; n_iter_ is set by "
+    "denoise (scikit-learn exempts its KernelPCA from this check)"
+)
 
 
 def _expected_failed(est):
-    return EXPECTED_FAILED
+    out = dict(EXPECTED_FAILED)
+    if hasattr(est, "max_iter"):
+        out["check_transformer_n_iter"] = N_ITER
+    return out
 
 
-@parametrize_with_checks(
-    [
-        PCADenoiser(n_components=2),
-        KernelPCADenoiser(n_components=2),
-        GreedyKernelPCADenoiser(n_components=2, random_state=0),
-    ],
-    expected_failed_checks=_expected_failed,
-)
+with warnings.catch_warnings():  # "does not inherit from BaseEstimator": by design
+    warnings.simplefilter("ignore", UserWarning)
+    _checks = parametrize_with_checks(
+        [
+            PCADenoiser(n_components=2),
+            KernelPCADenoiser(n_components=2),
+            GreedyKernelPCADenoiser(n_components=2, random_state=0),
+        ],
+        expected_failed_checks=_expected_failed,
+    )
+
+
+@_checks
 def test_scikit_learn_estimator_checks(estimator, check):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", category=FutureWarning)

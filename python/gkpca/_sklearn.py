@@ -79,6 +79,23 @@ def check_not_sparse(X: Any, name: str = "X") -> None:
         )
 
 
+def _check_enough_samples(est: Any, X: Any) -> None:
+    """Kernel PCA of one sample has no axis: refuse it by name before the engine would."""
+    if not hasattr(est, "kernel"):
+        return
+    shape = getattr(X, "shape", None)
+    window = getattr(est, "window", 1)
+    if shape is None or len(shape) != 2 or not isinstance(window, int) or window < 1:
+        return  # fit's own validation reports these
+    n = int(shape[0]) - window + 1
+    if n == 1:
+        what = "1 pose" if window == 1 else f"1 window of {window} frames from {shape[0]} frames"
+        raise InputError(
+            f"X gives {what}: n_samples = 1 (shape {tuple(shape)}), but kernel PCA needs at "
+            "least 2 samples"
+        )
+
+
 def _same_shape_2d(y: Any, X: Any) -> bool:
     try:
         return bool(np.asarray(y).ndim == 2 and np.asarray(y).shape == np.asarray(X).shape)
@@ -174,6 +191,7 @@ class SklearnMixin:
             # GridSearchCV(est, grid).fit(X_noisy, X_clean) trains on clean folds and scores
             # with score(X_noisy, X_clean)); other targets are ignored, as by transformers
             X = y
+        _check_enough_samples(self, X)
         names = _feature_names(X)
         out = method(self, X, y, *args, **kwargs)
         if names is not None:

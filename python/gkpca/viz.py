@@ -32,7 +32,7 @@ __all__ = [
     "render",
     "ffmpeg_available",
     "project",
-    "pose_errors",
+    "reference_errors",
     "plot_errors",
 ]
 
@@ -126,13 +126,22 @@ def _same_rig(a: Motion, b: Motion) -> bool:
 
 
 def _row_limits(
-    motions: Sequence[Motion], views: Sequence[NDArray[np.float64]]
+    motions: Sequence[Motion],
+    views: Sequence[NDArray[np.float64]],
+    grounds: Sequence[float],
 ) -> list[tuple[tuple[float, float], tuple[float, float]]]:
-    """One shared view when every motion has the same rig, else each its own scale."""
+    """One shared view when every motion has the same rig, else each its own scale; the
+    ground line (each motion's lowest point over all its frames) is always in view."""
+
+    def lim(vs: Sequence[NDArray[np.float64]], ground: float) -> Any:
+        (x0, x1), (y0, y1) = _limits(vs)
+        low = ground - 0.03 * (y1 - y0)
+        return (x0, x1), (min(y0, low), y1 + max(0.0, y0 - low))
+
     if all(_same_rig(motions[0], m) for m in motions[1:]):
-        lim = _limits(views)
-        return [lim] * len(views)
-    return [_limits([v]) for v in views]
+        shared = lim(views, min(grounds))
+        return [shared] * len(views)
+    return [lim([v], g) for v, g in zip(views, grounds, strict=True)]
 
 
 def _nice_length(span: float) -> float:
@@ -142,9 +151,16 @@ def _nice_length(span: float) -> float:
     return float(min((1.0, 2.0, 5.0, 10.0), key=lambda f: abs(f * p - target)) * p)
 
 
-def _units(motion: Motion) -> str:
-    units = getattr(motion.skeleton, "units", "") or ""
-    return "units" if not units or len(units) > 12 else units
+def _scale_bar(motion: Motion, span: float) -> tuple[float, str]:
+    """A scale bar for a view ``span`` file units wide: (length in file units, label); in
+    mm / cm / m when the file's unit is known (``Motion.unit_mm``), else in file units."""
+    unit_mm = getattr(motion, "unit_mm", None)
+    if not unit_mm:
+        bar = _nice_length(span)
+        return bar, f"{bar:g} units"
+    mm = _nice_length(span * unit_mm)
+    label = f"{mm / 1000:g} m" if mm >= 1000 else (f"{mm / 10:g} cm" if mm >= 10 else f"{mm:g} mm")
+    return mm / unit_mm, label
 
 
 def _decorate(
@@ -152,19 +168,19 @@ def _decorate(
     xlim: tuple[float, float],
     ylim: tuple[float, float],
     ground: float,
-    bar: float | None,
-    units: str,
+    bar: tuple[float, str] | None,
 ) -> None:
     """Ground line at the motion's lowest point; a scale bar (length in file units)."""
     ax.axhline(ground, color="0.55", linewidth=0.8, zorder=0)
     if bar is not None:
+        length, label = bar
         x0 = xlim[0] + 0.06 * (xlim[1] - xlim[0])
-        y0 = ylim[0] + 0.05 * (ylim[1] - ylim[0])
-        ax.plot([x0, x0 + bar], [y0, y0], color="0.2", linewidth=2, solid_capstyle="butt")
+        y0 = ylim[1] - 0.12 * (ylim[1] - ylim[0])  # top left, clear of the feet
+        ax.plot([x0, x0 + length], [y0, y0], color="0.2", linewidth=2, solid_capstyle="butt")
         ax.text(
-            x0 + bar / 2,
+            x0 + length / 2,
             y0 + 0.02 * (ylim[1] - ylim[0]),
-            f"{bar:g} {units}",
+            label,
             ha="center",
             va="bottom",
             fontsize=6,
@@ -172,39 +188,44 @@ def _decorate(
         )
 
 
-def _legend(fig: Any) -> None:
+def _legend(fig: Any, loc: str = "upper right") -> None:
     from matplotlib.lines import Line2D
 
     handles = [Line2D([], [], color=_COLOURS[k], linewidth=2) for k in ("left", "right", "centre")]
     fig.legend(
-        handles, ["left", "right", "centre"], loc="upper right", fontsize=7, ncol=3, frameon=False
+        handles, ["left", "right", "centre"], loc=loc, fontsize=7, ncol=3, frameon=False
     )
 
 
-def pose_errors(motions: Sequence[Motion], reference: Motion | int | None) -> list[float | None]:
-    """Per-motion error against ``reference`` (a Motion, or an index into ``motions``): the
-    mean squared pose-vector error per frame (the seed's C, what ``gkpca demo`` prints), over
-    the common frames; ``None`` for the reference itself or a motion of another rig.
+def reference_errors(
+    motions: Sequence[Motion], reference: Motion | int | None
+) -> tuple[list[float | None], str]:
+    """Each motion's mean joint position error against ``reference`` (a Motion, or an index
+    into ``motions``; :func:`gkpca.metrics.mpjpe` over the common frames), and its unit: mm
+    when the file's unit is known, else the file's units. ``None`` for the reference itself
+    and for a motion of another rig.
 
     Examples
     --------
     >>> from gkpca.mocap import procedural
     >>> m = procedural.walking(n_frames=5)
-    >>> pose_errors([m, m], 1)
-    [0.0, None]
+    >>> reference_errors([m, m], 1)
+    ([0.0, None], 'units')
     """
+    from . import metrics
+
     if reference is None:
-        return [None] * len(motions)
+        return [None] * len(motions), ""
     ref = motions[reference] if isinstance(reference, (int, np.integer)) else reference
+    mm = getattr(ref, "unit_mm", None) is not None
     out: list[float | None] = []
     for m in motions:
         if m is ref or not _same_rig(m, ref):
             out.append(None)
             continue
         n = min(m.n_frames, ref.n_frames)
-        d = np.asarray(m.poses[:n]) - np.asarray(ref.poses[:n])
-        out.append(float(np.mean(np.sum(d * d, axis=1))))
-    return out
+        out.append(float(metrics.mpjpe(m[:n], ref[:n], units="mm" if mm else "file")))
+    return out, "mm" if mm else "units"
 
 
 def _check_inputs(motions: Sequence[Motion], labels: Sequence[str] | None) -> list[str]:
@@ -248,8 +269,8 @@ def plot_strip(
         See :func:`project`.
     dpi : int
     reference : Motion or int, optional
-        The clean motion (or its index in ``motions``): each other row's label gets its pose
-        error (see :func:`pose_errors`).
+        The clean motion (or its index in ``motions``): each other row's label gets its
+        mean joint position error (see :func:`reference_errors`).
     first_frame : int
         The file's number of the motions' first frame (e.g. where a held-out test part starts),
         so that titles give frame numbers of the file.
@@ -273,13 +294,14 @@ def plot_strip(
     from matplotlib.collections import LineCollection
 
     names = _check_inputs(motions, labels)
-    errors = pose_errors(motions, reference)
+    errors, unit = reference_errors(motions, reference)
     n = min(m.n_frames for m in motions)
     cols = max(1, min(int(n_columns), n))
     frames = np.linspace(0, n - 1, cols).round().astype(int)
     full = [project(m, azimuth) for m in motions]
     views = [p[frames] for p in full]
-    limits = _row_limits(motions, views)
+    grounds = [float(p[..., 1].min()) for p in full]
+    limits = _row_limits(motions, views, grounds)
     fig, axes = plt.subplots(
         len(motions), cols, figsize=(1.6 * cols, 1.9 * len(motions) + 0.3), squeeze=False
     )
@@ -287,13 +309,13 @@ def plot_strip(
         for r, (m, v) in enumerate(zip(motions, views, strict=True)):
             pairs, colours = _segments(m)
             xlim, ylim = limits[r]
-            ground = float(full[r][..., 1].min())
-            bar = _nice_length(xlim[1] - xlim[0])
+            ground = grounds[r]
+            bar = _scale_bar(m, xlim[1] - xlim[0])
             for c, f in enumerate(frames):
                 ax = axes[r, c]
                 segs = [(v[c, a], v[c, b]) for a, b in pairs]
                 ax.add_collection(LineCollection(segs, colors=colours, linewidths=1.6))
-                _decorate(ax, xlim, ylim, ground, bar if c == 0 else None, _units(m))
+                _decorate(ax, xlim, ylim, ground, bar if c == 0 else None)
                 ax.set_xlim(*xlim)
                 ax.set_ylim(*ylim)
                 ax.set_aspect("equal")
@@ -303,7 +325,7 @@ def plot_strip(
                     ax.set_title(f"frame {int(f) + int(first_frame)}", fontsize=8)
                 if c == 0:
                     err = errors[r]
-                    label = names[r] if err is None else f"{names[r]}\nMSE {err:.3g}"
+                    label = names[r] if err is None else f"{names[r]}\nerror {err:.3g} {unit}"
                     ax.set_ylabel(label, fontsize=9)
         fig.tight_layout(rect=(0, 0, 1, 1 - 0.3 / fig.get_figheight()))
         _legend(fig)
@@ -346,7 +368,8 @@ def animate(
     azimuth : float
     dpi : int
     reference : Motion or int, optional
-        The clean motion (or its index): the other panels' titles get their pose error.
+        The clean motion (or its index): the other panels' titles get their mean joint
+        position error.
     first_frame : int
         The file's number of the first frame (see :func:`plot_strip`).
 
@@ -375,7 +398,7 @@ def animate(
     if suffix == ".mp4" and not ffmpeg_available():
         raise RuntimeError("MP4 output needs ffmpeg on PATH; write a .gif instead")
     names = _check_inputs(motions, labels)
-    errors = pose_errors(motions, reference)
+    errors, unit = reference_errors(motions, reference)
     n = min(m.n_frames for m in motions)
     step = max(1, int(round(motions[0].fps / fps)))
     every = np.arange(0, n, step)
@@ -390,8 +413,10 @@ def animate(
         warnings.warn(f"animation {out.name}: {notice}", UserWarning, stacklevel=2)
     full = [project(m, azimuth) for m in motions]
     views = [p[frames] for p in full]
-    limits = _row_limits(motions, views)
-    fig, axes = plt.subplots(1, len(motions), figsize=(2.6 * len(motions), 3.3), squeeze=False)
+    grounds = [float(p[..., 1].min()) for p in full]
+    limits = _row_limits(motions, views, grounds)
+    width = max(3.8, 2.6 * len(motions))
+    fig, axes = plt.subplots(1, len(motions), figsize=(width, 3.5), squeeze=False)
     collections = []
     try:
         for k, (m, v) in enumerate(zip(motions, views, strict=True)):
@@ -407,26 +432,26 @@ def animate(
                 ax,
                 xlim,
                 ylim,
-                float(full[k][..., 1].min()),
-                _nice_length(xlim[1] - xlim[0]),
-                _units(m),
+                grounds[k],
+                _scale_bar(m, xlim[1] - xlim[0]),
             )
             ax.set_xlim(*xlim)
             ax.set_ylim(*ylim)
             ax.set_aspect("equal")
             ax.set_xticks([])
             ax.set_yticks([])
-            title = names[k] if errors[k] is None else f"{names[k]} (MSE {errors[k]:.3g})"
+            err = errors[k]
+            title = names[k] if err is None else f"{names[k]} (error {err:.3g} {unit})"
             ax.set_title(title, fontsize=9)
         stamp = fig.text(0.01, 0.01, "", fontsize=7)
-        fig.tight_layout(rect=(0, 0.04, 1, 0.92))
+        fig.tight_layout(rect=(0, 0.1, 1, 0.92))
         _legend(fig)
 
         def update(j: int) -> list[Any]:
             for lc, pairs, v in collections:
                 lc.set_segments([(v[j, a], v[j, b]) for a, b in pairs])
             text = f"frame {first + int(frames[j])}"
-            stamp.set_text(f"{text}; {notice}" if notice else text)
+            stamp.set_text(f"{text}\n{notice}" if notice else text)
             return [c[0] for c in collections] + [stamp]
 
         anim = FuncAnimation(fig, update, frames=len(frames), blit=False)

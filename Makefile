@@ -55,7 +55,7 @@ bench: build
 # The release wheel: abi3, manylinux_2_17 (glibc >= 2.17) through zig, stripped.
 WHEEL_DIR ?= dist
 wheel: $(TOOLS)
-	$(VENV)/bin/maturin build --release --zig --compatibility manylinux2014 --strip --quiet -o $(WHEEL_DIR)
+	PATH="$(abspath $(VENV))/bin:$$PATH" $(VENV)/bin/maturin build --release --zig --compatibility manylinux2014 --strip --quiet -o $(WHEEL_DIR)
 
 # API reference from the docstrings (pdoc, numpy docstrings; see docs/api.md) into out/api.
 DOCS_DIR ?= out/api

@@ -13,8 +13,31 @@ import sys
 import warnings
 from pathlib import Path
 
-#: Modules documented (pdoc follows their public submodules).
-MODULES = ["gkpca"]
+#: The package documented: it and every public module in it (no ``_`` in the dotted name).
+PACKAGE = "gkpca"
+
+
+def modules(package: str) -> list[str]:
+    """``package`` and its public submodules, sorted (``gkpca`` lists only its API in
+    ``__all__``, so pdoc would not find the submodules by itself)."""
+    import importlib
+    import pkgutil
+
+    import pdoc.extract
+
+    pkg = importlib.import_module(package)
+    names = [package]
+    for info in pkgutil.walk_packages(pkg.__path__, prefix=package + "."):
+        if not any(part.startswith("_") for part in info.name.split(".")):
+            names.append(info.name)
+    # only the specs pdoc does not reach by itself (a module given twice is a warning)
+    specs: list[str] = []
+    covered: set[str] = set()
+    for name in sorted(names):
+        if name not in covered:
+            specs.append(name)
+            covered = set(pdoc.extract.walk_specs(specs))
+    return specs
 
 
 def build(out: Path) -> list[str]:
@@ -28,10 +51,15 @@ def build(out: Path) -> list[str]:
         footer_text="gkpca API reference",
         search=True,
     )
+    problems: list[str] = []
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        pdoc.pdoc(*MODULES, output_directory=out)
-    return [f"{w.category.__name__}: {w.message}" for w in caught]
+        try:
+            pdoc.pdoc(*modules(PACKAGE), output_directory=out)
+        except Exception as exc:  # a module that does not import
+            cause = exc.__cause__ or exc
+            problems.append(f"{exc}: {type(cause).__name__}: {cause}")
+    return problems + [f"{w.category.__name__}: {w.message}" for w in caught]
 
 
 def main(argv: list[str] | None = None) -> int:

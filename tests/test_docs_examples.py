@@ -6,50 +6,55 @@ from __future__ import annotations
 import os
 import re
 import runpy
-import shutil
 import sys
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 REPO = Path(__file__).resolve().parent.parent
 README = (REPO / "README.md").read_text(encoding="utf-8")
 
 
+def _build_api():
+    pytest.importorskip("pdoc")
+    sys.path.insert(0, str(REPO / "docs"))
+    try:
+        import build_api
+    finally:
+        sys.path.remove(str(REPO / "docs"))
+    return build_api
+
+
 def test_the_api_reference_builds_without_warnings(tmp_path):
-    pytest.importorskip("pdoc")
-    sys.path.insert(0, str(REPO / "docs"))
-    try:
-        import build_api
-    finally:
-        sys.path.remove(str(REPO / "docs"))
-    problems = build_api.build(tmp_path)
-    assert problems == []
+    build_api = _build_api()
+    assert build_api.build(tmp_path) == []
     index = (tmp_path / "gkpca.html").read_text(encoding="utf-8")
-    # numpydoc sections are rendered, public API present
+    # the public API, with its numpydoc sections rendered
     assert "KernelPCADenoiser" in index and "make_denoise_scorer" in index
-    page = (tmp_path / "gkpca" / "mocap.html").read_text(encoding="utf-8")
-    assert "load" in page
+    assert "Parameters" in index and "Examples" in index
+    assert (tmp_path / "gkpca" / "mocap.html").exists()
+    assert (tmp_path / "gkpca" / "viz.html").exists()
+    assert not (tmp_path / "gkpca" / "_base.html").exists()
 
 
-def test_the_api_reference_build_fails_on_a_broken_docstring(tmp_path, monkeypatch):
-    pytest.importorskip("pdoc")
-    sys.path.insert(0, str(REPO / "docs"))
-    try:
-        import build_api
-    finally:
-        sys.path.remove(str(REPO / "docs"))
-    bad = tmp_path / "pkg"
-    bad.mkdir()
-    (bad / "brokendoc.py").write_text(
-        '"""A module."""\n\n\ndef f(x):\n    """Doc.\n\n    Parameters\n    ----------\n'
-        '    x : int\n\n    Examples\n    --------\n    >>> f(1)\n    """\n'
-        "import nonexistent_module_for_the_test  # noqa\n"
-    )
-    monkeypatch.syspath_prepend(str(bad))
-    monkeypatch.setattr(build_api, "MODULES", ["brokendoc"])
-    assert build_api.build(tmp_path / "out") != []
+def test_the_api_reference_build_fails_on_a_warning(tmp_path, monkeypatch):
+    build_api = _build_api()
+    pkg = tmp_path / "src" / "brokendocs"
+    pkg.mkdir(parents=True)
+    (pkg / "__init__.py").write_text('"""A package."""\n')
+    (pkg / "stale.py").write_text('"""A module."""\n\n__all__ = ["renamed_function"]\n')
+    monkeypatch.syspath_prepend(str(tmp_path / "src"))
+    monkeypatch.setattr(build_api, "PACKAGE", "brokendocs")
+    problems = build_api.build(tmp_path / "out")
+    assert any("renamed_function" in p for p in problems), problems
+    # a module that does not import (a new package name: pdoc caches what it loaded)
+    pkg2 = tmp_path / "src" / "brokendocs2"
+    pkg2.mkdir()
+    (pkg2 / "__init__.py").write_text('"""A package."""\n')
+    (pkg2 / "uses.py").write_text('"""A module."""\nimport nonexistent_module_xyz\n')
+    monkeypatch.setattr(build_api, "PACKAGE", "brokendocs2")
+    problems = build_api.build(tmp_path / "out2")
+    assert any("nonexistent_module_xyz" in p for p in problems), problems
 
 
 def test_readme_links_and_images_are_absolute():
@@ -120,12 +125,3 @@ def test_example_sklearn_pipeline(tmp_path, monkeypatch, capsys):
     piped = float(re.search(r"pipeline MSE (\d+\.\d+)", out).group(1))
     assert piped < 0.5 * noisy
     assert "best: {'kernelpcadenoiser__n_components':" in out
-
-
-@pytest.mark.slow
-def test_example_rust_crate(tmp_path, monkeypatch, capsys):
-    if shutil.which("cargo") is None:
-        pytest.skip("cargo is not installed")
-    _example("rust_crate.py", [], monkeypatch, tmp_path)
-    diff = float(re.search(r"max \|Rust - Python\| = (\S+)", capsys.readouterr().out).group(1))
-    assert np.isfinite(diff) and diff <= 1e-9

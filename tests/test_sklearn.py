@@ -101,7 +101,13 @@ def test_a_pipeline_with_a_scaler_denoises_and_scores_end_to_end(name):
     noisy7 = clean + np.random.default_rng(7).normal(size=clean.shape) * 0.5
     expected = gkpca.mean_squared_error(pipe.inverse_transform(pipe.transform(noisy7)), clean)
     assert scorer(pipe, clean) == pytest.approx(-expected, rel=1e-12)
-    # the same as scaling, de-noising and unscaling by hand
+    # a Pipeline's own score would compare with the target unscaled: refused
+    with pytest.raises(InputError, match="called by a Pipeline"):
+        pipe.score(noisy, clean)
+    search = GridSearchCV(pipe, {f"{pipe.steps[-1][0]}__n_components": [2, 4]}, cv=KFold(2))
+    with pytest.raises(ValueError, match="called by a Pipeline"):
+        search.fit(noisy, clean)
+    # the scorer is the same as scaling, de-noising and unscaling by hand
     assert scorer(pipe, clean) == pytest.approx(
         -gkpca.mean_squared_error(
             scaler.inverse_transform(den.denoise(scaler.transform(noisy7))), clean

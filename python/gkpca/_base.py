@@ -209,9 +209,11 @@ class DenoiseInfo:
         Examples
         --------
         >>> import numpy as np
-        >>> DenoiseInfo(np.array([3, 5]), np.array([True, True]), np.array([False, True]),
-        ...             np.array([False, False]), np.array([0.1, 0.3]))
-        DenoiseInfo(poses=2, converged=2, restarted=1, flagged=0, mean_iter=4, mean_fdist=0.2)
+        >>> yes, no = np.array([True, True]), np.array([False, False])
+        >>> info = DenoiseInfo(np.array([3, 5]), yes, np.array([False, True]), no,
+        ...                    np.array([0.1, 0.3]))
+        >>> info  # doctest: +ELLIPSIS
+        DenoiseInfo(poses=2, converged=2, restarted=1, flagged=0, mean_iter=4, ...=0.2)
         """
         n = int(np.size(self.converged))
         it = float(np.mean(self.n_iter)) if n else 0.0
@@ -219,7 +221,7 @@ class DenoiseInfo:
         return (
             f"DenoiseInfo(poses={n}, converged={self.n_converged}, "
             f"restarted={int(np.count_nonzero(self.restarted))}, flagged={self.n_flagged}, "
-            f"mean_iter={it:.4g}, mean_fdist={fd:.4g})"
+            f"mean_iter={it:.4g}, mean_feature_distance={fd:.4g})"
         )
 
     __str__ = __repr__
@@ -325,6 +327,9 @@ class BaseDenoiser(SklearnMixin):
             )
         if X_clean is None:
             return self._no_target()  # type: ignore[no-any-return]
+        refused = self._refuse_pipeline_target()
+        if refused is not None:
+            return refused  # type: ignore[no-any-return]
         clean = self._check_input(X_clean, "X_clean")
         if noisy.shape != clean.shape:
             raise InputError(

@@ -65,6 +65,14 @@ NO_TARGET_MESSAGE = (
 )
 
 
+PIPELINE_MESSAGE = (
+    "{name}.score(X_noisy, X_clean) called by a Pipeline: the Pipeline passes X_clean on "
+    "without its scaling steps, so the score would compare poses in different units. Score a "
+    "pipeline with scoring=gkpca.make_denoise_scorer(noise_std), or call score on the "
+    "de-noiser with scaled clean poses"
+)
+
+
 def check_not_sparse(X: Any, name: str = "X") -> None:
     """Refuse SciPy sparse matrices and arrays with a clear message.
 
@@ -224,9 +232,9 @@ class SklearnMixin:
     def _sk_denoise(self, method: Any, X: Any, *args: Any, **kwargs: Any) -> Any:
         self._check_names(X)
         out = method(self, X, *args, **kwargs)
-        info = self.__dict__.get("denoise_info_")
-        if info is not None:  # the fixed point's iterations (max over poses) of this call
-            self.n_iter_ = int(np.max(info.n_iter)) if np.size(info.n_iter) else 0
+        n_iter = getattr(self.__dict__.get("denoise_info_"), "n_iter", None)
+        if n_iter is not None:  # the fixed point's iterations (max over poses) of this call
+            self.n_iter_ = int(np.max(n_iter)) if np.size(n_iter) else 0
         index = getattr(X, "index", None)
         if isinstance(out, tuple):
             return (self._output(out[0], self._pose_names(), index), *out[1:])
@@ -375,15 +383,15 @@ class SklearnMixin:
         """What ``score`` does without ``X_clean``: raise, or, when scikit-learn's passthrough
         scorer is the caller, return a non-number that makes scikit-learn raise (its scoring
         errors would otherwise become NaN scores and a silently chosen first setting)."""
-        msg = NO_TARGET_MESSAGE.format(name=type(self).__name__)
+        return _refuse(NO_TARGET_MESSAGE.format(name=type(self).__name__), sys._getframe(2))
+
+    def _refuse_pipeline_target(self) -> Any:
+        """``Pipeline.score(X_noisy, X_clean)`` transforms ``X_noisy`` through the steps
+        before the de-noiser but passes ``X_clean`` on unscaled: refuse that comparison."""
         frame = sys._getframe(2)
-        for _ in range(4):  # the scorer, or the scorer through Pipeline.score
-            if frame is None:
-                break
-            if frame.f_globals.get("__name__", "") == "sklearn.metrics._scorer":
-                return _NoTarget(msg)
-            frame = frame.f_back
-        raise InputError(msg)
+        if frame is not None and frame.f_globals.get("__name__", "") == "sklearn.pipeline":
+            return _refuse(PIPELINE_MESSAGE.format(name=type(self).__name__), frame)
+        return None
 
 
 def _average_windows(W: NDArray[np.float64], window: int) -> NDArray[np.float64]:
@@ -400,6 +408,16 @@ def _average_windows(W: NDArray[np.float64], window: int) -> NDArray[np.float64]
     for j in range(window):
         out[j : j + m] += parts[:, j]
     return out / window_counts(n, window)[:, None]
+
+
+def _refuse(message: str, frame: Any) -> Any:
+    for _ in range(4):  # the scorer, or the scorer through Pipeline.score
+        if frame is None:
+            break
+        if frame.f_globals.get("__name__", "") == "sklearn.metrics._scorer":
+            return _NoTarget(message)
+        frame = frame.f_back
+    raise InputError(message)
 
 
 class _NoTarget:

@@ -192,9 +192,7 @@ def _legend(fig: Any, loc: str = "upper right") -> None:
     from matplotlib.lines import Line2D
 
     handles = [Line2D([], [], color=_COLOURS[k], linewidth=2) for k in ("left", "right", "centre")]
-    fig.legend(
-        handles, ["left", "right", "centre"], loc=loc, fontsize=7, ncol=3, frameon=False
-    )
+    fig.legend(handles, ["left", "right", "centre"], loc=loc, fontsize=7, ncol=3, frameon=False)
 
 
 def reference_errors(

@@ -98,7 +98,8 @@ def test_feature_count_unlike_fit(name, kind, call):
 BAD_DTYPES = {
     "str": np.array([["a", "b", "c"]] * 5),
     "bytes": np.array([[b"1", b"2", b"3"]] * 5),
-    "object": np.array([[1.0, 2.0, 3.0]] * 5, dtype=object),
+    "object": np.array([[1.0, {"a": 1}, 3.0]] * 5, dtype=object),
+    "object-str": np.array([[1.0, "x", 3.0]] * 5, dtype=object),
     "complex": np.ones((5, 3), dtype=complex),
     "datetime": np.array([["2020-01-01"] * 3] * 5, dtype="datetime64[D]"),
     "list-of-str": [["1", "2", "3"]] * 5,
@@ -499,12 +500,13 @@ def test_sklearn_grid_search_over_n_components(make):
     grid = [1, 2, 4]
     cv = KFold(3, shuffle=True, random_state=0)
     search = GridSearchCV(make(), {"n_components": grid}, cv=cv).fit(noisy, clean)
-    # the same numbers by hand: fit on the noisy training folds, score against clean
+    # the same numbers by hand: fit(noisy, clean) trains on the clean training folds, and
+    # each candidate is scored de-noising the noisy test fold against the clean one
     manual = []
     for k in grid:
         scores = []
         for tr, te in cv.split(noisy):
-            est = make().set_params(n_components=k).fit(noisy[tr])
+            est = make().set_params(n_components=k).fit(clean[tr])
             err = np.mean(np.sum((est.denoise(noisy[te]) - clean[te]) ** 2, axis=1))
             scores.append(-err)
         manual.append(np.mean(scores))

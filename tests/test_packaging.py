@@ -101,7 +101,7 @@ def _metadata(whl: Path):
 
 
 def test_the_release_wheel_is_manylinux2014_stripped_and_auditwheel_accepts_it(wheel, build_env):
-    assert "-cp310-abi3-manylinux_2_17_x86_64" in wheel.name, wheel.name
+    assert "-cp310-abi3-" in wheel.name and "manylinux_2_17_x86_64" in wheel.name, wheel.name
     auditwheel = Path(sys.executable).parent / "auditwheel"
     if not auditwheel.exists():
         pytest.skip("auditwheel is not installed (make tools installs it)")
@@ -109,11 +109,16 @@ def test_the_release_wheel_is_manylinux2014_stripped_and_auditwheel_accepts_it(w
     text = " ".join(r.stdout.split())
     print(text)
     assert 'consistent with the following platform tag: "manylinux_2_17_x86_64"' in text, text
-    # stripped: the extension has no symbol table (.symtab) left
+    # stripped: no symbol table and no debug sections in the extension
+    from io import BytesIO
+
+    from elftools.elf.elffile import ELFFile  # pyelftools: auditwheel's own ELF reader
+
     with zipfile.ZipFile(wheel) as z:
         lib = next(n for n in z.namelist() if n.startswith("gkpca/_core."))
-        data = z.read(lib)
-    assert b".symtab" not in data and b".debug_info" not in data
+        sections = {sec.name for sec in ELFFile(BytesIO(z.read(lib))).iter_sections()}
+    assert ".text" in sections
+    assert not {".symtab", ".debug_info", ".debug_line"} & sections, sorted(sections)
 
 
 def test_the_wheel_ships_the_license(wheel):

@@ -17,6 +17,11 @@ from .exceptions import InputError, NotFittedError
 MEDIAN_SAMPLE = 2000
 
 
+class ObjectInputError(InputError, TypeError):
+    """An object array holding something other than real numbers: an ``InputError`` that is
+    also a ``TypeError`` (what NumPy and scikit-learn raise for it)."""
+
+
 def check_array(X: ArrayLike, name: str = "X") -> NDArray[np.float64]:
     """Convert ``X`` to a C-contiguous float64 matrix of poses, or raise ``InputError``.
 
@@ -40,11 +45,18 @@ def check_array(X: ArrayLike, name: str = "X") -> NDArray[np.float64]:
     arr = np.asarray(X)
     if arr.dtype.kind == "c":
         raise InputError(
-            f"{name}: Complex data not supported (dtype {arr.dtype}, shape {arr.shape})"
+            f"{name} must hold real numbers: Complex data not supported (dtype {arr.dtype}, "
+            f"shape {arr.shape})"
         )
     if arr.dtype.kind == "O":
-        # objects holding numbers convert; anything else raises TypeError/ValueError here
-        arr = arr.astype(np.float64)
+        # objects holding real numbers convert (as scikit-learn's estimators do)
+        try:
+            arr = arr.astype(np.float64)
+        except (TypeError, ValueError) as exc:
+            raise ObjectInputError(
+                f"{name} must hold real numbers, got dtype object (shape {arr.shape}) with a "
+                f"value that is not one: {exc}"
+            ) from None
     if arr.dtype.kind not in "biuf":
         raise InputError(
             f"{name} must hold real numbers, got dtype {arr.dtype} (shape {arr.shape})"

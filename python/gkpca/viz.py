@@ -207,8 +207,8 @@ def reference_errors(
     --------
     >>> from gkpca.mocap import procedural
     >>> m = procedural.walking(n_frames=5)
-    >>> reference_errors([m, m], 1)
-    ([0.0, None], 'units')
+    >>> reference_errors([m[:], m], 1)  # the procedural rig's unit is known
+    ([0.0, None], 'mm')
     """
     from . import metrics
 

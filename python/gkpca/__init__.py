@@ -23,6 +23,7 @@ from ._estimators import KernelPCADenoiser, PCADenoiser
 from ._greedy import GreedyKernelPCADenoiser, GreedySelection, greedy_select
 from ._io import load, save
 from ._noise import estimate_noise
+from ._sklearn import make_denoise_scorer
 from .exceptions import InputError, NotFittedError, NumericalError
 from .tuning import tune, tune_levels
 
@@ -41,6 +42,7 @@ __all__ = [
     "estimate_noise",
     "greedy_select",
     "load",
+    "make_denoise_scorer",
     "mean_squared_error",
     "median_distance",
     "save",

@@ -10,10 +10,16 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ._sklearn import SklearnMixin, check_not_sparse
 from .exceptions import InputError, NotFittedError
 
 #: Rows sampled (evenly spaced, deterministic) to estimate the median pairwise distance.
 MEDIAN_SAMPLE = 2000
+
+
+class ObjectInputError(InputError, TypeError):
+    """An object array holding something other than real numbers: an ``InputError`` that is
+    also a ``TypeError`` (what NumPy and scikit-learn raise for it)."""
 
 
 def check_array(X: ArrayLike, name: str = "X") -> NDArray[np.float64]:
@@ -35,23 +41,48 @@ def check_array(X: ArrayLike, name: str = "X") -> NDArray[np.float64]:
     >>> check_array([[1, 2], [3, 4]]).dtype
     dtype('float64')
     """
+    check_not_sparse(X, name)
     arr = np.asarray(X)
+    if arr.dtype.kind == "c":
+        raise InputError(
+            f"{name} must hold real numbers: Complex data not supported (dtype {arr.dtype}, "
+            f"shape {arr.shape})"
+        )
+    if arr.dtype.kind == "O":
+        # objects holding real numbers convert (as scikit-learn's estimators do)
+        try:
+            arr = arr.astype(np.float64)
+        except (TypeError, ValueError) as exc:
+            raise ObjectInputError(
+                f"{name} must hold real numbers, got dtype object (shape {arr.shape}) with a "
+                f"value that is not one: {exc}"
+            ) from None
     if arr.dtype.kind not in "biuf":
         raise InputError(
             f"{name} must hold real numbers, got dtype {arr.dtype} (shape {arr.shape})"
         )
     if arr.ndim != 2:
-        raise InputError(f"{name} must be 2-D (frames × values), got shape {arr.shape}")
+        raise InputError(
+            f"{name} must be 2-D (frames × values), got shape {arr.shape}. Reshape your data "
+            "either using array.reshape(-1, 1) if it has a single value per pose or "
+            "array.reshape(1, -1) if it is a single pose"
+        )
     if arr.shape[0] == 0:
-        raise InputError(f"{name} has no rows (shape {arr.shape}); at least one pose is required")
+        raise InputError(
+            f"{name} has no rows: 0 sample(s) (shape={arr.shape}) while a minimum of 1 is "
+            "required; at least one pose is required"
+        )
     if arr.shape[1] == 0:
-        raise InputError(f"{name} has no columns (shape {arr.shape})")
+        raise InputError(
+            f"{name} has no columns: 0 feature(s) (shape={arr.shape}) while a minimum of 1 is "
+            "required."
+        )
     out = np.ascontiguousarray(arr, dtype=np.float64)
     bad = ~np.isfinite(out)
     if bad.any():
         r, c = (int(v) for v in np.argwhere(bad)[0])
         raise InputError(
-            f"{name} contains a non-finite value ({out[r, c]}) at row {r}, column {c}"
+            f"{name} contains a non-finite value ({out[r, c]}: NaN or inf) at row {r}, column {c}"
             f" (shape {out.shape})"
         )
     return out
@@ -184,8 +215,31 @@ class DenoiseInfo:
         """Number of flagged poses."""
         return int(np.count_nonzero(self.flagged))
 
+    def __repr__(self) -> str:
+        """One line of counts instead of the per-pose arrays.
 
-class BaseDenoiser:
+        Examples
+        --------
+        >>> import numpy as np
+        >>> yes, no = np.array([True, True]), np.array([False, False])
+        >>> info = DenoiseInfo(np.array([3, 5]), yes, np.array([False, True]), no,
+        ...                    np.array([0.1, 0.3]))
+        >>> info  # doctest: +ELLIPSIS
+        DenoiseInfo(poses=2, converged=2, restarted=1, flagged=0, mean_iter=4, ...=0.2)
+        """
+        n = int(np.size(self.converged))
+        it = float(np.mean(self.n_iter)) if n else 0.0
+        fd = float(np.mean(self.feature_distance)) if n else 0.0
+        return (
+            f"DenoiseInfo(poses={n}, converged={self.n_converged}, "
+            f"restarted={int(np.count_nonzero(self.restarted))}, flagged={self.n_flagged}, "
+            f"mean_iter={it:.4g}, mean_feature_distance={fd:.4g})"
+        )
+
+    __str__ = __repr__
+
+
+class BaseDenoiser(SklearnMixin):
     """scikit-learn style base: ``get_params``/``set_params`` from the ``__init__`` signature,
     a readable ``repr``, fitted-state checks and the shared ``score``.
 
@@ -236,15 +290,6 @@ class BaseDenoiser:
         ]
         return f"{type(self).__name__}({', '.join(changed)})"
 
-    def __sklearn_tags__(self) -> Any:
-        """Estimator tags for scikit-learn >= 1.6 (``GridSearchCV`` asks for them).
-
-        Only scikit-learn calls this, so importing it here keeps it an optional dependency.
-        """
-        from sklearn.utils import Tags, TargetTags
-
-        return Tags(estimator_type=None, target_tags=TargetTags(required=False))
-
     def _check_fitted(self) -> None:
         if not hasattr(self, "n_features_in_"):
             raise NotFittedError(
@@ -256,19 +301,26 @@ class BaseDenoiser:
         A = check_array(X, name)
         if A.shape[1] != self.n_features_in_:
             raise InputError(
-                f"{name} has {A.shape[1]} values per pose (shape {A.shape}), but "
-                f"{type(self).__name__} was fitted with {self.n_features_in_}"
+                f"{name} has {A.shape[1]} features, but {type(self).__name__} is expecting "
+                f"{self.n_features_in_} features as input (values per pose; shape {A.shape})"
             )
         return A
 
     def denoise(self, X: ArrayLike) -> NDArray[np.float64]:  # pragma: no cover - abstract
         raise NotImplementedError
 
-    def score(self, X_noisy: ArrayLike, X_clean: ArrayLike) -> float:
+    def score(
+        self, X_noisy: ArrayLike, X_clean: ArrayLike | None = None, y: object = None
+    ) -> float:
         """Negative mean squared pose error of de-noising ``X_noisy`` against ``X_clean``.
 
         ``-1/N sum_i |x_i - x^_i|^2`` (the seed's C, negated so that larger is better, as
-        scikit-learn's model selection expects).
+        scikit-learn's model selection expects). ``X_clean`` is required: without it (as in
+        ``GridSearchCV(est, grid).fit(X)``) this raises an error saying how to grid-search
+        instead (:func:`gkpca.make_denoise_scorer`, :func:`gkpca.tune`). ``y`` is refused:
+        ``Pipeline.score(X, y)`` passes it on untransformed, which for a de-noiser after a
+        scaler would compare poses in different units; score a pipeline with
+        :func:`gkpca.make_denoise_scorer` instead.
 
         Examples
         --------
@@ -278,13 +330,24 @@ class BaseDenoiser:
         >>> PCADenoiser(n_components=3).fit(X).score(X, X) > -1e-20
         True
         """
+        noisy = self._check_input(X_noisy, "X")
+        if y is not None:
+            raise InputError(
+                f"{type(self).__name__}.score(X_noisy, X_clean) got y=: a Pipeline passes its "
+                "target on unscaled, so it would score poses against a clean target in other "
+                "units; score a pipeline with gkpca.make_denoise_scorer(noise_std)"
+            )
+        if X_clean is None:
+            return self._no_target()  # type: ignore[no-any-return]
+        refused = self._refuse_pipeline_target()
+        if refused is not None:
+            return refused  # type: ignore[no-any-return]
         clean = self._check_input(X_clean, "X_clean")
-        noisy = self._check_input(X_noisy, "X_noisy")
         if noisy.shape != clean.shape:
             raise InputError(
                 f"X_noisy and X_clean must have the same shape, got {noisy.shape} and {clean.shape}"
             )
-        return -mean_squared_error(clean, self.denoise(noisy))
+        return -mean_squared_error(clean, np.asarray(self.denoise(noisy)))
 
 
 def mean_squared_error(X: ArrayLike, Y: ArrayLike) -> float:

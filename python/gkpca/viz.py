@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import os
 import shutil
+import warnings
 from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -25,7 +26,15 @@ from .mocap.rig import joint_side
 if TYPE_CHECKING:
     from .mocap import Motion
 
-__all__ = ["plot_strip", "animate", "render", "ffmpeg_available", "project", "plot_errors"]
+__all__ = [
+    "plot_strip",
+    "animate",
+    "render",
+    "ffmpeg_available",
+    "project",
+    "reference_errors",
+    "plot_errors",
+]
 
 _COLOURS = {"left": "tab:blue", "right": "tab:red", "centre": "0.15"}
 
@@ -107,6 +116,116 @@ def _limits(
     return (centre[0] - half, centre[0] + half), (centre[1] - half, centre[1] + half)
 
 
+def _same_rig(a: Motion, b: Motion) -> bool:
+    sa, sb = a.skeleton, b.skeleton
+    return sa is sb or (
+        list(sa.names) == list(sb.names)
+        and np.shape(sa.offsets) == np.shape(sb.offsets)
+        and bool(np.allclose(sa.offsets, sb.offsets, rtol=1e-6, atol=1e-9))
+    )
+
+
+def _row_limits(
+    motions: Sequence[Motion],
+    views: Sequence[NDArray[np.float64]],
+    grounds: Sequence[float],
+) -> list[tuple[tuple[float, float], tuple[float, float]]]:
+    """One shared view when every motion has the same rig, else each its own scale; the
+    ground line (each motion's lowest point over all its frames) is always in view."""
+
+    def lim(vs: Sequence[NDArray[np.float64]], ground: float) -> Any:
+        (x0, x1), (y0, y1) = _limits(vs)
+        low = ground - 0.03 * (y1 - y0)
+        return (x0, x1), (min(y0, low), y1 + max(0.0, y0 - low))
+
+    if all(_same_rig(motions[0], m) for m in motions[1:]):
+        shared = lim(views, min(grounds))
+        return [shared] * len(views)
+    return [lim([v], g) for v, g in zip(views, grounds, strict=True)]
+
+
+def _nice_length(span: float) -> float:
+    """A round bar length (1, 2 or 5 times a power of ten) near a quarter of ``span``."""
+    target = max(span / 4.0, 1e-12)
+    p = 10.0 ** np.floor(np.log10(target))
+    return float(min((1.0, 2.0, 5.0, 10.0), key=lambda f: abs(f * p - target)) * p)
+
+
+def _scale_bar(motion: Motion, span: float) -> tuple[float, str]:
+    """A scale bar for a view ``span`` file units wide: (length in file units, label); in
+    mm / cm / m when the file's unit is known (``Motion.unit_mm``), else in file units."""
+    unit_mm = getattr(motion, "unit_mm", None)
+    if not unit_mm:
+        bar = _nice_length(span)
+        return bar, f"{bar:g} units"
+    mm = _nice_length(span * unit_mm)
+    label = f"{mm / 1000:g} m" if mm >= 1000 else (f"{mm / 10:g} cm" if mm >= 10 else f"{mm:g} mm")
+    return mm / unit_mm, label
+
+
+def _decorate(
+    ax: Any,
+    xlim: tuple[float, float],
+    ylim: tuple[float, float],
+    ground: float,
+    bar: tuple[float, str] | None,
+) -> None:
+    """Ground line at the motion's lowest point; a scale bar (length in file units)."""
+    ax.axhline(ground, color="0.55", linewidth=0.8, zorder=0)
+    if bar is not None:
+        length, label = bar
+        x0 = xlim[0] + 0.06 * (xlim[1] - xlim[0])
+        y0 = ylim[1] - 0.12 * (ylim[1] - ylim[0])  # top left, clear of the feet
+        ax.plot([x0, x0 + length], [y0, y0], color="0.2", linewidth=2, solid_capstyle="butt")
+        ax.text(
+            x0 + length / 2,
+            y0 + 0.02 * (ylim[1] - ylim[0]),
+            label,
+            ha="center",
+            va="bottom",
+            fontsize=6,
+            color="0.2",
+        )
+
+
+def _legend(fig: Any, loc: str = "upper right") -> None:
+    from matplotlib.lines import Line2D
+
+    handles = [Line2D([], [], color=_COLOURS[k], linewidth=2) for k in ("left", "right", "centre")]
+    fig.legend(handles, ["left", "right", "centre"], loc=loc, fontsize=7, ncol=3, frameon=False)
+
+
+def reference_errors(
+    motions: Sequence[Motion], reference: Motion | int | None
+) -> tuple[list[float | None], str]:
+    """Each motion's mean joint position error against ``reference`` (a Motion, or an index
+    into ``motions``; :func:`gkpca.metrics.mpjpe` over the common frames), and its unit: mm
+    when the file's unit is known, else the file's units. ``None`` for the reference itself
+    and for a motion of another rig.
+
+    Examples
+    --------
+    >>> from gkpca.mocap import procedural
+    >>> m = procedural.walking(n_frames=5)
+    >>> reference_errors([m[:], m], 1)  # the procedural rig's unit is known
+    ([0.0, None], 'mm')
+    """
+    from . import metrics
+
+    if reference is None:
+        return [None] * len(motions), ""
+    ref = motions[reference] if isinstance(reference, (int, np.integer)) else reference
+    mm = getattr(ref, "unit_mm", None) is not None
+    out: list[float | None] = []
+    for m in motions:
+        if m is ref or not _same_rig(m, ref):
+            out.append(None)
+            continue
+        n = min(m.n_frames, ref.n_frames)
+        out.append(float(metrics.mpjpe(m[:n], ref[:n], units="mm" if mm else "file")))
+    return out, "mm" if mm else "units"
+
+
 def _check_inputs(motions: Sequence[Motion], labels: Sequence[str] | None) -> list[str]:
     if len(motions) == 0:
         raise ValueError("nothing to draw: no motions given")
@@ -124,8 +243,15 @@ def plot_strip(
     n_columns: int = 6,
     azimuth: float = 35.0,
     dpi: int = 90,
+    *,
+    reference: Motion | int | None = None,
+    first_frame: int = 0,
 ) -> Path:
     """Save a PNG grid: one row per motion, ``n_columns`` evenly spaced frames.
+
+    Each panel has a ground line (the motion's lowest point) and the first of each row a scale
+    bar in the file's length units; a legend gives the colours of the left, right and centre
+    limbs. Motions of the same rig share one scale; with mixed rigs each row has its own.
 
     Parameters
     ----------
@@ -140,6 +266,12 @@ def plot_strip(
     azimuth : float
         See :func:`project`.
     dpi : int
+    reference : Motion or int, optional
+        The clean motion (or its index in ``motions``): each other row's label gets its
+        mean joint position error (see :func:`reference_errors`).
+    first_frame : int
+        The file's number of the motions' first frame (e.g. where a held-out test part starts),
+        so that titles give frame numbers of the file.
 
     Returns
     -------
@@ -160,31 +292,41 @@ def plot_strip(
     from matplotlib.collections import LineCollection
 
     names = _check_inputs(motions, labels)
+    errors, unit = reference_errors(motions, reference)
     n = min(m.n_frames for m in motions)
     cols = max(1, min(int(n_columns), n))
     frames = np.linspace(0, n - 1, cols).round().astype(int)
-    views = [project(m, azimuth)[frames] for m in motions]
-    xlim, ylim = _limits(views)
+    full = [project(m, azimuth) for m in motions]
+    views = [p[frames] for p in full]
+    grounds = [float(p[..., 1].min()) for p in full]
+    limits = _row_limits(motions, views, grounds)
     fig, axes = plt.subplots(
-        len(motions), cols, figsize=(1.6 * cols, 1.9 * len(motions)), squeeze=False
+        len(motions), cols, figsize=(1.6 * cols, 1.9 * len(motions) + 0.3), squeeze=False
     )
     try:
         for r, (m, v) in enumerate(zip(motions, views, strict=True)):
             pairs, colours = _segments(m)
+            xlim, ylim = limits[r]
+            ground = grounds[r]
+            bar = _scale_bar(m, xlim[1] - xlim[0])
             for c, f in enumerate(frames):
                 ax = axes[r, c]
                 segs = [(v[c, a], v[c, b]) for a, b in pairs]
                 ax.add_collection(LineCollection(segs, colors=colours, linewidths=1.6))
+                _decorate(ax, xlim, ylim, ground, bar if c == 0 else None)
                 ax.set_xlim(*xlim)
                 ax.set_ylim(*ylim)
                 ax.set_aspect("equal")
                 ax.set_xticks([])
                 ax.set_yticks([])
                 if r == 0:
-                    ax.set_title(f"frame {f}", fontsize=8)
+                    ax.set_title(f"frame {int(f) + int(first_frame)}", fontsize=8)
                 if c == 0:
-                    ax.set_ylabel(names[r], fontsize=9)
-        fig.tight_layout()
+                    err = errors[r]
+                    label = names[r] if err is None else f"{names[r]}\nerror {err:.3g} {unit}"
+                    ax.set_ylabel(label, fontsize=9)
+        fig.tight_layout(rect=(0, 0, 1, 1 - 0.3 / fig.get_figheight()))
+        _legend(fig)
         out = Path(path)
         save_atomic(lambda p: fig.savefig(p, dpi=dpi, format=out.suffix.lstrip(".") or "png"), out)
     finally:
@@ -200,8 +342,15 @@ def animate(
     max_frames: int = 240,
     azimuth: float = 35.0,
     dpi: int = 72,
+    *,
+    reference: Motion | int | None = None,
+    first_frame: int = 0,
 ) -> Path:
     """Save an animation with the motions side by side (``.gif``, or ``.mp4`` with ffmpeg).
+
+    With a ground line, a scale bar, a colour legend and the file's frame number in every
+    picture; when ``max_frames`` cuts the motion short, the pictures say so and a
+    ``UserWarning`` is issued.
 
     Parameters
     ----------
@@ -216,6 +365,11 @@ def animate(
         Cap on animation frames (keeps files small).
     azimuth : float
     dpi : int
+    reference : Motion or int, optional
+        The clean motion (or its index): the other panels' titles get their mean joint
+        position error.
+    first_frame : int
+        The file's number of the first frame (see :func:`plot_strip`).
 
     Returns
     -------
@@ -242,35 +396,60 @@ def animate(
     if suffix == ".mp4" and not ffmpeg_available():
         raise RuntimeError("MP4 output needs ffmpeg on PATH; write a .gif instead")
     names = _check_inputs(motions, labels)
+    errors, unit = reference_errors(motions, reference)
     n = min(m.n_frames for m in motions)
     step = max(1, int(round(motions[0].fps / fps)))
-    frames = np.arange(0, n, step)[: max(1, int(max_frames))]
-    views = [project(m, azimuth)[frames] for m in motions]
-    xlim, ylim = _limits(views)
-    fig, axes = plt.subplots(1, len(motions), figsize=(2.6 * len(motions), 3.0), squeeze=False)
+    every = np.arange(0, n, step)
+    frames = every[: max(1, int(max_frames))]
+    first = int(first_frame)
+    notice = ""
+    if len(frames) < len(every):
+        notice = (
+            f"showing frames {first}-{first + int(frames[-1])} of {first}-{first + n - 1} "
+            f"(max_frames={int(max_frames)})"
+        )
+        warnings.warn(f"animation {out.name}: {notice}", UserWarning, stacklevel=2)
+    full = [project(m, azimuth) for m in motions]
+    views = [p[frames] for p in full]
+    grounds = [float(p[..., 1].min()) for p in full]
+    limits = _row_limits(motions, views, grounds)
+    width = max(3.8, 2.6 * len(motions))
+    fig, axes = plt.subplots(1, len(motions), figsize=(width, 3.5), squeeze=False)
     collections = []
     try:
         for k, (m, v) in enumerate(zip(motions, views, strict=True)):
             ax = axes[0, k]
+            xlim, ylim = limits[k]
             pairs, colours = _segments(m)
             lc = LineCollection(
                 [(v[0, a], v[0, b]) for a, b in pairs], colors=colours, linewidths=2
             )
             ax.add_collection(lc)
             collections.append((lc, pairs, v))
+            _decorate(
+                ax,
+                xlim,
+                ylim,
+                grounds[k],
+                _scale_bar(m, xlim[1] - xlim[0]),
+            )
             ax.set_xlim(*xlim)
             ax.set_ylim(*ylim)
             ax.set_aspect("equal")
             ax.set_xticks([])
             ax.set_yticks([])
-            ax.set_title(names[k], fontsize=10)
+            err = errors[k]
+            title = names[k] if err is None else f"{names[k]} (error {err:.3g} {unit})"
+            ax.set_title(title, fontsize=9)
         stamp = fig.text(0.01, 0.01, "", fontsize=7)
-        fig.tight_layout()
+        fig.tight_layout(rect=(0, 0.1, 1, 0.92))
+        _legend(fig)
 
         def update(j: int) -> list[Any]:
             for lc, pairs, v in collections:
                 lc.set_segments([(v[j, a], v[j, b]) for a, b in pairs])
-            stamp.set_text(f"frame {frames[j]}")
+            text = f"frame {first + int(frames[j])}"
+            stamp.set_text(f"{text}\n{notice}" if notice else text)
             return [c[0] for c in collections] + [stamp]
 
         anim = FuncAnimation(fig, update, frames=len(frames), blit=False)

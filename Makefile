@@ -12,7 +12,8 @@ $(STAMP): pyproject.toml
 	$(PY) -m venv $(VENV)
 	$(PIP) install --quiet --upgrade pip
 	$(PIP) install --quiet "maturin>=1.14,<2" "numpy>=1.22" "pytest>=8" "hypothesis>=6.100" \
-		"matplotlib>=3.6" "scikit-learn>=1.3" "ruff>=0.6" "mypy>=1.10"
+		"matplotlib>=3.6" "scikit-learn>=1.3" "ruff>=0.6" "mypy>=1.10" \
+		"dask[distributed]>=2023.1"
 	touch $(STAMP)
 
 build: $(STAMP)

@@ -22,6 +22,7 @@ from ._base import DenoiseInfo, check_array, mean_squared_error, median_distance
 from ._estimators import KernelPCADenoiser, PCADenoiser
 from ._greedy import GreedyKernelPCADenoiser, GreedySelection, greedy_select
 from ._io import load, save
+from .batch import denoise_files
 from .exceptions import InputError, NotFittedError, NumericalError
 from .tuning import tune, tune_levels
 
@@ -37,6 +38,7 @@ __all__ = [
     "NumericalError",
     "PCADenoiser",
     "check_array",
+    "denoise_files",
     "greedy_select",
     "load",
     "mean_squared_error",
@@ -49,7 +51,7 @@ __all__ = [
 
 def __getattr__(name: str) -> Any:
     # Submodules with heavier imports load on first use.
-    if name in ("mocap", "viz", "cli", "experiments"):
+    if name in ("mocap", "viz", "cli", "experiments", "distributed"):
         import importlib
 
         return importlib.import_module(f".{name}", __name__)

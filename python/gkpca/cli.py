@@ -259,23 +259,83 @@ def cmd_fit(args: argparse.Namespace) -> int:
     return 0
 
 
+def _is_batch(args: argparse.Namespace) -> bool:
+    """Several inputs, a folder or a pattern, or an output folder: the batch form."""
+    inputs = args.input
+    one = inputs[0]
+    return (
+        len(inputs) > 1
+        or Path(one).is_dir()
+        or (not Path(one).exists() and any(c in one for c in "*?["))
+        or Path(args.output).is_dir()
+        or (not Path(args.output).exists() and not Path(args.output).suffix)
+        or args.scheduler is not None
+    )
+
+
 def cmd_denoise(args: argparse.Namespace) -> int:
+    from . import batch
+
+    if _is_batch(args):
+        return _denoise_batch(args)
+    if args.force or args.jobs is not None:
+        raise CommandError("--force and --jobs apply to a batch (an output folder)")
+    (args.input,) = args.input
     out = _check_output(args.output, [args.input, args.model, args.asf])
     gk = _estimators()
     est = gk.load(args.model)
-    motion = _load_motion(args.input, args.asf, _drop_option(args.drop_reference_frame))
-    X = motion.poses
-    expected = getattr(est, "n_features_in_", X.shape[1])
-    if expected != X.shape[1]:
-        raise CommandError(
-            f"model {args.model} was trained on {expected}-value poses, "
-            f"{args.input} gives {X.shape[1]} (a different skeleton?)"
-        )
-    Z = _denoise_chunked(est, X, "de-noising", args.quiet)
-    motion.with_poses(Z, twist=args.twist).save(out)
+    drop = _drop_option(args.drop_reference_frame)
+    if args.input.startswith(PROCEDURAL_PREFIX):
+        motion = _load_motion(args.input, args.asf, drop)
+        expected = getattr(est, "n_features_in_", motion.poses.shape[1])
+        if expected != motion.poses.shape[1]:
+            raise CommandError(
+                f"model {args.model} was trained on {expected}-value poses, "
+                f"{args.input} gives {motion.poses.shape[1]} (a different skeleton?)"
+            )
+        Z = _denoise_chunked(est, motion.poses, "de-noising", args.quiet)
+        motion.with_poses(Z, twist=args.twist).save(out)
+    else:
+        with Progress(1, "de-noising", enabled=not args.quiet) as bar:
+            batch.denoise_file(
+                est,
+                args.input,
+                out,
+                asf=args.asf,
+                drop_reference_frame=drop,
+                twist=args.twist,
+                model_name=f"model {args.model}",
+            )
+            bar.advance()
     if not args.quiet:
         print(f"wrote {out}", file=sys.stderr)
     return 0
+
+
+def _denoise_batch(args: argparse.Namespace) -> int:
+    from . import batch
+
+    client = batch.connect(args.scheduler) if args.scheduler is not None else None
+    try:
+        result = batch.denoise_files(
+            args.input,
+            args.model,
+            args.output,
+            jobs=args.jobs,
+            force=args.force,
+            client=client,
+            asf=args.asf,
+            drop_reference_frame=_drop_option(args.drop_reference_frame),
+            twist=args.twist,
+            summary=args.summary,
+            progress=not args.quiet,
+        )
+    finally:
+        if client is not None:
+            client.close()
+    if not args.quiet or result.failed:
+        batch.print_report(result)
+    return 1 if result.failed else 0
 
 
 def cmd_noise(args: argparse.Namespace) -> int:
@@ -555,13 +615,48 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser(
         "denoise",
         help="de-noise a motion file with a model",
-        description="De-noise a motion's poses with a saved model and write the result as BVH.",
+        description="De-noise a motion's poses with a saved model and write the result as BVH. "
+        "With several inputs, a folder or a pattern, OUT is a folder: the files run in "
+        "parallel, keep their folder structure, done files are skipped (unless --force), a "
+        "summary CSV is written and failures are listed at the end (exit status 1).",
     )
-    p.add_argument("input", metavar="INPUT", help="motion file to de-noise")
+    p.add_argument(
+        "input",
+        nargs="+",
+        metavar="INPUT",
+        help="motion files, folders (searched recursively) or quoted patterns ('takes/**/*.bvh')",
+    )
     p.add_argument(
         "-m", "--model", required=True, metavar="MODEL", help="model written by 'gkpca fit'"
     )
-    p.add_argument("-o", "--output", required=True, metavar="OUTPUT.bvh", help="BVH file to write")
+    p.add_argument(
+        "-o",
+        "--output",
+        required=True,
+        metavar="OUT",
+        help="BVH file to write, or for several inputs a folder (the inputs' structure kept)",
+    )
+    p.add_argument(
+        "--jobs",
+        type=_positive_int,
+        default=None,
+        metavar="N",
+        help="batch: worker processes (default: one per core)",
+    )
+    p.add_argument("--force", action="store_true", help="batch: also redo files already de-noised")
+    p.add_argument(
+        "--scheduler",
+        default=None,
+        metavar="ADDRESS",
+        help="batch: run on this Dask scheduler (tcp://host:8786 or a scheduler .json file; "
+        "needs gkpca[dask])",
+    )
+    p.add_argument(
+        "--summary",
+        default=None,
+        metavar="CSV",
+        help="batch: the summary table to write (default OUT/summary.csv)",
+    )
     p.add_argument(
         "--twist",
         choices=("original", "rest"),

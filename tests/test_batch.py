@@ -232,6 +232,12 @@ assert [f.status for f in r.files] == ["ok"] * {len(rels)}, r.files
 rc = cli.main(["denoise", {str(takes)!r}, "-m", {str(model)!r}, "-o", {str(tmp_path / "p")!r},
                "--scheduler", "tcp://127.0.0.1:1"])
 assert rc == 1
+try:
+    gkpca.GreedyKernelPCADenoiser().fit([{str(takes / rels[0])!r}])
+except ImportError as exc:
+    assert "gkpca[dask]" in str(exc)
+else:
+    raise AssertionError("a list of files needs Dask")
 """
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert p.returncode == 0, p.stderr

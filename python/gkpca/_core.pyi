@@ -18,6 +18,10 @@ __all__ = [
     "greedy_select",
     "BasisCoordinates",
     "LearnedPreimageModel",
+    "SelectShard",
+    "combine_stats",
+    "SHARD_CHUNK",
+    "RANK_RTOL",
 ]
 
 class InputError(ValueError): ...
@@ -187,6 +191,23 @@ class GreedyKpcaModel:
         n_jobs: int | None = None,
     ) -> GreedyKpcaModel: ...
     @staticmethod
+    def fit_subset(
+        x_basis: _F64,
+        indices: _I64,
+        residual_mean: _F64,
+        residual_max: _F64,
+        stop: str,
+        n_components: int | None,
+        default_components: int,
+        kernel: str = "gaussian",
+        sigma: float = 1.0,
+        degree: int = 3,
+        gamma: float = 1.0,
+        coef0: float = 1.0,
+        eigen_solver: str = "auto",
+        n_jobs: int | None = None,
+    ) -> GreedyKpcaModel: ...
+    @staticmethod
     def from_parts(
         x_basis: _F64,
         alpha: _F64,
@@ -302,3 +323,41 @@ class LearnedPreimageModel:
     def n_components(self) -> int: ...
 
 # ---- end further pre-images -------------------------------------------------------------------
+
+# ---- distributed selection (gkpca.distributed) ------------------------------------------------
+
+SHARD_CHUNK: int
+RANK_RTOL: float
+
+_Stats = tuple[_F64, _I64, _F64, _F64]
+
+class SelectShard:
+    def __init__(
+        self,
+        x: _F64,
+        start: int,
+        capacity: int,
+        kernel: str = "gaussian",
+        sigma: float = 1.0,
+        degree: int = 3,
+        gamma: float = 1.0,
+        coef0: float = 1.0,
+    ) -> None: ...
+    def diag_max(self) -> float: ...
+    def set_rank_tol(self, rank_tol: float) -> None: ...
+    def stats(self) -> _Stats: ...
+    def row(self, i: int) -> dict[str, Any]: ...
+    def step(self, index: int, x: _F64, sq: float, factor: _F64, residual: float) -> _Stats: ...
+    def residuals(self) -> _F64: ...
+    def factor(self) -> _F64: ...
+    def memory_bytes(self) -> int: ...
+    @property
+    def start(self) -> int: ...
+    @property
+    def n_rows(self) -> int: ...
+    @property
+    def n_steps(self) -> int: ...
+
+def combine_stats(
+    max: _F64, argmax: _I64, sum: _F64, wsum: _F64
+) -> tuple[float, int, float, float]: ...

@@ -339,7 +339,15 @@ class GreedyKernelPCADenoiser(KernelPCADenoiser):
 
     def fit(self, X: ArrayLike, y: object = None) -> GreedyKernelPCADenoiser:
         """Select the basis frames among ``X`` (n_frames × n_values), or among its windows,
-        and fit the axes; learn the pre-image when ``preimage="learned"``."""
+        and fit the axes; learn the pre-image when ``preimage="learned"``.
+
+        ``X`` may also be a Dask array or a list of motion files (read by the workers): the
+        selection then runs on the current Dask client, exact (the same picks as here), and
+        the axes are fitted on the client (see :mod:`gkpca.distributed`)."""
+        from . import distributed
+
+        if distributed.is_distributed_input(X):
+            return distributed.fit_greedy(self, X)  # type: ignore[no-any-return]
         A, w = self._fit_rows(X)
         n = A.shape[0]
         k = (

@@ -403,6 +403,13 @@ def denoise_file(
     )
 
 
+def _skipped(rec: dict[str, Any], t0: float) -> FileResult:
+    """The result of a file the journal records as done."""
+    r = FileResult(**{k: rec["result"][k] for k in asdict(FileResult("", "", ""))})
+    r.status, r.seconds = "skipped", time.perf_counter() - t0
+    return r
+
+
 def _run_task(task: Task, est: Any, model_sha: str, outdir: str, force: bool) -> FileResult:
     """The per-file work of a batch: skip a recorded file, else de-noise it, journal it;
     every failure becomes an error result (never an exception)."""
@@ -410,12 +417,12 @@ def _run_task(task: Task, est: Any, model_sha: str, outdir: str, force: bool) ->
     if task.error:
         return FileResult(task.input, task.output, "error", error=task.error)
     try:
-        if not force:
+        # The caller skipped what the journal recorded before the run; an output that exists
+        # now was written since (a task re-run after its worker died) or is stale.
+        if not force and Path(task.output).exists():
             rec = _done_before(task, model_sha, read_journal(outdir))
             if rec is not None:
-                r = FileResult(**{k: rec["result"][k] for k in asdict(FileResult("", "", ""))})
-                r.status, r.seconds = "skipped", time.perf_counter() - t0
-                return r
+                return _skipped(rec, t0)
         key = _task_key(task, model_sha)
         r = denoise_file(
             est,
@@ -657,17 +664,25 @@ def denoise_files(
             if on_result is not None:
                 on_result(r)
 
+        journal = {} if force else read_journal(out_root)
+        todo = []
+        for i, t in enumerate(tasks):
+            rec = None if force or t.error else _done_before(t, sha, journal)
+            if rec is not None:
+                finish(i, _skipped(rec, time.perf_counter()))
+            else:
+                todo.append(i)
         if client is not None:
-            _run_dask(client, tasks, blob, sha, outdir_s, force, finish)
+            _run_dask(client, tasks, todo, blob, sha, outdir_s, force, finish)
         else:
-            n_jobs = _default_jobs(len(tasks)) if jobs is None else int(jobs)
+            n_jobs = _default_jobs(len(todo)) if jobs is None else int(jobs)
             if n_jobs < 1:
                 raise ValueError(f"jobs must be >= 1, got {jobs}")
-            if n_jobs == 1:
-                for i, t in enumerate(tasks):
-                    finish(i, _run_task(t, est, sha, outdir_s, force))
+            if n_jobs == 1 or len(todo) <= 1:
+                for i in todo:
+                    finish(i, _run_task(tasks[i], est, sha, outdir_s, force))
             else:
-                _run_pool(tasks, blob, sha, outdir_s, force, n_jobs, finish)
+                _run_pool(tasks, todo, blob, sha, outdir_s, force, n_jobs, finish)
     ordered = [results[i] for i in range(len(tasks))]
     summary_path = Path(summary) if summary is not None else out_root / SUMMARY
     write_summary(ordered, summary_path)
@@ -676,6 +691,7 @@ def denoise_files(
 
 def _run_pool(
     tasks: Sequence[Task],
+    todo: Sequence[int],
     blob: bytes,
     sha: str,
     outdir: str,
@@ -693,7 +709,7 @@ def _run_pool(
         max_workers=jobs, mp_context=ctx, initializer=_pool_init, initargs=(blob, sha, threads)
     ) as pool:
         # Largest files first: the run ends with small tasks, so the workers finish together.
-        order = sorted(range(len(tasks)), key=lambda i: -_size(tasks[i].input))
+        order = sorted(todo, key=lambda i: -_size(tasks[i].input))
         futs = {pool.submit(_pool_task, tasks[i], sha, outdir, force): i for i in order}
         for fut in as_completed(futs):
             i = futs[fut]
@@ -710,6 +726,7 @@ def _run_pool(
 def _run_dask(
     client: Any,
     tasks: Sequence[Task],
+    todo: Sequence[int],
     blob: bytes,
     sha: str,
     outdir: str,
@@ -724,7 +741,7 @@ def _run_dask(
 
     blob_f = client.scatter(blob, broadcast=True, hash=False)
     run = uuid.uuid4().hex[:8]
-    order = sorted(range(len(tasks)), key=lambda i: -_size(tasks[i].input))
+    order = sorted(todo, key=lambda i: -_size(tasks[i].input))
     futs = {}
     for i in order:
         t = tasks[i]

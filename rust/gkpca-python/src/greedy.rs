@@ -121,6 +121,49 @@ kernel_model_pymethods!(PyGreedyKpca, {
         Ok(PyGreedyKpca { inner })
     }
 
+    /// Fits the subset basis on frames selected elsewhere (the distributed selection): the
+    /// basis frames in selection order and their selection record.
+    #[staticmethod]
+    #[pyo3(signature = (x_basis, indices, residual_mean, residual_max, stop, n_components, default_components, kernel="gaussian", sigma=1.0, degree=3, gamma=1.0, coef0=1.0, eigen_solver="auto", n_jobs=None))]
+    #[allow(clippy::too_many_arguments)]
+    fn fit_subset(
+        py: Python<'_>,
+        x_basis: PyReadonlyArray2<'_, f64>,
+        indices: PyReadonlyArray1<'_, i64>,
+        residual_mean: PyReadonlyArray1<'_, f64>,
+        residual_max: PyReadonlyArray1<'_, f64>,
+        stop: &str,
+        n_components: Option<usize>,
+        default_components: usize,
+        kernel: &str,
+        sigma: f64,
+        degree: u32,
+        gamma: f64,
+        coef0: f64,
+        eigen_solver: &str,
+        n_jobs: Option<usize>,
+    ) -> PyRes<Self> {
+        let spec = kernel_spec(kernel, sigma, degree, gamma, coef0)?;
+        let solver = EigenSolver::parse(eigen_solver)?;
+        let raw = indices.as_array();
+        if raw.iter().any(|&v| v < 0) {
+            return Err(gkpca::GkpcaError::Format("negative basis index".into()).into());
+        }
+        let record = SelectionRecord {
+            indices: raw.iter().map(|&v| v as usize).collect(),
+            residual_mean: residual_mean.as_array().to_vec(),
+            residual_max: residual_max.as_array().to_vec(),
+            stop: StopReason::parse(stop)?,
+        };
+        let xb = owned2(&x_basis);
+        let m = xb.nrows();
+        let k = n_components.unwrap_or(default_components.min(m).max(1));
+        let inner = compute(py, n_jobs, move || {
+            GreedyKpca::from_subset(xb.view(), spec, record, k, solver)
+        })?;
+        Ok(PyGreedyKpca { inner })
+    }
+
     /// Rebuilds a model from its arrays.
     #[staticmethod]
     #[pyo3(signature = (x_basis, alpha, eigenvalues, mean_coef, basis="subset", indices=None, residual_mean=None, residual_max=None, stop="count", kernel="gaussian", sigma=1.0, degree=3, gamma=1.0, coef0=1.0))]

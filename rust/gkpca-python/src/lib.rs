@@ -15,6 +15,7 @@ use pyo3::types::PyDict;
 
 mod greedy;
 mod preimages;
+mod shard;
 
 pyo3::create_exception!(
     _core,
@@ -446,5 +447,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(gram, m)?)?;
     greedy::register(m)?;
     preimages::register(m)?;
+    shard::register(m)?;
     Ok(())
 }

@@ -252,6 +252,75 @@ impl GreedyKpca {
         )
     }
 
+    /// Fits the axes of the subset basis from the selected frames alone (`xb`: the M frames
+    /// in selection order), as [`GreedyKpca::from_selection`] does with [`Basis::Subset`]; for
+    /// a selection made elsewhere (the distributed [`shard`](crate::select::shard)s), where
+    /// the full training set is not in this process.
+    ///
+    /// # Errors
+    /// As [`GreedyKpca::from_selection`]; a record whose length is not M.
+    ///
+    /// # Example
+    /// ```
+    /// use gkpca::greedy::{Basis, GreedyKpca, GreedyOptions, SelectionRecord};
+    /// use gkpca::{EigenSolver, KernelSpec};
+    /// use ndarray::{Array2, Axis};
+    /// let x = Array2::from_shape_fn((30, 2), |(i, j)| ((i * 5 + j) % 9) as f64 / 4.0);
+    /// let k = KernelSpec::gaussian(1.0).unwrap();
+    /// let opts = GreedyOptions { n_components: 3, ..Default::default() };
+    /// let m = GreedyKpca::fit(x.view(), k, opts).unwrap();
+    /// let rec = m.selection().cloned().unwrap();
+    /// let xb = x.select(Axis(0), &rec.indices);
+    /// let r = GreedyKpca::from_subset(xb.view(), k, rec, 3, EigenSolver::Auto).unwrap();
+    /// assert_eq!(r.alpha(), m.alpha());
+    /// ```
+    pub fn from_subset(
+        xb: ArrayView2<'_, f64>,
+        kernel: KernelSpec,
+        record: SelectionRecord,
+        n_components: usize,
+        eigen_solver: EigenSolver,
+    ) -> Result<Self> {
+        check_matrix("x_basis", xb)?;
+        let kernel = kernel.validated()?;
+        let m = xb.nrows();
+        if record.indices.len() != m
+            || record.residual_mean.len() != m
+            || record.residual_max.len() != m
+        {
+            return Err(GkpcaError::ShapeMismatch {
+                what: "selection record",
+                expected: format!("{m} indices and residuals (one per basis frame)"),
+                got: format!(
+                    "{} indices, {} and {} residuals",
+                    record.indices.len(),
+                    record.residual_mean.len(),
+                    record.residual_max.len()
+                ),
+            });
+        }
+        if n_components < 1 || n_components > m {
+            return Err(invalid(
+                "n_components",
+                format!(
+                    "must be in 1..={m} (the number of selected basis frames), got {n_components}"
+                ),
+            ));
+        }
+        let xb = xb.to_owned();
+        let (alpha, eigenvalues, mean_coef) =
+            subset_axes(xb.view(), kernel, n_components, eigen_solver)?;
+        Self::assemble(
+            kernel,
+            Basis::Subset,
+            xb,
+            alpha,
+            eigenvalues,
+            mean_coef,
+            Some(record),
+        )
+    }
+
     /// Rebuilds a model from its parts (as stored in a model file), checking their consistency.
     /// `basis` holds the M basis frames (M × d), `alpha` the axes over them (M × k),
     /// `mean_coef` the mean's expansion (M); the offsets are recomputed from `K_B`.

@@ -25,6 +25,7 @@ use crate::kernel::{self, Kernel, KernelSpec, Rows};
 use crate::validate::check_matrix;
 
 mod blocked;
+pub mod shard;
 
 /// Relative residual below which a frame counts as already in the span of the selected images.
 pub const RANK_RTOL: f64 = 1e-12;
@@ -720,22 +721,54 @@ fn new_column(
         .map(|(c, (o, dc))| {
             let r0 = c * chunk;
             let len = o.len();
-            for (i, v) in o.iter_mut().enumerate() {
-                let r = r0 + i;
-                let xr = &prob.x.data[r * dim..(r + 1) * dim];
-                *v = prob.kern.eval_dot(kernel::dot(xr, xp), prob.x.sq[r], sqp);
-            }
             let columns = (0..t)
                 .map(|j| &cols[j * n + r0..j * n + r0 + len])
                 .chain(extra.iter().map(|e| &e[r0..r0 + len]));
-            for (col, &g) in columns.zip(&gp) {
-                for (v, &cv) in o.iter_mut().zip(col) {
-                    *v -= cv * g;
-                }
-            }
+            kernel_column_chunk(
+                prob.kern,
+                prob.x.data,
+                prob.x.sq,
+                dim,
+                xp,
+                sqp,
+                r0,
+                o,
+                columns,
+                &gp,
+            );
             finish_column(o, dc, r0, pivot, sdp, selected, rank_tol)
         })
         .collect()
+}
+
+/// The orthogonalised kernel column of a pivot on the rows `r0..r0 + o.len()` of `x`
+/// (row-major, `dim` values per row, squared norms `sq`): `o_i = k(x_i, x_p) - Σ_j G[i, j]
+/// G[p, j]`, the factor columns `columns` (the rows' part of each) subtracted one by one in
+/// order. Shared by the single-machine step and the distributed [`shard`]s, so both compute
+/// every entry with the same operations.
+#[allow(clippy::too_many_arguments)]
+fn kernel_column_chunk<'c>(
+    kern: &KernelSpec,
+    x: &[f64],
+    sq: &[f64],
+    dim: usize,
+    xp: &[f64],
+    sqp: f64,
+    r0: usize,
+    o: &mut [f64],
+    columns: impl Iterator<Item = &'c [f64]>,
+    gp: &[f64],
+) {
+    for (i, v) in o.iter_mut().enumerate() {
+        let r = r0 + i;
+        let xr = &x[r * dim..(r + 1) * dim];
+        *v = kern.eval_dot(kernel::dot(xr, xp), sq[r], sqp);
+    }
+    for (col, &g) in columns.zip(gp) {
+        for (v, &cv) in o.iter_mut().zip(col) {
+            *v -= cv * g;
+        }
+    }
 }
 
 /// The last part of a step on the rows `r0..r0 + o.len()`: `o` holds the orthogonalised kernel

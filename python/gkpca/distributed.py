@@ -162,10 +162,17 @@ def _blocks(
             raise InputError(f"the training files give poses of different sizes {sorted(widths)}")
         n, d = sum(s[0] for s in shapes), widths.pop()
         bounds = _bounds(n, k, SHARD_CHUNK)
-        blocks = [
-            client.submit(_concat_slice, parts, lo, hi, pure=False)
-            for lo, hi in zip(bounds[:-1], bounds[1:], strict=True)
-        ]
+        offs = np.concatenate([[0], np.cumsum([s[0] for s in shapes])]).astype(int)
+        blocks = []
+        for lo, hi in zip(bounds[:-1], bounds[1:], strict=True):
+            # Only the files overlapping rows lo..hi travel to the shard's worker.
+            ks = [k for k in range(len(parts)) if offs[k] < hi and offs[k + 1] > lo]
+            base = int(offs[ks[0]])
+            blocks.append(
+                client.submit(
+                    _concat_slice, [parts[k] for k in ks], lo - base, hi - base, pure=False
+                )
+            )
         return blocks, bounds[:-1], n, d
     if X.ndim != 2:
         raise InputError(f"X must be 2-D (frames x values), got shape {X.shape}")

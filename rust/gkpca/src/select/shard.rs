@@ -150,7 +150,11 @@ pub struct PivotRow {
 /// let mut picks = Vec::new();
 /// for _ in 0..8 {
 ///     let all: Vec<_> = shards.iter().flat_map(|s| s.stats()).collect();
-///     let p = combine(&all).argmax;
+///     let c = combine(&all);
+///     if c.max <= tol {
+///         break; // every frame is in the span (7 distinct frames here)
+///     }
+///     let p = c.argmax;
 ///     let row = shards.iter().find(|s| s.owns(p)).unwrap().row(p).unwrap();
 ///     for sh in shards.iter_mut() {
 ///         sh.step(&row).unwrap();
@@ -158,6 +162,7 @@ pub struct PivotRow {
 ///     picks.push(p);
 /// }
 /// assert_eq!(picks, want.indices);
+/// assert_eq!(picks.len(), 7);
 /// ```
 #[derive(Debug, Clone)]
 pub struct Shard {

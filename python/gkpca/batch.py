@@ -704,7 +704,10 @@ def _run_pool(
     from concurrent.futures.process import BrokenProcessPool
 
     threads = max(1, (os.cpu_count() or 1) // jobs)
-    ctx = mp.get_context("spawn")  # no fork of a process that may hold engine threads
+    # A fork server (never a fork of this process, which may hold engine threads) with the
+    # package imported once: later pools of this process start their workers by fork from it.
+    ctx = mp.get_context("forkserver")
+    ctx.set_forkserver_preload(["gkpca.batch"])
     with ProcessPoolExecutor(
         max_workers=jobs, mp_context=ctx, initializer=_pool_init, initargs=(blob, sha, threads)
     ) as pool:

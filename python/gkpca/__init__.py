@@ -24,6 +24,7 @@ from ._greedy import GreedyKernelPCADenoiser, GreedySelection, greedy_select
 from ._io import load, save
 from ._noise import estimate_noise
 from ._sklearn import make_denoise_scorer
+from .batch import denoise_files
 from .exceptions import InputError, NotFittedError, NumericalError
 from .tuning import tune, tune_levels
 
@@ -39,6 +40,7 @@ __all__ = [
     "NumericalError",
     "PCADenoiser",
     "check_array",
+    "denoise_files",
     "estimate_noise",
     "greedy_select",
     "load",
@@ -53,7 +55,7 @@ __all__ = [
 
 def __getattr__(name: str) -> Any:
     # Submodules with heavier imports load on first use.
-    if name in ("mocap", "viz", "cli", "experiments", "metrics", "temporal"):
+    if name in ("mocap", "viz", "cli", "experiments", "metrics", "temporal", "distributed"):
         import importlib
 
         return importlib.import_module(f".{name}", __name__)

@@ -309,7 +309,26 @@ def cmd_fit(args: argparse.Namespace) -> int:
     return 0
 
 
+def _is_batch(args: argparse.Namespace) -> bool:
+    """Several inputs, a folder or a pattern, or an output folder: the batch form."""
+    inputs = args.input
+    one = inputs[0]
+    return (
+        len(inputs) > 1
+        or Path(one).is_dir()
+        or (not Path(one).exists() and any(c in one for c in "*?["))
+        or Path(args.output).is_dir()
+        or (not Path(args.output).exists() and not Path(args.output).suffix)
+        or args.scheduler is not None
+    )
+
+
 def cmd_denoise(args: argparse.Namespace) -> int:
+    if _is_batch(args):
+        return _denoise_batch(args)
+    if args.force or args.jobs is not None:
+        raise CommandError("--force and --jobs apply to a batch (an output folder)")
+    (args.input,) = args.input
     out = _check_output(args.output, [args.input, args.model, args.asf])
     _check_motion_output(out)
     gk = _estimators()
@@ -328,6 +347,32 @@ def cmd_denoise(args: argparse.Namespace) -> int:
         print(f"reference frame: {motion.reference_frame_summary()}", file=sys.stderr)
         print(f"wrote {out}", file=sys.stderr)
     return 0
+
+
+def _denoise_batch(args: argparse.Namespace) -> int:
+    from . import batch
+
+    client = batch.connect(args.scheduler) if args.scheduler is not None else None
+    try:
+        result = batch.denoise_files(
+            args.input,
+            args.model,
+            args.output,
+            jobs=args.jobs,
+            force=args.force,
+            client=client,
+            asf=args.asf,
+            drop_reference_frame=_drop_option(args.drop_reference_frame),
+            twist=args.twist,
+            summary=args.summary,
+            progress=not args.quiet,
+        )
+    finally:
+        if client is not None:
+            client.close()
+    if not args.quiet or result.failed:
+        batch.print_report(result)
+    return 1 if result.failed else 0
 
 
 def cmd_noise(args: argparse.Namespace) -> int:
@@ -725,9 +770,17 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser(
         "denoise",
         help="de-noise a motion file with a model",
-        description="De-noise a motion's poses with a saved model and write the result as BVH.",
+        description="De-noise a motion's poses with a saved model and write the result as BVH. "
+        "With several inputs, a folder or a pattern, OUT is a folder: the files run in "
+        "parallel, keep their folder structure, done files are skipped (unless --force), a "
+        "summary CSV is written and failures are listed at the end (exit status 1).",
     )
-    p.add_argument("input", metavar="INPUT", help="motion file to de-noise")
+    p.add_argument(
+        "input",
+        nargs="+",
+        metavar="INPUT",
+        help="motion files, folders (searched recursively) or quoted patterns ('takes/**/*.bvh')",
+    )
     p.add_argument(
         "-m", "--model", required=True, metavar="MODEL", help="model written by 'gkpca fit'"
     )
@@ -735,8 +788,30 @@ def build_parser() -> argparse.ArgumentParser:
         "-o",
         "--output",
         required=True,
-        metavar="OUTPUT",
-        help="file to write: .bvh (the motion), .npy or .csv (the pose matrix)",
+        metavar="OUT",
+        help="file to write: .bvh (the motion), .npy or .csv (the pose matrix); for several "
+        "inputs a folder (the inputs' structure kept)",
+    )
+    p.add_argument(
+        "--jobs",
+        type=_positive_int,
+        default=None,
+        metavar="N",
+        help="batch: worker processes (default: one per core)",
+    )
+    p.add_argument("--force", action="store_true", help="batch: also redo files already de-noised")
+    p.add_argument(
+        "--scheduler",
+        default=None,
+        metavar="ADDRESS",
+        help="batch: run on this Dask scheduler (tcp://host:8786 or a scheduler .json file; "
+        "needs gkpca[dask])",
+    )
+    p.add_argument(
+        "--summary",
+        default=None,
+        metavar="CSV",
+        help="batch: the summary table to write (default OUT/summary.csv)",
     )
     p.add_argument(
         "--twist",

@@ -16,6 +16,7 @@ use pyo3::types::PyDict;
 mod greedy;
 mod preimages;
 mod temporal;
+mod shard;
 
 pyo3::create_exception!(
     _core,
@@ -448,5 +449,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     greedy::register(m)?;
     preimages::register(m)?;
     temporal::register(m)?;
+    shard::register(m)?;
     Ok(())
 }

@@ -416,6 +416,12 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_evaluate(args: argparse.Namespace) -> int:
+    from .evaluation import cli_run
+
+    return cli_run(args)
+
+
 # --------------------------------------------------------------------------- parser
 def _add_input_options(p: argparse.ArgumentParser) -> None:
     p.add_argument(
@@ -678,6 +684,22 @@ def build_parser() -> argparse.ArgumentParser:
         help="a small smoke run (seconds; coarse grids, few levels): not the seed's numbers",
     )
     p.set_defaults(func=cmd_reproduce)
+
+    p = sub.add_parser(
+        "evaluate",
+        help="compare the default de-noiser with filters and the seed's models (issue 17)",
+        description="Train on some trials, de-noise another trial and another subject at six "
+        "noise levels; write results.md, results.csv and results.png (see gkpca.evaluation).",
+    )
+    p.add_argument(
+        "--data",
+        metavar="DIR",
+        help="folder with cmu/ and bandai/ clips, as ../shared/data (default: procedural motions)",
+    )
+    p.add_argument("--out", default="gkpca-evaluate", metavar="DIR", help="output folder (created)")
+    p.add_argument("--seed", type=int, default=0, help="base random seed (default 0)")
+    p.add_argument("--quick", action="store_true", help="a smoke run (seconds): two levels")
+    p.set_defaults(func=cmd_evaluate)
     return parser
 
 

@@ -1,0 +1,336 @@
+"""The compared methods: temporal filters (fixed, test-tuned) and models fitted on training
+motion (the seed's PCA / KPCA / GKPCA, scikit-learn's KernelPCA, the new default).
+
+Temporal filters never see training data. "Test-tuned" filters pick, per noisy test clip, the
+grid value whose output is closest (pose MSE) to the clip's clean version: a best case for
+them that no user has. The Winter-cutoff Butterworth is the biomechanics default (order 2,
+cutoff by Winter's residual analysis); its cutoff is also on the tuned Butterworth's grid.
+
+The seed's models are tuned the way ``gkpca reproduce`` tunes them
+(:func:`gkpca.experiments._tune_all`: held-out blocks of the training motion, synthetic noise
+at the tested level, so they are told the true noise level), then refitted on all the training
+frames. The new default (:class:`gkpca.MotionDenoiser`) is fitted once per training set and
+is told nothing about the noise.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .. import experiments
+from .._base import mean_squared_error, median_distance
+from ..tuning import tune_levels
+from .protocol import Config, TrainSet
+
+__all__ = [
+    "FILTERS",
+    "MODELS",
+    "DEFAULT",
+    "TUNED_FILTERS",
+    "temporal_outputs",
+    "ModelBank",
+]
+
+#: The new default's row name.
+DEFAULT = "MotionDenoiser (new default)"
+#: Rows of the temporal methods, in table order.
+FILTERS = (
+    "Butterworth (Winter)",
+    "Butterworth (test-tuned)",
+    "Savitzky-Golay (test-tuned)",
+    "Gaussian (test-tuned)",
+    "RTS smoother",
+)
+#: The test-tuned filters (the targets compare the new default with the best of them).
+TUNED_FILTERS = FILTERS[1:4]
+#: Rows of the fitted models, in table order.
+MODELS = ("PCA", "scikit-learn KernelPCA", "KPCA", "GKPCA (30%)", DEFAULT)
+
+
+# --------------------------------------------------------------------------- temporal
+def _temporal() -> Any:
+    """``gkpca.temporal`` (branch temporal), or the TEMPORARY scipy stand-in below."""
+    try:
+        from .. import temporal  # type: ignore[attr-defined]
+
+        return temporal
+    except ImportError:
+        return _ScipyStandIn
+
+
+class _ScipyStandIn:
+    """TEMPORARY stand-in for ``gkpca.temporal`` until branch temporal is merged (scipy;
+    deleted after the merge). Same signatures as the engine's."""
+
+    @staticmethod
+    def butterworth(X: Any, fps: float, cutoff: Any = "auto", order: int = 2) -> Any:
+        from scipy.signal import butter, filtfilt
+
+        if cutoff == "auto":
+            cutoff = _ScipyStandIn.winter_cutoff(X, fps, order)
+        b, a = butter(order, float(cutoff) / (fps / 2.0))
+        return filtfilt(b, a, X, axis=0)
+
+    @staticmethod
+    def winter_cutoff(X: Any, fps: float, order: int = 2) -> float:
+        A = np.asarray(X, dtype=float)
+        fcs = np.arange(0.5, 0.4 * fps, 0.5)
+        res = np.array(
+            [np.sqrt(np.mean((A - _ScipyStandIn.butterworth(A, fps, f, order)) ** 2)) for f in fcs]
+        )
+        tail = fcs >= 0.5 * fcs[-1]
+        slope, icpt = np.polyfit(fcs[tail], res[tail], 1)
+        ok = np.flatnonzero(res <= max(icpt, 0.0))
+        return float(fcs[ok[0]] if ok.size else fcs[-1])
+
+    @staticmethod
+    def savgol(X: Any, window_length: int, polyorder: int = 3) -> Any:
+        from scipy.signal import savgol_filter
+
+        return savgol_filter(X, window_length, polyorder, axis=0)
+
+    @staticmethod
+    def gaussian(X: Any, sigma: float) -> Any:
+        from scipy.ndimage import gaussian_filter1d
+
+        return gaussian_filter1d(np.asarray(X, dtype=float), sigma, axis=0, mode="nearest")
+
+
+@dataclass
+class Output:
+    """A method's de-noised poses and what it chose."""
+
+    poses: NDArray[np.float64]
+    params: str = ""
+    seconds: float = float("nan")
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+def _best(
+    noisy: NDArray[np.float64],
+    clean: NDArray[np.float64],
+    apply: Callable[[Any], NDArray[np.float64]],
+    grid: list[Any],
+    fmt: Callable[[Any], str],
+) -> tuple[Output, list[tuple[Any, float]]]:
+    """The grid value whose output is closest to the clean clip (ties: the first)."""
+    tried: list[tuple[Any, float, NDArray[np.float64]]] = []
+    for g in grid:
+        Z = np.asarray(apply(g), dtype=float)
+        tried.append((g, mean_squared_error(clean, Z), Z))
+    g, _, Z = min(tried, key=lambda t: t[1])
+    return Output(Z, fmt(g)), [(t[0], t[1]) for t in tried]
+
+
+def temporal_outputs(
+    noisy: NDArray[np.float64], clean: NDArray[np.float64], fps: float, config: Config
+) -> tuple[dict[str, Output], dict[str, list[tuple[Any, float]]]]:
+    """Every temporal method's output on one noisy clip; also each tuned filter's grid scores.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> t = np.linspace(0, 4 * np.pi, 240)
+    >>> clean = np.c_[np.sin(t), np.cos(t)]
+    >>> noisy = clean + np.random.default_rng(0).normal(0, 0.1, clean.shape)
+    >>> out, grids = temporal_outputs(noisy, clean, 120.0, Config())
+    >>> sorted(out) == sorted(FILTERS) or "RTS smoother" not in out
+    True
+    """
+    T = _temporal()
+    n = noisy.shape[0]
+    out: dict[str, Output] = {}
+    grids: dict[str, list[tuple[Any, float]]] = {}
+    winter = float(T.winter_cutoff(noisy, fps, order=2))
+    out["Butterworth (Winter)"] = Output(
+        np.asarray(T.butterworth(noisy, fps, cutoff=winter, order=2), dtype=float),
+        f"cutoff={winter:.3g} Hz",
+    )
+    cut = sorted({c for c in config.butterworth_cutoffs if c < 0.45 * fps} | {winter})
+    out["Butterworth (test-tuned)"], grids["Butterworth (test-tuned)"] = _best(
+        noisy,
+        clean,
+        lambda c: T.butterworth(noisy, fps, cutoff=float(c), order=2),
+        cut,
+        lambda c: f"cutoff={c:.3g} Hz",
+    )
+    po = config.savgol_polyorder
+    wins = [w for w in config.savgol_windows if po < w <= n and w % 2 == 1]
+    out["Savitzky-Golay (test-tuned)"], grids["Savitzky-Golay (test-tuned)"] = _best(
+        noisy,
+        clean,
+        lambda w: T.savgol(noisy, int(w), polyorder=po),
+        wins,
+        lambda w: f"window={w}, polyorder={po}",
+    )
+    out["Gaussian (test-tuned)"], grids["Gaussian (test-tuned)"] = _best(
+        noisy,
+        clean,
+        lambda s: T.gaussian(noisy, float(s)),
+        list(config.gaussian_sigmas),
+        lambda s: f"sigma={s:g} frames",
+    )
+    if hasattr(T, "rts_smooth"):
+        Z = np.asarray(T.rts_smooth(noisy, fps), dtype=float)
+        out["RTS smoother"] = Output(Z, "noise and process std estimated")
+    return out, grids
+
+
+# --------------------------------------------------------------------------- models
+def _motion_denoiser() -> Any:
+    """``gkpca.MotionDenoiser`` (branch auto), or None before it is merged."""
+    import gkpca
+
+    return getattr(gkpca, "MotionDenoiser", None)
+
+
+class ModelBank:
+    """The models fitted on one training set: per noise level for the seed-style ones (told
+    the level), once for the new default.
+
+    Parameters
+    ----------
+    train : TrainSet
+    config : Config
+    index : int
+        The training set's number (derives the tuners' seeds).
+    log : callable
+        Progress lines.
+    """
+
+    def __init__(self, train: TrainSet, config: Config, index: int, log: Any) -> None:
+        self.train = train
+        self.config = config
+        self.notes: list[str] = []
+        self.fit_seconds: dict[str, float] = {}
+        X = train.poses
+        self.stds = [lv * train.sd for lv in config.levels]
+        exp = experiments.Config(
+            noise_levels=tuple(config.levels),
+            moderate_level=config.levels[0],
+            gkpca_fraction=config.gkpca_fraction,
+            n_splits=config.n_splits,
+            max_eval_frames=config.max_eval_frames,
+            sigma_factors=config.sigma_factors,
+            k_values=config.k_values,
+            seed=config.seed,
+        )
+        trial = experiments.Trial(train.key, X, X[:1], train.label, "")
+        t0 = time.perf_counter()
+        self.seed_models, _, _ = experiments._tune_all(trial, exp, log, 100 + index)
+        self.fit_seconds["seed models (PCA, KPCA, GKPCA), all levels"] = time.perf_counter() - t0
+        self.sklearn = self._fit_sklearn(X, index, log)
+        self.default = None
+        self.default_fit_seconds = float("nan")
+        MD = _motion_denoiser()
+        if MD is None:
+            self.notes.append(
+                "gkpca.MotionDenoiser is not available (branch auto not merged): its rows are "
+                "missing and its targets are n/a."
+            )
+        else:
+            log(f"{train.key}: fitting {MD.__name__} on {X.shape[0]} frames")
+            t0 = time.perf_counter()
+            self.default = MD(fps=train.fps).fit(X)
+            self.default_fit_seconds = time.perf_counter() - t0
+            log(f"{train.key}: {MD.__name__} fitted in {self.default_fit_seconds:.1f} s")
+
+    def _fit_sklearn(self, X: NDArray[np.float64], index: int, log: Any) -> list[Any] | None:
+        try:
+            import sklearn  # noqa: F401
+        except ImportError:
+            self.notes.append("scikit-learn is not installed: its KernelPCA rows are skipped.")
+            return None
+        c = self.config
+        med = median_distance(X)
+        grid = {
+            "gamma": [1.0 / (2.0 * (f * med) ** 2) for f in c.sklearn_sigma_factors],
+            "alpha": list(c.sklearn_alphas),
+            "n_components": [k for k in c.sklearn_k_values if k < X.shape[0]] or [8],
+        }
+        t0 = time.perf_counter()
+        log(f"{self.train.key}: tuning scikit-learn KernelPCA")
+        with _one_blas_thread():
+            models = tune_levels(
+                experiments._SklearnKPCA(),
+                X,
+                self.stds,
+                grid,
+                c.n_splits,
+                experiments._derive(c.seed, 17, 200 + index),
+                max_eval_frames=c.max_eval_frames,
+            )
+        self.fit_seconds["scikit-learn KernelPCA, all levels"] = time.perf_counter() - t0
+        return models
+
+    def outputs(self, noisy: NDArray[np.float64], li: int) -> dict[str, Output]:
+        """Every model's output on one noisy clip at level index ``li``."""
+        out: dict[str, Output] = {}
+        for name, key in (("PCA", "PCA"), ("KPCA", "KPCA"), ("GKPCA (30%)", "GKPCA")):
+            est = self.seed_models[key][li]
+            out[name] = _run(est, noisy, _seed_params(est, self.train.poses))
+        if self.sklearn is not None:
+            est = self.sklearn[li]
+            with _one_blas_thread():
+                out["scikit-learn KernelPCA"] = _run(
+                    est, noisy, experiments._params_text(est.best_params_)
+                )
+        if self.default is not None:
+            o = _run(self.default, noisy, "")
+            info = getattr(self.default, "denoise_info_", None)
+            o.params = _info_text(info)
+            o.extra = {
+                "noise_estimate": _mean(getattr(info, "noise_std", None)),
+                "n_fallback": getattr(info, "n_fallback", ""),
+            }
+            out[DEFAULT] = o
+        return out
+
+
+def _one_blas_thread() -> Any:
+    """One BLAS thread for scikit-learn: on a shared 2-core machine its threaded dense
+    eigensolver runs about 15 times slower than single-threaded."""
+    from threadpoolctl import threadpool_limits
+
+    return threadpool_limits(limits=1)
+
+
+def _run(est: Any, noisy: NDArray[np.float64], params: str) -> Output:
+    t0 = time.perf_counter()
+    Z = np.asarray(est.denoise(noisy), dtype=float)
+    return Output(Z, params, time.perf_counter() - t0)
+
+
+def _seed_params(est: Any, X: NDArray[np.float64]) -> str:
+    d = experiments._describe(est, X)
+    parts = [f"k={d['n_components']}"]
+    if d["sigma_factor"] != "":
+        parts.append(f"sigma={d['sigma_factor']:.3g} x median")
+    if d["n_basis"] != "":
+        parts.append(f"M={d['n_basis']}")
+    return ", ".join(parts)
+
+
+def _mean(v: Any) -> Any:
+    if v is None:
+        return ""
+    return float(np.mean(np.asarray(v, dtype=float)))
+
+
+def _info_text(info: Any) -> str:
+    if info is None:
+        return ""
+    parts = []
+    setting = getattr(info, "setting", None)
+    if setting is not None:
+        parts.append(str(setting))
+    nf = getattr(info, "n_fallback", None)
+    if nf is not None:
+        parts.append(f"{nf} frames fell back")
+    return "; ".join(parts)

@@ -84,11 +84,11 @@ class Config:
     n_splits: int = 3
     max_eval_frames: int | None = 100
     sigma_factors: tuple[float, ...] = (0.5, 1.0, 2.0, 4.0)
-    k_values: tuple[int, ...] = (8, 16, 32, 64, 128, 256)
+    k_values: tuple[int, ...] = (8, 16, 32, 64, 128, 256, 512)
     gkpca_fraction: float = 0.3
     sklearn_sigma_factors: tuple[float, ...] = (1.0, 2.0)
-    sklearn_alphas: tuple[float, ...] = (1e-3, 1e-1)
-    sklearn_k_values: tuple[int, ...] = (32, 128)
+    sklearn_alphas: tuple[float, ...] = (1e-5, 1e-4, 1e-3)
+    sklearn_k_values: tuple[int, ...] = (128, 256)
     butterworth_cutoffs: tuple[float, ...] = (
         0.5, 0.75, 1.0, 1.5, 2.0, 2.5, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 10.0, 12.0, 15.0, 20.0,
         25.0, 30.0, 40.0,

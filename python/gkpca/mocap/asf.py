@@ -11,7 +11,8 @@ Conventions (see ``docs/mocap.md``):
   bone points along its ``direction`` (global frame) with its ``length``.
 * Angles are in the ASF ``:units angle`` (``deg`` default, or ``rad``), unless
   the AMC header says ``:DEGREES`` or ``:RADIANS``. Lengths stay in file units
-  (``:units length`` is recorded in ``Skeleton.units``, not applied).
+  (``:units length L`` is recorded in ``Skeleton.units`` and gives
+  ``Skeleton.unit_mm = 25.4 / L``, the CMU inch convention; not applied).
 * Root translation: the AMC ``TX TY TZ`` values are the root's world position;
   axes without a translation dof use the root ``position``.
 """
@@ -29,6 +30,7 @@ from numpy.typing import NDArray
 
 from .bvh import read_text
 from .errors import MocapFormatError
+from .rig import asf_unit_mm
 from .rotations import euler_to_matrix
 from .skeleton import Skeleton
 
@@ -147,6 +149,7 @@ def parse_asf(text: str, path: str = "<string>") -> AsfSkeleton:
     section = ""
     angle_unit = "deg"
     length_unit = ""
+    length_mm: float | None = None
     root_order: tuple[str, ...] | None = None
     root_axis = "XYZ"
     root_position = np.zeros(3)
@@ -185,7 +188,7 @@ def parse_asf(text: str, path: str = "<string>") -> AsfSkeleton:
                     raise MocapFormatError(path, no, f"unknown angle unit {words[1]!r}")
                 angle_unit = unit
             elif key == "length":
-                _floats(path, no, words[1:], 1, "length unit")
+                length_mm = asf_unit_mm(float(_floats(path, no, words[1:], 1, "length unit")[0]))
                 length_unit = f"ASF length unit (:units length {words[1]})"
         elif section == ":root":
             if key == "order":
@@ -355,7 +358,9 @@ def parse_asf(text: str, path: str = "<string>") -> AsfSkeleton:
         raise MocapFormatError(
             path, None, "a bone name collides with a generated '<bone>_end' name"
         )
-    sk = Skeleton(names, parents, np.array(offsets), ends, channels, units=length_unit)
+    sk = Skeleton(
+        names, parents, np.array(offsets), ends, channels, units=length_unit, unit_mm=length_mm
+    )
     to_rad = math.pi / 180.0 if angle_unit == "deg" else 1.0
     frames: dict[str, NDArray[np.float64]] = {
         "root": _axis_matrix(root_orientation * to_rad, root_axis)

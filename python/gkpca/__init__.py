@@ -22,6 +22,7 @@ from ._base import DenoiseInfo, check_array, mean_squared_error, median_distance
 from ._estimators import KernelPCADenoiser, PCADenoiser
 from ._greedy import GreedyKernelPCADenoiser, GreedySelection, greedy_select
 from ._io import load, save
+from ._motion_denoiser import MotionDenoiseInfo, MotionDenoiser
 from .exceptions import InputError, NotFittedError, NumericalError
 from .tuning import tune, tune_levels
 
@@ -33,6 +34,8 @@ __all__ = [
     "GreedySelection",
     "InputError",
     "KernelPCADenoiser",
+    "MotionDenoiseInfo",
+    "MotionDenoiser",
     "NotFittedError",
     "NumericalError",
     "PCADenoiser",

@@ -60,6 +60,9 @@ def _registry() -> dict[str, type]:
         reg["GreedyKernelPCADenoiser"] = GreedyKernelPCADenoiser
     except ImportError:  # pragma: no cover - during development only
         pass
+    from ._motion_denoiser import MotionDenoiser
+
+    reg["MotionDenoiser"] = MotionDenoiser
     return reg
 
 

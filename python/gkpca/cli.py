@@ -239,15 +239,20 @@ def cmd_fit(args: argparse.Namespace) -> int:
         raise CommandError(
             f"--window {args.window} is longer than the training motion ({len(X)} frames)"
         )
-    est = _make_estimator(
-        args.method,
-        args.n_components,
-        args.sigma,
-        args.fraction,
-        window=args.window,
-        preimage=args.preimage,
-        preimage_lambda=args.preimage_lambda,
-    )
+    if args.method == "auto":
+        from ._motion_denoiser import cli_estimator
+
+        est = cli_estimator(args, motions[0].fps, CommandError)
+    else:
+        est = _make_estimator(
+            args.method,
+            args.n_components,
+            args.sigma,
+            args.fraction,
+            window=args.window,
+            preimage=args.preimage,
+            preimage_lambda=args.preimage_lambda,
+        )
     with Progress(
         1, f"fitting {args.method} on {len(X)} poses x {X.shape[1]}", enabled=not args.quiet
     ) as bar:
@@ -271,7 +276,11 @@ def cmd_denoise(args: argparse.Namespace) -> int:
             f"model {args.model} was trained on {expected}-value poses, "
             f"{args.input} gives {X.shape[1]} (a different skeleton?)"
         )
-    Z = _denoise_chunked(est, X, "de-noising", args.quiet)
+    if type(est).__name__ == "MotionDenoiser":  # the whole motion: noise, temporal stage
+        Z = est.denoise(X)
+        print(f"gkpca: {est.denoise_info_.summary()}", file=sys.stderr)
+    else:
+        Z = _denoise_chunked(est, X, "de-noising", args.quiet)
     motion.with_poses(Z, twist=args.twist).save(out)
     if not args.quiet:
         print(f"wrote {out}", file=sys.stderr)
@@ -502,9 +511,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("-o", "--output", required=True, metavar="MODEL", help="model file to write")
     p.add_argument(
         "--method",
-        choices=("pca", "kpca", "gkpca"),
-        default="gkpca",
-        help="de-noiser (default gkpca)",
+        choices=("auto", "pca", "kpca", "gkpca"),
+        default="auto",
+        help="de-noiser (default auto: MotionDenoiser, tuned over noise levels, no noise "
+        "level needed)",
     )
     p.add_argument(
         "--n-components",

@@ -1,0 +1,117 @@
+"""MotionDenoiser on real CMU walks, as users judge it (issue 17, item 4).
+
+Fitted on the walking trial 35_01 (BVH, and the AMC for the AMC test), it de-noises another
+trial of the same subject (35_02.bvh) and other subjects' walks (07_01.bvh, 02_02.amc) with
+Gaussian noise of 0.02-1 x the training poses' mean per-coordinate sd. Reported per clip and
+level: MSE per frame (the seed's C) of the noisy input, of a zero-lag Butterworth low-pass
+(order 2) with the best cutoff for that clip (tuned on the test clip itself: a best case), and
+of MotionDenoiser; fit time (tuning included) and de-noising throughput.
+
+    GKPCA_DATA=/work/shared/data .venv/bin/python bench/motion_denoiser.py [--quick]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+import gkpca
+from gkpca import mocap
+from gkpca._motion_denoiser import _lowpass
+
+LEVELS = (0.02, 0.05, 0.1, 0.25, 0.5, 1.0)
+CUTOFFS = (1, 1.5, 2, 3, 4, 5, 6, 8, 10, 12, 15, 20, 25, 30, 40)
+CASES = (
+    ("35_01.bvh", ("35_02.bvh", "07_01.bvh")),
+    ("35_01.amc", ("02_02.amc",)),
+)
+
+
+def mse(a: np.ndarray, b: np.ndarray) -> float:
+    return float(np.mean(np.sum((a - b) ** 2, axis=1)))
+
+
+def best_butterworth(noisy: np.ndarray, clean: np.ndarray, fps: float) -> tuple[float, float]:
+    best = (np.inf, 0.0)
+    for c in CUTOFFS:
+        if c < 0.45 * fps:
+            best = min(best, (mse(clean, _lowpass(noisy, fps, c)), float(c)))
+    return best
+
+
+def run(data: Path, seed: int, out=sys.stdout) -> list[dict]:
+    rows = []
+    for train_name, tests in CASES:
+        train = mocap.load(data / train_name)
+        X = train.poses
+        sd = float(np.mean(np.std(X, axis=0)))
+        t0 = time.perf_counter()
+        est = gkpca.MotionDenoiser(fps=train.fps).fit(X)
+        fit_s = time.perf_counter() - t0
+        print(
+            f"# fit on {train_name}: {len(X)} frames x {X.shape[1]}, {fit_s:.1f} s "
+            f"(load {os.getloadavg()[0]:.1f})",
+            file=out,
+            flush=True,
+        )
+        for test_name in tests:
+            clean = mocap.load(data / test_name).poses
+            for li, lv in enumerate(LEVELS):
+                rng = np.random.default_rng(seed + li)
+                noisy = clean + rng.normal(0.0, lv * sd, clean.shape)
+                t1 = time.perf_counter()
+                Z = est.denoise(noisy)
+                dt = time.perf_counter() - t1
+                info = est.denoise_info_
+                bw, bc = best_butterworth(noisy, clean, train.fps)
+                e_noisy, e_md = mse(clean, noisy), mse(clean, Z)
+                row = {
+                    "train": train_name,
+                    "test": test_name,
+                    "level": lv,
+                    "noisy": e_noisy,
+                    "butterworth": bw,
+                    "cutoff": bc,
+                    "auto": e_md,
+                    "auto/noisy": e_md / e_noisy,
+                    "auto/bw": e_md / bw,
+                    "est_level": info.noise_level / (lv * sd),
+                    "stage": info.setting["stage"],
+                    "alpha": info.setting["alpha"],
+                    "n_fallback": info.n_fallback,
+                    "frames/s": len(noisy) / dt,
+                    "fit_s": fit_s,
+                }
+                rows.append(row)
+                print(
+                    f"| {train_name} | {test_name} | {lv} | {e_noisy:.4g} | {bw:.4g} ({bc:g} Hz) "
+                    f"| {e_md:.4g} | {e_md / e_noisy:.3f} | {e_md / bw:.3f} | "
+                    f"{row['est_level']:.2f} | {row['stage']} a={row['alpha']:.2f} "
+                    f"tau={info.setting['tau']} | {info.n_fallback}/{len(noisy)} | "
+                    f"{row['frames/s']:.0f} |",
+                    file=out,
+                    flush=True,
+                )
+    return rows
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--data", default=os.environ.get("GKPCA_DATA", "../shared/data"))
+    ap.add_argument("--seed", type=int, default=0)
+    args = ap.parse_args()
+    print(
+        "| train | test | level | noisy | best Butterworth | MotionDenoiser | /noisy | /BW | "
+        "est/true noise | setting | fallback | frames/s |"
+    )
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+    run(Path(args.data) / "cmu", args.seed)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,562 @@
+"""``MotionDenoiser``: the default de-noiser. It needs no noise level and is built never to
+make motion worse.
+
+At ``fit`` (clean motion, frames × values) it tunes once over a ladder of noise levels
+(:data:`LEVELS` × the training poses' mean per-coordinate sd): per rung it picks, by
+validation on held-out contiguous blocks of the training motion with synthetic noise (models
+fitted on the rest), the Butterworth cutoff of the temporal stage alone, and the kernel
+setting (window, sigma, k, the pre-image's ``preimage_lambda``, an optional Butterworth stage
+after it); it calibrates per rung the feature-space distance above which a frame is "unlike the
+training motion", and refits the chosen kernel models (greedy KPCA, at most ``n_basis`` basis
+samples) on all the training motion.
+
+At ``denoise`` it
+
+1. estimates the input's per-coordinate noise std (:func:`gkpca.estimate_noise`) and takes the
+   rung nearest to its RMS (log scale);
+2. normalises bone lengths: every 3-block of the pose vector is a bone vector; the input's
+   blocks are scaled to the training skeleton's median lengths, and the input's own lengths
+   are restored on output (the scale undone, optionally every output bone projected back onto
+   the input's length);
+3. runs the rung's candidates: the temporal stage alone, the kernel setting, the kernel setting
+   with its temporal stage after; frames whose feature-space distance exceeds the calibrated
+   threshold fall back to the temporal stage;
+4. guards every frame: the correction is shrunk to ``tau`` times the radius the estimated noise
+   explains, ``sqrt(sum_j sigma_j^2)`` (a discrepancy-principle guard, ``tau`` in :data:`TAUS`);
+5. blends toward the input: ``x + alpha (g(x) - x)``. ``alpha`` and the choice among the
+   candidates (and ``tau`` and the bone projection) minimise Stein's unbiased risk estimate of
+   the error, ``SURE = |g - x|^2 - S + 2 sum sigma_j^2 dg_j/dx_j`` (``S`` = the noisy input's
+   expected error), with the divergence by one Monte-Carlo probe (Ramani et al. 2008). The
+   identity (``alpha = 0``) has SURE = S, so the chosen setting's estimated error is never
+   above the noisy input's: the estimate is unbiased for Gaussian noise of the estimated std.
+
+Examples
+--------
+>>> import numpy as np, gkpca
+>>> t = np.arange(600) / 120.0
+>>> X = np.c_[np.cos(2 * t), np.sin(2 * t), np.cos(4 * t), np.sin(3 * t), t * 0, np.cos(t)]
+>>> est = gkpca.MotionDenoiser(fps=120).fit(X)
+>>> noisy = X + np.random.default_rng(0).normal(0, 0.05, X.shape)
+>>> Z = est.denoise(noisy)
+>>> bool(gkpca.mean_squared_error(Z, X) < gkpca.mean_squared_error(noisy, X))
+True
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ._base import check_array, check_float, check_int, check_n_jobs, median_distance
+from ._estimators import _Persistent
+from ._greedy import GreedyKernelPCADenoiser
+from ._windows import stack_windows, window_counts
+from .exceptions import InputError
+
+__all__ = ["MotionDenoiser", "MotionDenoiseInfo", "LEVELS"]
+
+#: The noise ladder, as multiples of the training poses' mean per-coordinate sd.
+LEVELS: tuple[float, ...] = (0.01, 0.02, 0.05, 0.1, 0.2, 0.35, 0.5, 0.75, 1.0, 1.5)
+#: Temporal windows of the kernel stage (those longer than a quarter of a block are dropped).
+WINDOWS: tuple[int, ...] = (1, 3, 5)
+#: Kernel widths, as multiples of the median distance between training samples (windows).
+SIGMA_FACTORS: tuple[float, ...] = (0.5, 1.0, 2.0)
+#: Feature-space axes searched (clipped to the basis).
+K_LADDER: tuple[int, ...] = (8, 16, 32, 64, 128, 256)
+#: Regularised pre-image weights searched (0: the seed's fixed point).
+LAMBDAS: tuple[float, ...] = (0.0,)
+#: Butterworth cutoffs of the temporal stage alone, as fractions of the frame rate.
+CUTOFF_FRACTIONS: tuple[float, ...] = (0.0125, 0.018, 0.025, 0.035, 0.05, 0.07, 0.1, 0.15, 0.22)
+#: Butterworth cutoffs after the kernel stage (fractions of the frame rate).
+AFTER_FRACTIONS: tuple[float, ...] = (0.035, 0.05, 0.07, 0.1, 0.15)
+#: Guard radii searched, in units of the radius the estimated noise explains.
+TAUS: tuple[float, ...] = (1.0, 1.25, 1.5, 2.0)
+#: Fallback threshold: this factor times the 99th percentile of the held-out frames'
+#: feature-space distance at the rung's noise level.
+FALLBACK_FACTOR = 2.0
+FALLBACK_QUANTILE = 0.99
+#: Monte-Carlo SURE probe size, relative to the noise std.
+SURE_EPS = 0.05
+#: Frames a motion needs for ``denoise`` (noise estimation and the temporal stage).
+MIN_FRAMES = 8
+#: Butterworth order of the temporal stage.
+ORDER = 2
+
+
+def _temporal() -> Any:
+    try:  # the engine's temporal stage (branch ``temporal``)
+        from . import temporal
+
+        return temporal.butterworth
+    except ImportError:  # pragma: no cover - until the temporal branch is merged
+        from ._temporal_standin import butterworth
+
+        return butterworth
+
+
+def _noise_estimator() -> Any:
+    try:
+        from ._noise import estimate_noise
+    except ImportError:  # pragma: no cover - until the temporal branch is merged
+        from ._temporal_standin import estimate_noise
+    return estimate_noise
+
+
+def _lowpass(X: NDArray[np.float64], fps: float, cutoff: float) -> NDArray[np.float64]:
+    return np.asarray(_temporal()(X, fps, cutoff=float(cutoff), order=ORDER), dtype=np.float64)
+
+
+def _mse(A: NDArray[np.float64], B: NDArray[np.float64]) -> float:
+    return float(np.mean(np.sum((A - B) ** 2, axis=1)))
+
+
+# ---------------------------------------------------------------------------- bones
+def bone_lengths(
+    X: NDArray[np.float64], noise_std: NDArray[np.float64] | None = None
+) -> NDArray[np.float64]:
+    """Length of every bone (3-block of the pose vector): the median over frames; with
+    ``noise_std`` (per coordinate) the noise's share ``sum sigma^2`` is taken out of the
+    squared length first.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> bone_lengths(np.array([[3.0, 4.0, 0.0, 0.0, 0.0, 1.0]]))
+    array([5., 1.])
+    """
+    n, d = X.shape
+    sq = np.sum(X.reshape(n, d // 3, 3) ** 2, axis=2)
+    if noise_std is None:
+        return np.asarray(np.sqrt(np.median(sq, axis=0)))
+    share = np.sum(np.asarray(noise_std).reshape(d // 3, 3) ** 2, axis=1)
+    return np.asarray(np.sqrt(np.maximum(np.median(sq, axis=0) - share, 0.0)))
+
+
+def _project_lengths(Z: NDArray[np.float64], lengths: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Every bone vector of ``Z`` rescaled to ``lengths`` (bones of length 0 left as they are)."""
+    n, d = Z.shape
+    B = Z.reshape(n, d // 3, 3)
+    norm = np.sqrt(np.sum(B * B, axis=2))
+    ok = (norm > 0) & (lengths[None, :] > 0)
+    f = np.where(ok, lengths[None, :] / np.maximum(norm, 1e-300), 1.0)
+    return np.asarray((B * f[:, :, None]).reshape(n, d))
+
+
+# ---------------------------------------------------------------------------- info
+@dataclass(frozen=True, repr=False)
+class MotionDenoiseInfo:
+    """What the last :meth:`MotionDenoiser.denoise` call estimated and did.
+
+    Attributes
+    ----------
+    noise_std : ndarray of shape (n_values,)
+        The estimated per-coordinate noise std of the input.
+    noise_level : float
+        Its RMS over coordinates (what picks the rung).
+    setting : dict
+        The setting applied: ``stage`` (``"temporal"``, ``"kernel"`` or
+        ``"kernel+temporal"``), ``rung`` (the ladder's noise std), the kernel's ``window``,
+        ``sigma``, ``n_components``, ``preimage_lambda``, the Butterworth ``cutoff_hz`` of the
+        temporal stage alone and ``after_cutoff_hz`` after the kernel, the guard's ``tau``,
+        ``bone_projection``, the blend ``alpha`` toward the de-noised motion (0: the input).
+    fallback : ndarray of bool, shape (n_frames,)
+        Frames unlike the training motion (feature-space distance above the calibrated
+        threshold): de-noised by the temporal stage instead of the kernel.
+    n_fallback : int
+    bone_scale : ndarray of shape (n_values // 3,) or None
+        The factors the input's bones were scaled by (training length / input length).
+    risk : float
+        Estimated mean squared error per frame of the output (SURE).
+    risk_noisy : float
+        The noisy input's expected error per frame, ``sum_j noise_std_j^2``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> info = MotionDenoiseInfo(np.full(3, 0.1), 0.1, {"stage": "temporal", "alpha": 1.0},
+    ...                          np.zeros(5, bool), 0, None, 0.01, 0.03)
+    >>> info
+    MotionDenoiseInfo(noise_level=0.1, stage='temporal', alpha=1, n_fallback=0/5)
+    """
+
+    noise_std: NDArray[np.float64]
+    noise_level: float
+    setting: dict[str, Any]
+    fallback: NDArray[np.bool_]
+    n_fallback: int
+    bone_scale: NDArray[np.float64] | None = None
+    risk: float = float("nan")
+    risk_noisy: float = float("nan")
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    def __repr__(self) -> str:
+        s = self.setting
+        return (
+            f"MotionDenoiseInfo(noise_level={self.noise_level:.4g}, stage={s.get('stage')!r}, "
+            f"alpha={s.get('alpha', float('nan')):.3g}, "
+            f"n_fallback={self.n_fallback}/{self.fallback.size})"
+        )
+
+    def summary(self) -> str:
+        """One line for people: noise, setting, fallback (what ``gkpca denoise`` prints)."""
+        s = self.setting
+        parts = [f"stage {s.get('stage')}"]
+        if s.get("stage") != "temporal":
+            parts.append(
+                f"window {s.get('window')}, sigma {s.get('sigma', 0):.4g}, "
+                f"k {s.get('n_components')}, lambda {s.get('preimage_lambda')}"
+            )
+            if s.get("after_cutoff_hz") and s.get("stage") == "kernel+temporal":
+                parts.append(f"then Butterworth {s['after_cutoff_hz']:.3g} Hz")
+        else:
+            parts.append(f"Butterworth {s.get('cutoff_hz', 0):.3g} Hz")
+        parts.append(f"guard tau {s.get('tau')}")
+        parts.append(f"blend alpha {s.get('alpha', 0):.3f}")
+        if s.get("bone_projection"):
+            parts.append("bone lengths projected")
+        return (
+            f"estimated noise std {self.noise_level:.4g} (rung {s.get('rung', 0):.4g}); "
+            f"{'; '.join(parts)}; {self.n_fallback} of {self.fallback.size} frames fell back "
+            f"to the temporal stage; estimated error {self.risk:.4g} (noisy {self.risk_noisy:.4g})"
+        )
+
+
+# ---------------------------------------------------------------------------- estimator
+class MotionDenoiser(_Persistent):
+    """The default de-noiser: tuned once over a ladder of noise levels, it estimates the
+    input's noise, normalises bone lengths, guards every frame and falls back to a temporal
+    low-pass where the motion is unlike the training motion (see the module docs).
+
+    Parameters
+    ----------
+    fps : float or None, default=None
+        Frame rate of the motions (for the temporal stage's cutoffs in Hz); ``None``: 120
+        (the CMU capture rate). Stored in ``fps_``.
+    n_basis : int, default=500
+        Basis samples of each greedy KPCA model (fewer when the training motion is shorter).
+    n_splits : int, default=3
+        Held-out contiguous blocks of the tuning.
+    max_eval_frames : int, default=240
+        Frames of each block de-noised during tuning (a centred contiguous run).
+    normalize_bones : bool, default=True
+        Scale the input's bones to the training skeleton's lengths (pose vectors whose width is
+        a multiple of 3 only).
+    guard : bool, default=True
+        Shrink each frame's correction to what the estimated noise explains.
+    fallback : bool, default=True
+        Frames far from the training motion in feature space take the temporal stage.
+    random_state : int, default=0
+        Seed of the synthetic tuning noise, of the selections and of the SURE probe.
+    n_jobs : int or None, default=None
+        Threads of the engine (results do not depend on it).
+
+    Attributes
+    ----------
+    fps_ : float
+    n_features_in_ : int
+    train_sd_ : float
+        Mean per-coordinate sd of the training poses (the ladder's unit).
+    rungs_ : list of dict
+        Per noise level of the ladder: ``noise_std``, the temporal stage's ``cutoff_hz`` and
+        validation ``mse_temporal``, the kernel setting (``model``, ``window``, ``sigma``,
+        ``n_components``, ``preimage_lambda``, ``after_cutoff_hz``) and ``mse_kernel``,
+        ``mse_noisy``, and the fallback ``threshold``.
+    models_ : list of GreedyKernelPCADenoiser
+        The kernel models the rungs use, fitted on all of the training motion.
+    bone_lengths_ : ndarray or None
+        The training skeleton's median bone lengths.
+    fit_time_ : float
+        Seconds ``fit`` took, tuning included.
+    denoise_info_ : MotionDenoiseInfo
+        Set by :meth:`denoise`.
+    """
+
+    def __init__(
+        self,
+        fps: float | None = None,
+        n_basis: int = 500,
+        n_splits: int = 3,
+        max_eval_frames: int = 240,
+        normalize_bones: bool = True,
+        guard: bool = True,
+        fallback: bool = True,
+        random_state: int = 0,
+        n_jobs: int | None = None,
+    ) -> None:
+        self.fps = fps
+        self.n_basis = n_basis
+        self.n_splits = n_splits
+        self.max_eval_frames = max_eval_frames
+        self.normalize_bones = normalize_bones
+        self.guard = guard
+        self.fallback = fallback
+        self.random_state = random_state
+        self.n_jobs = n_jobs
+
+    # -- parameters ------------------------------------------------------------------------
+    def _check_params(self) -> dict[str, Any]:
+        fps = 120.0 if self.fps is None else check_float(self.fps, "fps", positive=True)
+        for name in ("normalize_bones", "guard", "fallback"):
+            if not isinstance(getattr(self, name), (bool, np.bool_)):
+                raise InputError(f"{name} must be True or False, got {getattr(self, name)!r}")
+        return {
+            "fps": fps,
+            "n_basis": check_int(self.n_basis, "n_basis", 2),
+            "n_splits": check_int(self.n_splits, "n_splits", 2),
+            "max_eval_frames": check_int(self.max_eval_frames, "max_eval_frames", 16),
+            "seed": check_int(self.random_state, "random_state", 0),
+            "n_jobs": check_n_jobs(self.n_jobs),
+        }
+
+    # -- fit -------------------------------------------------------------------------------
+    def fit(self, X: ArrayLike, y: object = None) -> MotionDenoiser:
+        """Tune over the noise ladder on the clean training motion ``X`` (frames × values, in
+        time order) and fit the kernel models."""
+        t0 = time.perf_counter()
+        p = self._check_params()
+        A = check_array(X)
+        n, d = A.shape
+        if n < 4 * p["n_splits"] or n < 2 * MIN_FRAMES:
+            raise InputError(
+                f"X has {n} frames (shape {A.shape}); MotionDenoiser needs at least "
+                f"{max(4 * p['n_splits'], 2 * MIN_FRAMES)} training frames to tune"
+            )
+        self.fps_ = p["fps"]
+        self.bone_lengths_ = bone_lengths(A) if (self.normalize_bones and d % 3 == 0) else None
+        sd = float(np.mean(np.std(A, axis=0)))
+        self.train_sd_ = sd if sd > 0 else 1.0
+        from ._tune_motion import tune_rungs
+
+        rungs, models = tune_rungs(A, self.train_sd_, p)
+        self.rungs_ = rungs
+        self.models_ = models
+        self.n_features_in_ = d
+        self.fit_time_ = time.perf_counter() - t0
+        return self
+
+    # -- denoise ---------------------------------------------------------------------------
+    def _rung(self, level: float) -> dict[str, Any]:
+        stds = np.array([r["noise_std"] for r in self.rungs_])
+        i = int(np.argmin(np.abs(np.log(stds) - np.log(max(level, 1e-300)))))
+        return dict(self.rungs_[i])
+
+    def denoise(self, X: ArrayLike, return_info: bool = False) -> Any:
+        """De-noise the motion ``X`` (frames × values, in time order); same shape.
+
+        The noise level is estimated from ``X``; ``denoise_info_`` reports it, the setting
+        used and the frames that fell back to the temporal stage.
+        """
+        A = self._check_input(X)
+        n, d = A.shape
+        if n < MIN_FRAMES:
+            raise InputError(
+                f"X has {n} frames (shape {A.shape}); MotionDenoiser needs at least "
+                f"{MIN_FRAMES} consecutive frames (the noise is estimated from the motion)"
+            )
+        p = self._check_params()
+        fps = self.fps_
+        sig = np.asarray(_noise_estimator()(A, fps=fps), dtype=np.float64).reshape(d)
+        sig = np.maximum(sig, 0.0)
+        level = float(np.sqrt(np.mean(sig**2)))
+        rung = self._rung(level)
+        radius = float(np.sqrt(np.sum(sig**2)))
+        S = n * radius**2
+        # bones: the input's own lengths, the scale to the training skeleton's
+        scale_cols = np.ones(d)
+        bone_scale = None
+        lin = None
+        if self.bone_lengths_ is not None:
+            lin = bone_lengths(A, sig)
+            lt = self.bone_lengths_
+            ok = (lt > 1e-12 * max(1.0, float(lt.max()))) & (lin > 0)
+            bone_scale = np.where(ok, lt / np.where(ok, lin, 1.0), 1.0)
+            scale_cols = np.repeat(bone_scale, 3)
+        model = self.models_[rung["model"]] if rung.get("model") is not None else None
+        k = rung.get("n_components")
+        # fallback mask, from the input itself (fixed for the SURE probe)
+        mask = np.zeros(n, dtype=bool)
+        if model is not None and self.fallback and n >= model.window_:
+            fse = model.feature_space_error(A * scale_cols, n_components=k)
+            w = int(model.window_)
+            per = np.zeros(n)
+            for j in range(w):
+                per[j : j + fse.size] += fse
+            per /= window_counts(n, w)
+            mask = per > rung["threshold"]
+        use_kernel = model is not None and n >= int(model.window_) and not mask.all()
+
+        def cores(x: NDArray[np.float64]) -> dict[str, NDArray[np.float64]]:
+            xn = x * scale_cols
+            out: dict[str, NDArray[np.float64]] = {}
+            t = _lowpass(xn, fps, rung["cutoff_hz"])
+            out["temporal"] = t
+            if use_kernel:
+                model.set_params(preimage_lambda=rung["preimage_lambda"])
+                z = model._denoise_prefix(xn, k)
+                z[mask] = t[mask]
+                out["kernel"] = z
+                if rung.get("after_cutoff_hz"):
+                    za = _lowpass(z, fps, rung["after_cutoff_hz"])
+                    za[mask] = t[mask]
+                    out["kernel+temporal"] = za
+            return {key: v / scale_cols for key, v in out.items()}
+
+        rng = np.random.default_rng(p["seed"])
+        probe = rng.standard_normal((n, d)) * sig[None, :]
+        eps = SURE_EPS
+        base = cores(A)
+        pert = cores(A + eps * probe)
+        taus = TAUS if self.guard else (np.inf,)
+        projections = (False, True) if lin is not None else (False,)
+        best: tuple[float, Any] | None = None
+        for stage in base:
+            for proj in projections:
+                g0, g1 = base[stage], pert[stage]
+                if proj:
+                    g0, g1 = _project_lengths(g0, lin), _project_lengths(g1, lin)
+                c0, c1 = g0 - A, g1 - (A + eps * probe)
+                for tau in taus:
+                    h0 = _shrink(c0, tau * radius)
+                    h1 = _shrink(c1, tau * radius)
+                    D = float(np.sum(h0 * h0))
+                    # divergence of g = x + h: n d + div h (weighted by sigma^2)
+                    W = S + float(np.sum(probe * (h1 - h0))) / eps
+                    alpha = 0.0 if D <= 0 else min(1.0, max(0.0, (S - W) / D))
+                    risk = alpha * alpha * D + S - 2.0 * alpha * (S - W)
+                    if best is None or risk < best[0] - 1e-12 * max(S, 1e-300):
+                        best = (risk, (stage, proj, tau, alpha, h0))
+        assert best is not None
+        risk, (stage, proj, tau, alpha, h0) = best
+        Z = A + alpha * h0
+        if alpha == 0.0:
+            stage = "input"
+        setting = {
+            "stage": stage,
+            "rung": float(rung["noise_std"]),
+            "window": rung.get("window"),
+            "sigma": rung.get("sigma"),
+            "n_components": k,
+            "preimage_lambda": rung.get("preimage_lambda"),
+            "cutoff_hz": float(rung["cutoff_hz"]),
+            "after_cutoff_hz": rung.get("after_cutoff_hz"),
+            "tau": float(tau),
+            "bone_projection": bool(proj),
+            "alpha": float(alpha),
+        }
+        if not use_kernel or stage in ("temporal", "input"):
+            fell = mask if use_kernel else np.ones(n, dtype=bool) & (model is not None)
+        else:
+            fell = mask
+        info = MotionDenoiseInfo(
+            noise_std=sig,
+            noise_level=level,
+            setting=setting,
+            fallback=np.asarray(fell, dtype=bool),
+            n_fallback=int(np.count_nonzero(fell)),
+            bone_scale=bone_scale,
+            risk=float(risk) / n,
+            risk_noisy=float(S) / n,
+        )
+        self.denoise_info_ = info
+        return (Z, info) if return_info else Z
+
+    # -- persistence -----------------------------------------------------------------------
+    def _state_arrays(self) -> dict[str, NDArray[Any]]:
+        out: dict[str, NDArray[Any]] = {}
+        if self.bone_lengths_ is not None:
+            out["bone_lengths"] = self.bone_lengths_
+        for i, m in enumerate(self.models_):
+            for key, a in m._state_arrays().items():
+                out[f"m{i}.{key}"] = a
+        return out
+
+    def _state_scalars(self) -> dict[str, Any]:
+        from ._io import _json_params
+
+        return {
+            "fps": self.fps_,
+            "train_sd": self.train_sd_,
+            "n_features": self.n_features_in_,
+            "fit_time": self.fit_time_,
+            "rungs": [_jsonable(r) for r in self.rungs_],
+            "models": [
+                {"params": _json_params(m), "scalars": m._state_scalars()} for m in self.models_
+            ],
+        }
+
+    def _restore(self, scalars: dict[str, Any], arrays: dict[str, NDArray[Any]]) -> None:
+        self.fps_ = float(scalars["fps"])
+        self.train_sd_ = float(scalars["train_sd"])
+        self.fit_time_ = float(scalars.get("fit_time", float("nan")))
+        self.bone_lengths_ = arrays.get("bone_lengths")
+        models = []
+        for i, m in enumerate(scalars["models"]):
+            est = GreedyKernelPCADenoiser(**m["params"])
+            prefix = f"m{i}."
+            est._restore(
+                m["scalars"],
+                {k[len(prefix) :]: v for k, v in arrays.items() if k.startswith(prefix)},
+            )
+            models.append(est)
+        rungs = [dict(r) for r in scalars["rungs"]]
+        for r in rungs:
+            if r.get("model") is not None and not 0 <= int(r["model"]) < len(models):
+                raise InputError(f"rung refers to model {r['model']}, only {len(models)} stored")
+        self.models_ = models
+        self.rungs_ = rungs
+        self.n_features_in_ = int(scalars["n_features"])
+        if self.bone_lengths_ is not None and self.bone_lengths_.shape != (
+            self.n_features_in_ // 3,
+        ):
+            raise InputError("bone_lengths has the wrong shape for the model's pose size")
+
+    def __repr__(self) -> str:
+        return super().__repr__()
+
+
+def _shrink(C: NDArray[np.float64], radius: float) -> NDArray[np.float64]:
+    """Each row of ``C`` shrunk to norm at most ``radius``."""
+    if not np.isfinite(radius):
+        return C
+    norm = np.sqrt(np.sum(C * C, axis=1))
+    f = np.minimum(1.0, radius / np.maximum(norm, 1e-300))
+    return np.asarray(C * f[:, None])
+
+
+def _jsonable(r: dict[str, Any]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for k, v in r.items():
+        if isinstance(v, np.generic):
+            v = v.item()
+        out[k] = v
+    return out
+
+
+def _median_window_distance(A: NDArray[np.float64], w: int) -> float:
+    return median_distance(stack_windows(A, w))
+
+
+def cli_estimator(args: Any, fps: float, error: type[Exception]) -> MotionDenoiser:
+    """The ``gkpca fit --method auto`` estimator; options of the other methods are refused
+    (raised as ``error``, the command's error type)."""
+    given = [
+        opt
+        for opt, value, default in (
+            ("--n-components", args.n_components, None),
+            ("--sigma", args.sigma, None),
+            ("--window", args.window, 1),
+            ("--preimage", args.preimage, None),
+            ("--preimage-lambda", args.preimage_lambda, None),
+        )
+        if value != default
+    ]
+    if given:
+        raise error(
+            f"{', '.join(given)} apply to --method pca, kpca or gkpca; --method auto (the "
+            "default) tunes its own setting"
+        )
+    return MotionDenoiser(fps=fps)

@@ -1,0 +1,184 @@
+"""MotionDenoiser, judged as users judge it: fitted on one clean walk, it de-noises held-out
+motion at any noise level without being told the level, never worse than the noisy input;
+motion unlike the training one falls back to the temporal stage; bone lengths of another
+subject are normalised and restored; model files round-trip."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+import gkpca
+from gkpca import mocap
+from gkpca._motion_denoiser import bone_lengths
+from mocap_helpers import cmu_path
+
+
+def _mse(a: np.ndarray, b: np.ndarray) -> float:
+    return float(np.mean(np.sum((a - b) ** 2, axis=1)))
+
+
+@pytest.fixture(scope="module")
+def walk() -> dict:
+    """A model fitted on the first 240 frames of 35_01.bvh; the rest is held out."""
+    cmu = cmu_path()
+    X = mocap.load(cmu / "35_01.bvh").poses
+    train, test = X[:240], X[240:]
+    est = gkpca.MotionDenoiser(fps=120.0).fit(train)
+    return {"est": est, "train": train, "test": test, "sd": float(np.mean(np.std(train, 0)))}
+
+
+@pytest.fixture(scope="module")
+def walk_amc() -> gkpca.MotionDenoiser:
+    cmu = cmu_path()
+    return gkpca.MotionDenoiser(fps=120.0).fit(mocap.load(cmu / "35_01.amc").poses)
+
+
+@settings(derandomize=True, max_examples=12, deadline=None)
+@given(level=st.sampled_from([0.02, 0.05, 0.1, 0.25, 0.5, 1.0]), seed=st.integers(0, 2**16))
+def test_output_error_never_above_the_noisy_inputs_on_held_out_motion(walk, level, seed):
+    est, clean = walk["est"], walk["test"]
+    noisy = clean + np.random.default_rng(seed).normal(0.0, level * walk["sd"], clean.shape)
+    Z = est.denoise(noisy)
+    assert Z.shape == noisy.shape
+    assert _mse(clean, Z) <= _mse(clean, noisy)
+    info = est.denoise_info_
+    # the risk estimate the setting was chosen by is never above the noisy input's, and it
+    # tracks the real error (an independent oracle: the clean motion)
+    assert info.risk <= info.risk_noisy
+    assert abs(info.risk - _mse(clean, Z)) <= 0.35 * _mse(clean, noisy)
+
+
+@pytest.mark.parametrize("level", [0.05, 0.5])
+def test_noise_level_is_estimated_from_the_input(walk, level):
+    est, clean = walk["est"], walk["test"]
+    noisy = clean + np.random.default_rng(1).normal(0.0, level * walk["sd"], clean.shape)
+    est.denoise(noisy)
+    info = est.denoise_info_
+    assert info.noise_std.shape == (clean.shape[1],)
+    assert info.noise_level == pytest.approx(level * walk["sd"], rel=0.3)
+    rung = info.setting["rung"]
+    ladder = [r["noise_std"] for r in est.rungs_]
+    assert rung in ladder
+    assert abs(np.log(rung) - np.log(info.noise_level)) == pytest.approx(
+        min(abs(np.log(r) - np.log(info.noise_level)) for r in ladder)
+    )
+
+
+def test_denoise_info_reports_setting_and_fallback(walk):
+    est, clean = walk["est"], walk["test"]
+    noisy = clean + np.random.default_rng(2).normal(0.0, 0.25 * walk["sd"], clean.shape)
+    Z, info = est.denoise(noisy, return_info=True)
+    assert info is est.denoise_info_
+    assert info.fallback.shape == (len(clean),) and info.fallback.dtype == bool
+    assert info.n_fallback == int(info.fallback.sum())
+    s = info.setting
+    assert s["stage"] in ("input", "temporal", "kernel", "kernel+temporal")
+    assert 0.0 <= s["alpha"] <= 1.0 and s["tau"] >= 1.0
+    # the guard: no frame moves further than tau times the radius the noise explains
+    radius = np.sqrt(np.sum(info.noise_std**2))
+    moved = np.linalg.norm(Z - noisy, axis=1)
+    assert moved.max() <= s["tau"] * radius * (1 + 1e-9)
+    text = repr(info)
+    assert len(text) < 120 and "noise_level" in text and "n_fallback" in text
+    assert "fell back" in info.summary()
+
+
+def test_motion_unlike_the_training_motion_falls_back_and_is_not_made_worse(walk_amc):
+    """A walking model on boxing (CMU 13_17, another subject): most frames are flagged, and
+    the output is still no worse than the noisy input."""
+    cmu = cmu_path()
+    box = mocap.load(cmu / "13_17.amc").poses[1000:1600]
+    sd = walk_amc.train_sd_
+    for level in (0.05, 0.5):
+        noisy = box + np.random.default_rng(3).normal(0.0, level * sd, box.shape)
+        Z = walk_amc.denoise(noisy)
+        info = walk_amc.denoise_info_
+        assert info.n_fallback >= 0.5 * len(box)
+        assert _mse(box, Z) <= _mse(box, noisy)
+    # the same model's held-out walking frames are mostly not flagged
+    walk = mocap.load(cmu / "35_01.amc").poses
+    noisy = walk + np.random.default_rng(4).normal(0.0, 0.5 * sd, walk.shape)
+    walk_amc.denoise(noisy)
+    assert walk_amc.denoise_info_.n_fallback <= 0.1 * len(walk)
+
+
+def test_guard_and_fallback_can_be_switched_off(walk):
+    train, clean = walk["train"], walk["test"]
+    est = gkpca.MotionDenoiser(fps=120.0, guard=False, fallback=False)
+    est.set_params(n_basis=120)
+    est.fit(train)
+    noisy = clean + np.random.default_rng(5).normal(0.0, 0.25 * walk["sd"], clean.shape)
+    est.denoise(noisy)
+    assert est.denoise_info_.n_fallback == 0
+    assert est.denoise_info_.setting["tau"] == np.inf
+
+
+def test_bone_lengths_are_normalised_to_the_training_skeleton_and_restored(walk_amc):
+    """Another subject's bones (02_02.amc): the input is scaled to the training skeleton's
+    lengths for the model and the output has the input's own lengths."""
+    cmu = cmu_path()
+    other = mocap.load(cmu / "02_02.amc").poses
+    sd = walk_amc.train_sd_
+    noisy = other + np.random.default_rng(6).normal(0.0, 0.1 * sd, other.shape)
+    Z = walk_amc.denoise(noisy)
+    info = walk_amc.denoise_info_
+    own = bone_lengths(other)
+    train = walk_amc.bone_lengths_
+    used = train > 1e-9
+    # the scale factors map the input's bones onto the training skeleton's
+    np.testing.assert_allclose((own * info.bone_scale)[used], train[used], rtol=0.03)
+    # the output keeps the input's own bone lengths, not the training skeleton's
+    np.testing.assert_allclose(bone_lengths(Z)[used], own[used], rtol=0.03)
+    assert _mse(other, Z) <= _mse(other, noisy)
+
+
+def test_bone_length_round_trip_on_a_rescaled_skeleton(walk):
+    """Scaling every bone of the held-out walk (a taller subject) and de-noising gives the
+    scaled motion's lengths back, and the same result as de-noising the original and scaling
+    it (the model sees the same normalised poses)."""
+    est, clean = walk["est"], walk["test"]
+    rng = np.random.default_rng(7)
+    f = np.repeat(rng.uniform(0.8, 1.25, clean.shape[1] // 3), 3)
+    noise = rng.normal(0.0, 0.1 * walk["sd"], clean.shape)
+    big = clean * f
+    Z = est.denoise(big + noise * f)
+    used = bone_lengths(clean) > 0  # bones of length 0 (cgspeed's LHipJoint...) have none
+    np.testing.assert_allclose(bone_lengths(Z)[used], bone_lengths(big)[used], rtol=0.03)
+    Z0 = est.denoise(clean + noise)
+    s_big = est.denoise_info_.setting
+    np.testing.assert_allclose(Z / f, Z0, atol=0.05 * walk["sd"])
+    assert s_big["stage"] in ("input", "temporal", "kernel", "kernel+temporal")
+
+
+def test_model_file_round_trip_denoises_identically(walk, tmp_path):
+    est, clean = walk["est"], walk["test"]
+    noisy = clean + np.random.default_rng(8).normal(0.0, 0.25 * walk["sd"], clean.shape)
+    path = tmp_path / "walk.gkpca"
+    est.save(str(path))
+    est2 = gkpca.load(path)
+    assert type(est2) is gkpca.MotionDenoiser
+    assert est2.get_params() == est.get_params()
+    np.testing.assert_array_equal(est2.denoise(noisy), est.denoise(noisy))
+    assert est2.denoise_info_.setting == est.denoise_info_.setting
+    np.testing.assert_array_equal(est2.denoise_info_.fallback, est.denoise_info_.fallback)
+
+
+def test_bad_input_is_named():
+    est = gkpca.MotionDenoiser()
+    with pytest.raises(gkpca.NotFittedError):
+        est.denoise(np.zeros((20, 6)))
+    with pytest.raises(gkpca.InputError, match="training frames"):
+        est.fit(np.zeros((5, 6)))
+    with pytest.raises(gkpca.InputError, match="fps"):
+        gkpca.MotionDenoiser(fps=-1).fit(np.zeros((50, 6)))
+    t = np.arange(200) / 120
+    X = np.c_[np.sin(2 * t), np.cos(3 * t), np.sin(t)]
+    est = gkpca.MotionDenoiser(n_basis=50).fit(X)
+    with pytest.raises(gkpca.InputError, match="at least"):
+        est.denoise(X[:3])
+    with pytest.raises(gkpca.InputError, match="values per pose"):
+        est.denoise(np.zeros((20, 4)))
+    assert est.bone_lengths_ is not None  # 3 values: one bone

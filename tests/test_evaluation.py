@@ -58,8 +58,7 @@ def test_noisy_row_matches_an_independent_numpy_computation(ev: evaluation.Evalu
             assert r["mse"] == pytest.approx(np.mean(np.sum(e**2, axis=1)), rel=1e-10)
             bones = np.linalg.norm(clean.reshape(n, -1, 3), axis=2)
             noisy_b = np.linalg.norm((clean + e).reshape(n, -1, 3), axis=2)
-            keep = bones.max(axis=0) > 0
-            assert r["bone_error"] == pytest.approx(np.abs(noisy_b - bones)[:, keep].mean())
+            assert r["bone_error"] == pytest.approx(np.abs(noisy_b - bones).mean())
 
 
 def test_test_tuned_filters_are_the_best_of_their_grid(ev: evaluation.Evaluation) -> None:
@@ -100,9 +99,9 @@ def test_joint_error_matches_forward_kinematics() -> None:
         return np.einsum("fji,fnj->fni", R, P)
 
     want = np.linalg.norm(local(a) - local(b), axis=2)[:, 1:].mean()
-    got = report.measure(a.poses, b.poses, a.skeleton, a.fps, 10.0)
+    got = report.measure(a.poses, b.poses, a, a.fps)
     assert got["mpjpe"] == pytest.approx(want, rel=1e-9)
-    assert got["mpjpe_mm"] == pytest.approx(10.0 * want, rel=1e-9)
+    assert got["mpjpe_mm"] == pytest.approx(a.unit_mm * want, rel=1e-9)
 
 
 def test_cli_rejects_a_missing_data_folder(

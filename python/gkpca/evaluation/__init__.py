@@ -145,7 +145,7 @@ def run(
                 row = {
                     **base,
                     "method": method,
-                    **measure(case.test, Z, case.skeleton, case.fps, case.mm_per_unit),
+                    **measure(case.test, Z, case.layout, case.fps),
                 }
                 if o is not None:
                     row["params"] = o.params

@@ -237,8 +237,8 @@ class ModelBank:
         else:
             log(f"{train.key}: fitting {MD.__name__} on {X.shape[0]} frames")
             t0 = time.perf_counter()
-            self.default = MD(fps=train.fps).fit(X)
-            self.default_fit_seconds = time.perf_counter() - t0
+            self.default = MD(fps=train.fps, **dict(config.default_params)).fit(X)
+            self.default_fit_seconds = time.perf_counter() - t0  # tuning included
             log(f"{train.key}: {MD.__name__} fitted in {self.default_fit_seconds:.1f} s")
 
     def _fit_sklearn(self, X: NDArray[np.float64], index: int, log: Any) -> list[Any] | None:
@@ -286,7 +286,7 @@ class ModelBank:
             info = getattr(self.default, "denoise_info_", None)
             o.params = _info_text(info)
             o.extra = {
-                "noise_estimate": _mean(getattr(info, "noise_std", None)),
+                "noise_estimate": getattr(info, "noise_level", ""),
                 "n_fallback": getattr(info, "n_fallback", ""),
             }
             out[DEFAULT] = o
@@ -317,20 +317,14 @@ def _seed_params(est: Any, X: NDArray[np.float64]) -> str:
     return ", ".join(parts)
 
 
-def _mean(v: Any) -> Any:
-    if v is None:
-        return ""
-    return float(np.mean(np.asarray(v, dtype=float)))
-
-
 def _info_text(info: Any) -> str:
+    """A compact account of what the new default did (the full one: ``info.summary()``)."""
     if info is None:
         return ""
-    parts = []
-    setting = getattr(info, "setting", None)
-    if setting is not None:
-        parts.append(str(setting))
-    nf = getattr(info, "n_fallback", None)
-    if nf is not None:
-        parts.append(f"{nf} frames fell back")
-    return "; ".join(parts)
+    s = getattr(info, "setting", {}) or {}
+    parts = [f"est. noise {getattr(info, 'noise_level', float('nan')):.3g}", str(s.get("stage"))]
+    if s.get("stage") != "temporal":
+        parts.append(f"w={s.get('window')} k={s.get('n_components')}")
+    parts.append(f"alpha={s.get('alpha', float('nan')):.2f}")
+    parts.append(f"{getattr(info, 'n_fallback', '?')} fell back")
+    return ", ".join(parts)

@@ -40,10 +40,6 @@ __all__ = ["Config", "QUICK", "TrainSet", "Case", "cases_from_data", "procedural
 #: The noise levels of issue 17 (multiples of the training poses' mean coordinate sd).
 LEVELS: tuple[float, ...] = (0.02, 0.05, 0.1, 0.25, 0.5, 1.0)
 
-#: Millimetres per file length unit of the shared data (from their READMEs): CMU's ASF unit
-#: is 1/0.45 inch (the cgspeed BVH files keep it), Bandai-Namco's files are in centimetres.
-MM_PER_UNIT = {"cmu": 25.4 / 0.45, "bandai": 10.0}
-
 
 @dataclass(frozen=True)
 class Config:
@@ -75,6 +71,9 @@ class Config:
     savgol_polyorder : int
     gaussian_sigmas : tuple of float
         Gaussian smoother widths (frames).
+    default_params : tuple of (str, value) pairs
+        Parameters given to :class:`gkpca.MotionDenoiser` besides ``fps`` (none: its
+        defaults, what users get).
     """
 
     levels: tuple[float, ...] = LEVELS
@@ -96,6 +95,7 @@ class Config:
     savgol_windows: tuple[int, ...] = (5, 7, 9, 11, 15, 21, 31, 41, 61, 81, 121)
     savgol_polyorder: int = 3
     gaussian_sigmas: tuple[float, ...] = (0.5, 1.0, 1.5, 2.0, 3.0, 4.0, 6.0, 8.0, 12.0, 16.0, 24.0)
+    default_params: tuple[tuple[str, Any], ...] = ()
 
 
 #: A small configuration for tests and smoke runs (seconds).
@@ -113,6 +113,7 @@ QUICK = Config(
     butterworth_cutoffs=(2.0, 4.0, 8.0, 16.0),
     savgol_windows=(7, 15, 31),
     gaussian_sigmas=(1.0, 3.0, 9.0),
+    default_params=(("n_splits", 2), ("max_eval_frames", 16)),
 )
 
 
@@ -158,10 +159,8 @@ class Case:
     test_label : str
     fps : float
         Frame rate of the test poses.
-    skeleton : gkpca.mocap.Skeleton
-        The test motion's skeleton (its node order is the pose layout).
-    mm_per_unit : float or None
-        Millimetres per file length unit, when known.
+    layout : gkpca.mocap.Motion
+        The test motion (its pose layout turns pose vectors into joint positions).
     """
 
     name: str
@@ -171,8 +170,13 @@ class Case:
     test: NDArray[np.float64]
     test_label: str
     fps: float
-    skeleton: Any
-    mm_per_unit: float | None = None
+    layout: Any
+
+    @property
+    def mm_per_unit(self) -> float | None:
+        """Millimetres per file length unit, when known (``Motion.unit_mm``)."""
+        u = getattr(self.layout, "unit_mm", None)
+        return None if u is None else float(u)
 
 
 def noisy(case: Case, ci: int, li: int, config: Config) -> tuple[NDArray[np.float64], float, int]:
@@ -241,7 +245,6 @@ def cases_from_data(
 
 
 def _cmu_cases(d: Path, config: Config) -> list[Case]:
-    mm = MM_PER_UNIT["cmu"]
     w_train = _load(d / "35_01.bvh")
     w_trial = _load(d / "35_02.bvh")
     w_subject = _load(d / "07_01.bvh")
@@ -277,8 +280,7 @@ def _cmu_cases(d: Path, config: Config) -> list[Case]:
             np.ascontiguousarray(w_trial.poses),
             f"CMU 35_02.bvh (subject 35, {w_trial.n_frames} frames)",
             w_trial.fps,
-            w_trial.skeleton,
-            mm,
+            w_trial,
         ),
         Case(
             "walking, other subject",
@@ -288,8 +290,7 @@ def _cmu_cases(d: Path, config: Config) -> list[Case]:
             np.ascontiguousarray(w_subject.poses),
             f"CMU 07_01.bvh (subject 7, {w_subject.n_frames} frames)",
             w_subject.fps,
-            w_subject.skeleton,
-            mm,
+            w_subject,
         ),
         Case(
             "boxing, other part",
@@ -300,8 +301,7 @@ def _cmu_cases(d: Path, config: Config) -> list[Case]:
             f"CMU 13_17.amc frames {half + 1}-{box.n_frames} (every {s}: {len(test_box)} "
             "frames), the disjoint second half of the only boxing trial",
             fps,
-            box.skeleton,
-            mm,
+            box,
         ),
     ]
 
@@ -338,8 +338,7 @@ def _bandai_cases(d: Path) -> list[Case]:
             np.ascontiguousarray(test.poses),
             f"Bandai-Namco {BANDAI_TEST} ({test.n_frames} frames)",
             test.fps,
-            test.skeleton,
-            MM_PER_UNIT["bandai"],
+            test,
         )
     ]
 
@@ -375,8 +374,7 @@ def procedural_cases(config: Config = Config()) -> list[Case]:
                 np.ascontiguousarray(te.poses),
                 f"procedural {kind}, seed {s + 1} ({n} frames)",
                 te.fps,
-                te.skeleton,
-                MM_PER_UNIT["cmu"],
+                te,
             )
         )
     return out

@@ -65,74 +65,39 @@ CSV_COLUMNS = (
 
 
 # --------------------------------------------------------------------------- metrics
-def _metrics() -> Any:
-    """``gkpca.metrics`` (branch rig), or None before it is merged."""
-    try:
-        from .. import metrics  # type: ignore[attr-defined]
-
-        return metrics
-    except ImportError:
-        return None
-
-
-def _positions(poses: NDArray[np.float64], parents: Sequence[int]) -> NDArray[np.float64]:
-    """TEMPORARY stand-in until branch rig's gkpca.metrics is merged: root-relative node
-    positions from pose vectors (each node's vector from its parent), (frames, nodes, 3)."""
-    F = poses.shape[0]
-    v = poses.reshape(F, -1, 3)
-    pos = np.zeros((F, v.shape[1] + 1, 3))
-    for i in range(1, pos.shape[1]):
-        pos[:, i] = pos[:, parents[i]] + v[:, i - 1]
-    return pos
-
-
-def _accel(P: NDArray[np.float64], fps: float) -> NDArray[np.float64]:
-    """TEMPORARY stand-in (see :func:`_positions`): second differences x fps^2."""
-    return (P[2:] - 2.0 * P[1:-1] + P[:-2]) * fps * fps
-
-
 def measure(
-    clean: NDArray[np.float64],
-    Z: NDArray[np.float64],
-    skeleton: Any,
-    fps: float,
-    mm_per_unit: float | None,
+    clean: NDArray[np.float64], Z: NDArray[np.float64], layout: Any, fps: float
 ) -> dict[str, Any]:
-    """The metrics of one output ``Z`` against the clean poses.
+    """The metrics of one output ``Z`` against the clean poses (:mod:`gkpca.metrics`; joint
+    positions relative to the body root from the pose vectors, in ``layout``'s pose layout;
+    millimetres when ``layout.unit_mm`` is known).
 
     Examples
     --------
-    >>> import numpy as np
     >>> from gkpca.mocap import procedural
     >>> m = procedural.walking(n_frames=30, seed=0)
-    >>> r = measure(m.poses, m.poses, m.skeleton, m.fps, 56.4)
+    >>> r = measure(m.poses, m.poses, m, m.fps)
     >>> r["mse"], r["mpjpe"], r["accel_error"], r["bone_error"]
     (0.0, 0.0, 0.0, 0.0)
     """
-    parents = list(skeleton.parents)
-    Pc, Pz = _positions(clean, parents), _positions(Z, parents)
-    joint = np.linalg.norm(Pz[:, 1:] - Pc[:, 1:], axis=2)
-    mpjpe = float(joint.mean())
-    if Pc.shape[0] >= 3:
-        ac, az = _accel(Pc[:, 1:], fps), _accel(Pz[:, 1:], fps)
-        acc_err = float(np.linalg.norm(az - ac, axis=2).mean())
-        acc = float(np.linalg.norm(az, axis=2).mean())
-        clean_acc = float(np.linalg.norm(ac, axis=2).mean())
+    from .. import metrics
+
+    unit_mm = getattr(layout, "unit_mm", None)
+    mpjpe = metrics.mpjpe(Z, clean, layout=layout)
+    if clean.shape[0] >= 3:
+        acc_err = metrics.acceleration_error(Z, clean, fps, layout=layout)
+        acc = metrics.mean_acceleration(Z, fps, layout=layout)
+        clean_acc = metrics.mean_acceleration(clean, fps, layout=layout)
     else:
         acc_err = acc = clean_acc = float("nan")
-    F = clean.shape[0]
-    lc = np.linalg.norm(clean.reshape(F, -1, 3), axis=2)
-    lz = np.linalg.norm(Z.reshape(F, -1, 3), axis=2)
-    bones = lc.max(axis=0) > 0  # zero-length segments (cgspeed LHipJoint, ...) are no bones
-    bone = float(np.abs(lz - lc)[:, bones].mean()) if bones.any() else 0.0
     return {
         "mse": mean_squared_error(clean, Z),
         "mpjpe": mpjpe,
-        "mpjpe_mm": "" if mm_per_unit is None else mpjpe * mm_per_unit,
+        "mpjpe_mm": "" if unit_mm is None else mpjpe * float(unit_mm),
         "accel_error": acc_err,
         "accel": acc,
         "clean_accel": clean_acc,
-        "bone_error": bone,
+        "bone_error": float(np.mean(metrics.bone_length_error(Z, clean))),
     }
 
 
@@ -227,6 +192,10 @@ def _matrix(
     return _table(["method"] + [f"{lv:g} × sd" for lv in levels], body)
 
 
+def _kwargs(params: Sequence[tuple[str, Any]]) -> str:
+    return "".join(f", {k}={v!r}" for k, v in params)
+
+
 def markdown(
     rows: list[dict[str, Any]],
     cells: list[dict[str, Any]],
@@ -265,8 +234,8 @@ def markdown(
         f"{list(config.k_values)}. scikit-learn's KernelPCA (rbf, fit_inverse_transform=True) "
         f"is tuned the same way over sigma {list(config.sklearn_sigma_factors)} × median, alpha "
         f"{list(config.sklearn_alphas)}, k {list(config.sklearn_k_values)}. The new default, "
-        "`gkpca.MotionDenoiser(fps=...)`, is fitted once per training set and told nothing "
-        "about the noise.",
+        f"`gkpca.MotionDenoiser(fps=...{_kwargs(config.default_params)})`, is fitted once per "
+        "training set and told nothing about the noise.",
         "",
         "Metrics: pose MSE per frame (the seed's C = 1/N sum |x - x^|^2); mean per-joint "
         "position error (root-relative joints rebuilt from the pose vectors; file units and mm); "

@@ -92,7 +92,8 @@ def run(
     if out.exists() and not out.is_dir():
         raise InputError(f"out_dir {out} exists and is not a folder")
     log = _Log(progress, stream if stream is not None else sys.stderr)
-    t_start = time.perf_counter()
+    t_start, cpu_start = time.perf_counter(), time.process_time()
+    load = [_load()]
     notes: list[str] = []
     cases: list[Case]
     if data_dir is None:
@@ -158,7 +159,9 @@ def run(
                 s = speed.setdefault(
                     key,
                     {
+                        "key": key,
                         "train": case.train.label,
+                        "fit_cpu": bank.default_fit_cpu,
                         "n_train": case.train.poses.shape[0],
                         "fit_seconds": bank.default_fit_seconds,
                         "frames": 0,
@@ -176,7 +179,10 @@ def run(
     plot(rows, [c.name for c in cases], files["png"])
     write_atomic(files["csv"], csv_bytes(rows))
     elapsed = time.perf_counter() - t_start
+    load.append(_load())
     meta = {
+        "cpu": time.process_time() - cpu_start,
+        "load": f"{load[0]} at the start, {load[1]} at the end",
         "command": command,
         "source": source,
         "elapsed": elapsed,
@@ -187,6 +193,13 @@ def run(
     write_atomic(files["md"], markdown(rows, cells, cases, config, meta))
     log(f"done in {elapsed:.0f} s")
     return Evaluation(rows, cells, files, grids, notes, elapsed)
+
+
+def _load() -> str:
+    try:
+        return "/".join(f"{v:.1f}" for v in os.getloadavg())
+    except OSError:  # pragma: no cover - not on every platform
+        return "?"
 
 
 def cli_run(args: Any) -> int:

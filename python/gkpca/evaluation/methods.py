@@ -227,7 +227,7 @@ class ModelBank:
         self.fit_seconds["seed models (PCA, KPCA, GKPCA), all levels"] = time.perf_counter() - t0
         self.sklearn = self._fit_sklearn(X, index, log)
         self.default = None
-        self.default_fit_seconds = float("nan")
+        self.default_fit_seconds = self.default_fit_cpu = float("nan")
         MD = _motion_denoiser()
         if MD is None:
             self.notes.append(
@@ -236,9 +236,10 @@ class ModelBank:
             )
         else:
             log(f"{train.key}: fitting {MD.__name__} on {X.shape[0]} frames")
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             self.default = MD(fps=train.fps, **dict(config.default_params)).fit(X)
             self.default_fit_seconds = time.perf_counter() - t0  # tuning included
+            self.default_fit_cpu = time.process_time() - c0
             log(f"{train.key}: {MD.__name__} fitted in {self.default_fit_seconds:.1f} s")
 
     def _fit_sklearn(self, X: NDArray[np.float64], index: int, log: Any) -> list[Any] | None:

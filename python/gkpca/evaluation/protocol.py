@@ -90,11 +90,25 @@ class Config:
     sklearn_k_values: tuple[int, ...] = (128, 256)
     butterworth_cutoffs: tuple[float, ...] = (
         0.5, 0.75, 1.0, 1.5, 2.0, 2.5, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 10.0, 12.0, 15.0, 20.0,
-        25.0, 30.0, 40.0,
+        25.0, 30.0, 40.0, 50.0,
     )  # fmt: skip
     savgol_windows: tuple[int, ...] = (5, 7, 9, 11, 15, 21, 31, 41, 61, 81, 121)
     savgol_polyorder: int = 3
-    gaussian_sigmas: tuple[float, ...] = (0.5, 1.0, 1.5, 2.0, 3.0, 4.0, 6.0, 8.0, 12.0, 16.0, 24.0)
+    gaussian_sigmas: tuple[float, ...] = (
+        0.35,
+        0.5,
+        0.75,
+        1.0,
+        1.5,
+        2.0,
+        3.0,
+        4.0,
+        6.0,
+        8.0,
+        12.0,
+        16.0,
+        24.0,
+    )
     default_params: tuple[tuple[str, Any], ...] = ()
 
 

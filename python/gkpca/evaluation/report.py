@@ -214,7 +214,9 @@ def markdown(
         f"{platform.machine()}, {os.cpu_count()} logical CPUs ({platform.platform()})",
         f"- data: {meta.get('source', '')}",
         f"- base seed {config.seed} (the noise seed of every row is in results.csv); run time "
-        f"{meta.get('elapsed', float('nan')):.0f} s",
+        f"{meta.get('elapsed', float('nan')):.0f} s wall, "
+        f"{meta.get('cpu', float('nan')):.0f} s CPU (all threads); load average "
+        f"{meta.get('load', '?')} (the machine is shared: wall times depend on it)",
         "",
         "## Protocol",
         "",
@@ -291,11 +293,16 @@ def markdown(
         body,
     )
     L.append("")
+    ratio = {"never_worse": "vs_noisy", "beats_filter": "vs_filter", "jitter": "accel_ratio"}
     for key in ("never_worse", "beats_filter", "jitter"):
         vals = [t[key] for t in cells if t[key]]
+        miss = [
+            f"{t['case']} {t['level']:g} ({_g(t[ratio[key]])})" for t in cells if t[key] == "MISS"
+        ]
         L.append(
             f"- {key.replace('_', ' ')}: {vals.count('ok')} ok, {vals.count('MISS')} miss, "
             f"{vals.count('n/a')} n/a of {len(vals)} cells"
+            + (f"; misses (ratio): {', '.join(miss)}" if miss else "")
         )
     L.append("")
     metric_tables = (
@@ -321,8 +328,17 @@ def markdown(
     sp = meta.get("speed", [])
     if sp:
         L += _table(
-            ["training set", "training frames", "fit s (tuning included)", "de-noising frames/s"],
-            [[s["train"], s["n_train"], _g(s["fit_seconds"]), _g(s["fps"])] for s in sp],
+            [
+                "training set",
+                "frames",
+                "fit s (tuning included)",
+                "fit CPU s",
+                "de-noising frames/s",
+            ],
+            [
+                [s["key"], s["n_train"], _g(s["fit_seconds"]), _g(s["fit_cpu"]), _g(s["fps"])]
+                for s in sp
+            ],
         )
         L += [
             "",

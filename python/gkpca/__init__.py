@@ -23,6 +23,7 @@ from ._estimators import KernelPCADenoiser, PCADenoiser
 from ._greedy import GreedyKernelPCADenoiser, GreedySelection, greedy_select
 from ._io import load, save
 from ._motion_denoiser import MotionDenoiseInfo, MotionDenoiser
+from ._noise import estimate_noise
 from .exceptions import InputError, NotFittedError, NumericalError
 from .tuning import tune, tune_levels
 
@@ -40,6 +41,7 @@ __all__ = [
     "NumericalError",
     "PCADenoiser",
     "check_array",
+    "estimate_noise",
     "greedy_select",
     "load",
     "mean_squared_error",
@@ -52,7 +54,7 @@ __all__ = [
 
 def __getattr__(name: str) -> Any:
     # Submodules with heavier imports load on first use.
-    if name in ("mocap", "viz", "cli", "experiments", "metrics"):
+    if name in ("mocap", "viz", "cli", "experiments", "metrics", "temporal", "evaluation"):
         import importlib
 
         return importlib.import_module(f".{name}", __name__)

@@ -36,7 +36,7 @@ def test_writes_markdown_csv_and_png(ev: evaluation.Evaluation) -> None:
 def test_every_cell_has_the_input_filters_and_seed_models(ev: evaluation.Evaluation) -> None:
     cases = {r["case"] for r in ev.rows}
     assert len(cases) == 2
-    need = {"noisy", "PCA", "KPCA", "GKPCA (30%)", *methods.FILTERS[:4]}
+    need = {"noisy", "PCA", "KPCA", "GKPCA (30%)", *methods.FILTERS}
     for case in cases:
         for level in CFG.levels:
             got = {r["method"] for r in ev.rows if r["case"] == case and r["level"] == level}

@@ -102,6 +102,12 @@ def run(
     else:
         cases, notes = cases_from_data(data_dir, config)
         source = f"{Path(data_dir)} (CMU and Bandai-Namco clips)"
+    notes.append(
+        "Information each method gets: the seed's models and scikit-learn's are tuned with "
+        "noise at the tested level (told the true level); the test-tuned filters see the clean "
+        "test clip; Winter's Butterworth and the RTS smoother see only the noisy clip; the new "
+        "default gets nothing but the training motion and the frame rate."
+    )
     log(f"data: {source}; {len(cases)} cases")
     out.mkdir(parents=True, exist_ok=True)
     banks: dict[str, ModelBank] = {}

@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .. import experiments
+from .. import experiments, temporal
 from .._base import mean_squared_error, median_distance
 from ..tuning import tune_levels
 from .protocol import Config, TrainSet
@@ -54,54 +54,6 @@ MODELS = ("PCA", "scikit-learn KernelPCA", "KPCA", "GKPCA (30%)", DEFAULT)
 
 
 # --------------------------------------------------------------------------- temporal
-def _temporal() -> Any:
-    """``gkpca.temporal`` (branch temporal), or the TEMPORARY scipy stand-in below."""
-    try:
-        from .. import temporal  # type: ignore[attr-defined]
-
-        return temporal
-    except ImportError:
-        return _ScipyStandIn
-
-
-class _ScipyStandIn:
-    """TEMPORARY stand-in for ``gkpca.temporal`` until branch temporal is merged (scipy;
-    deleted after the merge). Same signatures as the engine's."""
-
-    @staticmethod
-    def butterworth(X: Any, fps: float, cutoff: Any = "auto", order: int = 2) -> Any:
-        from scipy.signal import butter, filtfilt
-
-        if cutoff == "auto":
-            cutoff = _ScipyStandIn.winter_cutoff(X, fps, order)
-        b, a = butter(order, float(cutoff) / (fps / 2.0))
-        return filtfilt(b, a, X, axis=0)
-
-    @staticmethod
-    def winter_cutoff(X: Any, fps: float, order: int = 2) -> float:
-        A = np.asarray(X, dtype=float)
-        fcs = np.arange(0.5, 0.4 * fps, 0.5)
-        res = np.array(
-            [np.sqrt(np.mean((A - _ScipyStandIn.butterworth(A, fps, f, order)) ** 2)) for f in fcs]
-        )
-        tail = fcs >= 0.5 * fcs[-1]
-        slope, icpt = np.polyfit(fcs[tail], res[tail], 1)
-        ok = np.flatnonzero(res <= max(icpt, 0.0))
-        return float(fcs[ok[0]] if ok.size else fcs[-1])
-
-    @staticmethod
-    def savgol(X: Any, window_length: int, polyorder: int = 3) -> Any:
-        from scipy.signal import savgol_filter
-
-        return savgol_filter(X, window_length, polyorder, axis=0)
-
-    @staticmethod
-    def gaussian(X: Any, sigma: float) -> Any:
-        from scipy.ndimage import gaussian_filter1d
-
-        return gaussian_filter1d(np.asarray(X, dtype=float), sigma, axis=0, mode="nearest")
-
-
 @dataclass
 class Output:
     """A method's de-noised poses and what it chose."""
@@ -140,10 +92,10 @@ def temporal_outputs(
     >>> clean = np.c_[np.sin(t), np.cos(t)]
     >>> noisy = clean + np.random.default_rng(0).normal(0, 0.1, clean.shape)
     >>> out, grids = temporal_outputs(noisy, clean, 120.0, Config())
-    >>> sorted(out) == sorted(FILTERS) or "RTS smoother" not in out
+    >>> sorted(out) == sorted(FILTERS)
     True
     """
-    T = _temporal()
+    T = temporal
     n = noisy.shape[0]
     out: dict[str, Output] = {}
     grids: dict[str, list[tuple[Any, float]]] = {}
@@ -176,9 +128,8 @@ def temporal_outputs(
         list(config.gaussian_sigmas),
         lambda s: f"sigma={s:g} frames",
     )
-    if hasattr(T, "rts_smooth"):
-        Z = np.asarray(T.rts_smooth(noisy, fps), dtype=float)
-        out["RTS smoother"] = Output(Z, "noise and process std estimated")
+    Z = np.asarray(T.rts_smooth(noisy, fps), dtype=float)
+    out["RTS smoother"] = Output(Z, "noise std estimated, process std from Winter's cutoff")
     return out, grids
 
 

@@ -249,10 +249,19 @@ def cases_from_data(
     notes: list[str] = []
     if cmu.is_dir():
         cases += _cmu_cases(cmu, config)
+        notes.append(
+            "CMU 13_17 is the only boxing trial in the data: the boxing case de-noises its "
+            "disjoint second half (same subject, as `gkpca reproduce`); there is no "
+            "other-subject boxing case. Both walking cases use the model trained on 35_01."
+        )
     else:
         notes.append(f"{cmu} is missing: the CMU cases are skipped.")
     if bandai.is_dir():
         cases += _bandai_cases(bandai)
+        notes.append(
+            "Bandai-Namco: the three training clips are concatenated, so a tuning block may "
+            "straddle a cut between clips (for every method alike)."
+        )
     else:
         notes.append(f"{bandai} is missing: the Bandai-Namco case is skipped.")
     return cases, notes

@@ -44,14 +44,14 @@ def best_butterworth(noisy: np.ndarray, clean: np.ndarray, fps: float) -> tuple[
     return best
 
 
-def run(data: Path, seed: int, out=sys.stdout) -> list[dict]:
+def run(data: Path, seed: int, out=sys.stdout, **params) -> list[dict]:
     rows = []
     for train_name, tests in CASES:
         train = mocap.load(data / train_name)
         X = train.poses
         sd = float(np.mean(np.std(X, axis=0)))
         t0 = time.perf_counter()
-        est = gkpca.MotionDenoiser(fps=train.fps).fit(X)
+        est = gkpca.MotionDenoiser(fps=train.fps, **params).fit(X)
         fit_s = time.perf_counter() - t0
         print(
             f"# fit on {train_name}: {len(X)} frames x {X.shape[1]}, {fit_s:.1f} s "
@@ -104,13 +104,15 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--data", default=os.environ.get("GKPCA_DATA", "../shared/data"))
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--no-fallback", action="store_true", help="MotionDenoiser(fallback=False)")
     args = ap.parse_args()
+    params = {"fallback": False} if args.no_fallback else {}
     print(
         "| train | test | level | noisy | best Butterworth | MotionDenoiser | /noisy | /BW | "
         "est/true noise | setting | fallback | frames/s |"
     )
     print("|---|---|---|---|---|---|---|---|---|---|---|---|")
-    run(Path(args.data) / "cmu", args.seed)
+    run(Path(args.data) / "cmu", args.seed, **params)
 
 
 if __name__ == "__main__":

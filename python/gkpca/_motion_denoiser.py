@@ -60,13 +60,13 @@ from .exceptions import InputError
 __all__ = ["MotionDenoiser", "MotionDenoiseInfo", "LEVELS"]
 
 #: The noise ladder, as multiples of the training poses' mean per-coordinate sd.
-LEVELS: tuple[float, ...] = (0.01, 0.02, 0.05, 0.1, 0.2, 0.35, 0.5, 0.75, 1.0, 1.5)
+LEVELS: tuple[float, ...] = (0.01, 0.025, 0.06, 0.15, 0.35, 0.7, 1.5)
 #: Temporal windows of the kernel stage (those longer than a quarter of a block are dropped).
-WINDOWS: tuple[int, ...] = (1, 3, 5)
+WINDOWS: tuple[int, ...] = (1, 3)
 #: Kernel widths, as multiples of the median distance between training samples (windows).
-SIGMA_FACTORS: tuple[float, ...] = (0.5, 1.0, 2.0)
+SIGMA_FACTORS: tuple[float, ...] = (1.0, 2.0, 4.0)
 #: Feature-space axes searched (clipped to the basis).
-K_LADDER: tuple[int, ...] = (8, 16, 32, 64, 128, 256)
+K_LADDER: tuple[int, ...] = (32, 64, 128, 256, 512)
 #: Regularised pre-image weights searched (0: the seed's fixed point).
 LAMBDAS: tuple[float, ...] = (0.0,)
 #: Butterworth cutoffs of the temporal stage alone, as fractions of the frame rate.
@@ -240,7 +240,7 @@ class MotionDenoiser(_Persistent):
         Basis samples of each greedy KPCA model (fewer when the training motion is shorter).
     n_splits : int, default=3
         Held-out contiguous blocks of the tuning.
-    max_eval_frames : int, default=240
+    max_eval_frames : int, default=160
         Frames of each block de-noised during tuning (a centred contiguous run).
     normalize_bones : bool, default=True
         Scale the input's bones to the training skeleton's lengths (pose vectors whose width is
@@ -280,7 +280,7 @@ class MotionDenoiser(_Persistent):
         fps: float | None = None,
         n_basis: int = 500,
         n_splits: int = 3,
-        max_eval_frames: int = 240,
+        max_eval_frames: int = 160,
         normalize_bones: bool = True,
         guard: bool = True,
         fallback: bool = True,
@@ -389,20 +389,27 @@ class MotionDenoiser(_Persistent):
             mask = per > rung["threshold"]
         use_kernel = model is not None and n >= int(model.window_) and not mask.all()
 
-        def cores(x: NDArray[np.float64]) -> dict[str, NDArray[np.float64]]:
+        nyq = 0.45 * fps
+        cutoffs = [f * fps for f in CUTOFF_FRACTIONS if f * fps < nyq]
+        afters = [f * fps for f in AFTER_FRACTIONS if f * fps < nyq]
+
+        def cores(x: NDArray[np.float64]) -> dict[tuple[str, float | None], Any]:
+            """Every candidate's output (input units): the temporal stage alone at every
+            cutoff, the kernel, the kernel then the temporal stage at every after-cutoff."""
             xn = x * scale_cols
-            out: dict[str, NDArray[np.float64]] = {}
-            t = _lowpass(xn, fps, rung["cutoff_hz"])
-            out["temporal"] = t
+            out: dict[tuple[str, float | None], Any] = {}
+            for c in cutoffs:
+                out[("temporal", c)] = _lowpass(xn, fps, c)
             if use_kernel:
+                t = _lowpass(xn, fps, rung["cutoff_hz"])
                 model.set_params(preimage_lambda=rung["preimage_lambda"])
                 z = model._denoise_prefix(xn, k)
                 z[mask] = t[mask]
-                out["kernel"] = z
-                if rung.get("after_cutoff_hz"):
-                    za = _lowpass(z, fps, rung["after_cutoff_hz"])
+                out[("kernel", None)] = z
+                for c in afters:
+                    za = _lowpass(z, fps, c)
                     za[mask] = t[mask]
-                    out["kernel+temporal"] = za
+                    out[("kernel+temporal", c)] = za
             return {key: v / scale_cols for key, v in out.items()}
 
         rng = np.random.default_rng(p["seed"])
@@ -413,9 +420,9 @@ class MotionDenoiser(_Persistent):
         taus = TAUS if self.guard else (np.inf,)
         projections = (False, True) if lin is not None else (False,)
         best: tuple[float, Any] | None = None
-        for stage in base:
+        for cand in base:
             for proj in projections:
-                g0, g1 = base[stage], pert[stage]
+                g0, g1 = base[cand], pert[cand]
                 if proj:
                     g0, g1 = _project_lengths(g0, lin), _project_lengths(g1, lin)
                 c0, c1 = g0 - A, g1 - (A + eps * probe)
@@ -428,9 +435,9 @@ class MotionDenoiser(_Persistent):
                     alpha = 0.0 if D <= 0 else min(1.0, max(0.0, (S - W) / D))
                     risk = alpha * alpha * D + S - 2.0 * alpha * (S - W)
                     if best is None or risk < best[0] - 1e-12 * max(S, 1e-300):
-                        best = (risk, (stage, proj, tau, alpha, h0))
+                        best = (risk, (cand, proj, tau, alpha, h0))
         assert best is not None
-        risk, (stage, proj, tau, alpha, h0) = best
+        risk, ((stage, cutoff), proj, tau, alpha, h0) = best
         Z = A + alpha * h0
         if alpha == 0.0:
             stage = "input"
@@ -441,16 +448,13 @@ class MotionDenoiser(_Persistent):
             "sigma": rung.get("sigma"),
             "n_components": k,
             "preimage_lambda": rung.get("preimage_lambda"),
-            "cutoff_hz": float(rung["cutoff_hz"]),
-            "after_cutoff_hz": rung.get("after_cutoff_hz"),
+            "cutoff_hz": float(cutoff if stage == "temporal" else rung["cutoff_hz"]),
+            "after_cutoff_hz": cutoff if stage == "kernel+temporal" else None,
             "tau": float(tau),
             "bone_projection": bool(proj),
             "alpha": float(alpha),
         }
-        if not use_kernel or stage in ("temporal", "input"):
-            fell = mask if use_kernel else np.ones(n, dtype=bool) & (model is not None)
-        else:
-            fell = mask
+        fell = mask
         info = MotionDenoiseInfo(
             noise_std=sig,
             noise_level=level,

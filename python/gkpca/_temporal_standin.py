@@ -9,11 +9,22 @@ import numpy as np
 from numpy.typing import NDArray
 
 
+_CACHE: dict = {}
+
+
+def _design(order: int, wn: float) -> Any:
+    from scipy.signal import butter
+
+    if (order, wn) not in _CACHE:
+        _CACHE[(order, wn)] = butter(order, wn)
+    return _CACHE[(order, wn)]
+
+
 def butterworth(X: Any, fps: float, cutoff: float, order: int = 2) -> NDArray[np.float64]:
-    from scipy.signal import butter, filtfilt  # test-only dependency: temporary
+    from scipy.signal import filtfilt  # test-only dependency: temporary
 
     A = np.asarray(X, dtype=np.float64)
-    b, a = butter(order, cutoff / (0.5 * fps))
+    b, a = _design(order, cutoff / (0.5 * fps))
     pad = min(3 * max(len(a), len(b)), A.shape[0] - 1)
     return np.ascontiguousarray(filtfilt(b, a, A, axis=0, padlen=pad))
 

@@ -40,6 +40,30 @@ def _per_frame(fse: NDArray[np.float64], n: int, w: int) -> NDArray[np.float64]:
     return per / window_counts(n, w)
 
 
+def _level_mse(clean: NDArray[np.float64], Z: NDArray[np.float64], L: int) -> NDArray[np.float64]:
+    """MSE per level of ``Z`` (rows x L*d, the levels side by side) against ``clean``."""
+    n, d = clean.shape
+    E = Z.reshape(n, L, d) - clean[:, None, :]
+    return np.asarray(np.mean(np.sum(E * E, axis=2), axis=0))
+
+
+def _denoise_levels(
+    model: GreedyKernelPCADenoiser,
+    clean: NDArray[np.float64],
+    z: NDArray[np.float64],
+    levels: list[float],
+    k: int,
+    w: int,
+) -> NDArray[np.float64]:
+    """Every level de-noised with ``k`` axes, the levels side by side (rows x L*d); one
+    engine call for all levels per frame, one per level for windows."""
+    n = clean.shape[0]
+    if w == 1:
+        Z = model._denoise_prefix(np.concatenate([clean + lv * z for lv in levels]), k)
+        return np.hstack([Z[i * n : (i + 1) * n] for i in range(len(levels))])
+    return np.hstack([model._denoise_prefix(clean + lv * z, k) for lv in levels])
+
+
 def _mse_rows(A: NDArray[np.float64], B: NDArray[np.float64]) -> float:
     return float(np.mean(np.sum((A - B) ** 2, axis=1)))
 
@@ -67,11 +91,10 @@ def tune_rungs(
     mse_noisy = np.zeros((L, S))
     for s, (rows, z) in enumerate(zip(evals, unit, strict=True)):
         clean = A[rows]
-        for li, lv in enumerate(levels):
-            noisy = clean + lv * z
-            mse_noisy[li, s] = _mse_rows(clean, noisy)
-            for ci, c in enumerate(cutoffs):
-                mse_t[li, ci, s] = _mse_rows(clean, _lowpass(noisy, fps, c))
+        noisy = np.hstack([clean + lv * z for lv in levels])  # levels side by side
+        mse_noisy[:, s] = _level_mse(clean, noisy, L)
+        for ci, c in enumerate(cutoffs):
+            mse_t[:, ci, s] = _level_mse(clean, _lowpass(noisy, fps, c), L)
     # kernel candidates: (window, sigma index, k, lambda, after cutoff or None)
     cands: list[tuple[int, int, int, float, float | None]] = []
     index: dict[tuple[int, int, int, float, float | None], int] = {}
@@ -100,22 +123,20 @@ def tune_rungs(
                 have = int(model.n_components_)
                 for lam in LAMBDAS:
                     model.set_params(preimage_lambda=lam)
-                    done: dict[int, list[NDArray[np.float64]]] = {}
+                    done: dict[int, NDArray[np.float64]] = {}
                     for k in K_LADDER:
                         ke = min(k, have)
                         if ke not in done:
-                            done[ke] = [model._denoise_prefix(clean + lv * z, ke) for lv in levels]
-                        outs = done[ke]
+                            done[ke] = _denoise_levels(model, clean, z, levels, ke, w)
+                        outs = done[ke]  # (rows, L * d): the levels side by side
                         for after in [None, *afters]:
                             key = (w, si, k, lam, after)
                             if key not in index:
                                 index[key] = len(cands)
                                 cands.append(key)
                                 scores[index[key]] = np.full((L, S), np.nan)
-                            row = scores[index[key]]
-                            for li, out in enumerate(outs):
-                                zz = out if after is None else _lowpass(out, fps, after)
-                                row[li, s] = _mse_rows(clean, zz)
+                            zz = outs if after is None else _lowpass(outs, fps, after)
+                            scores[index[key]][:, s] = _level_mse(clean, zz, L)
     # choose per rung
     rungs: list[dict[str, Any]] = []
     picks: list[tuple[int, int, int, float, float | None] | None] = []

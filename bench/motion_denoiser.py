@@ -100,13 +100,44 @@ def run(data: Path, seed: int, out=sys.stdout, **params) -> list[dict]:
     return rows
 
 
+def timing(data: Path, sizes: tuple[int, ...], out=sys.stdout) -> None:
+    """Fit time (tuning included) on the first N frames of CMU boxing 13_17 (4840 frames;
+    beyond that, the clip again backwards in time, then forwards), and the de-noising
+    throughput on 2,000 frames of it with noise 0.25 x sd."""
+    box = mocap.load(data / "13_17.amc").poses
+    long = np.concatenate([box, box[::-1], box, box[::-1]])
+    for n in sizes:
+        X = long[:n]
+        load0 = os.getloadavg()[0]
+        t0 = time.perf_counter()
+        est = gkpca.MotionDenoiser(fps=120.0).fit(X)
+        fit_s = time.perf_counter() - t0
+        sd = est.train_sd_
+        noisy = box[:2000] + np.random.default_rng(0).normal(0, 0.25 * sd, (2000, box.shape[1]))
+        t1 = time.perf_counter()
+        est.denoise(noisy)
+        dn = time.perf_counter() - t1
+        print(
+            f"| {n} | {fit_s:.1f} | {2000 / dn:.0f} | {est.denoise_info_.setting['stage']} | "
+            f"{load0:.1f} / {os.getloadavg()[0]:.1f} |",
+            file=out,
+            flush=True,
+        )
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--data", default=os.environ.get("GKPCA_DATA", "../shared/data"))
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--no-fallback", action="store_true", help="MotionDenoiser(fallback=False)")
+    ap.add_argument("--timing", type=int, nargs="*", help="fit-time rows for these sizes")
     args = ap.parse_args()
     params = {"fallback": False} if args.no_fallback else {}
+    if args.timing:
+        print("| training frames | fit s | de-noising frames/s | stage | load 1-min start/end |")
+        print("|---|---|---|---|---|")
+        timing(Path(args.data) / "cmu", tuple(args.timing))
+        return
     print(
         "| train | test | level | noisy | best Butterworth | MotionDenoiser | /noisy | /BW | "
         "est/true noise | setting | fallback | frames/s |"

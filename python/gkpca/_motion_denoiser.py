@@ -51,9 +51,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from . import temporal
 from ._base import check_array, check_float, check_int, check_n_jobs, median_distance
 from ._estimators import _Persistent
 from ._greedy import GreedyKernelPCADenoiser
+from ._noise import estimate_noise
 from ._windows import stack_windows, window_counts
 from .exceptions import InputError
 
@@ -73,6 +75,12 @@ LAMBDAS: tuple[float, ...] = (0.0,)
 CUTOFF_FRACTIONS: tuple[float, ...] = (0.0125, 0.018, 0.025, 0.035, 0.05, 0.07, 0.1, 0.15, 0.22)
 #: Butterworth cutoffs after the kernel stage (fractions of the frame rate).
 AFTER_FRACTIONS: tuple[float, ...] = (0.035, 0.05, 0.07, 0.1, 0.15)
+#: Gaussian smoother widths (frames at 120 fps) and Savitzky-Golay windows (frames at
+#: 120 fps, cubic) the temporal stage alone may also use.
+GAUSSIAN_SIGMAS: tuple[float, ...] = (1.0, 1.5, 2.0, 3.0, 4.0, 6.0)
+SAVGOL_WINDOWS: tuple[int, ...] = (9, 13, 17, 25, 33, 45)
+#: Rademacher probes of the smoothers' traces.
+HUTCHINSON_PROBES = 32
 #: Guard radii searched, in units of the radius the estimated noise explains.
 TAUS: tuple[float, ...] = (1.0, 1.25, 1.5, 2.0)
 #: Fallback threshold: this factor times the 99th percentile of the held-out frames'
@@ -82,32 +90,25 @@ FALLBACK_QUANTILE = 0.99
 #: Monte-Carlo SURE probe size, relative to the noise std.
 SURE_EPS = 0.05
 #: Frames a motion needs for ``denoise`` (noise estimation and the temporal stage).
-MIN_FRAMES = 8
+MIN_FRAMES = 16
 #: Butterworth order of the temporal stage.
 ORDER = 2
 
 
-def _temporal() -> Any:
-    try:  # the engine's temporal stage (branch ``temporal``)
-        from . import temporal
-
-        return temporal.butterworth
-    except ImportError:  # pragma: no cover - until the temporal branch is merged
-        from ._temporal_standin import butterworth
-
-        return butterworth
-
-
-def _noise_estimator() -> Any:
-    try:
-        from ._noise import estimate_noise
-    except ImportError:  # pragma: no cover - until the temporal branch is merged
-        from ._temporal_standin import estimate_noise
-    return estimate_noise
-
-
 def _lowpass(X: NDArray[np.float64], fps: float, cutoff: float) -> NDArray[np.float64]:
-    return np.asarray(_temporal()(X, fps, cutoff=float(cutoff), order=ORDER), dtype=np.float64)
+    """The zero-lag Butterworth low-pass of the temporal stage (the engine's)."""
+    return temporal.butterworth(X, fps, cutoff=float(cutoff), order=ORDER)
+
+
+def _smoother(X: NDArray[np.float64], spec: tuple[str, float]) -> NDArray[np.float64]:
+    """One of the temporal stage's linear smoothers: ("butterworth", cutoff Hz, given fps
+    through ``spec``'s caller), ("gaussian", sigma frames) or ("savgol", window frames)."""
+    kind, value = spec
+    if kind == "gaussian":
+        return temporal.gaussian(X, sigma=value)
+    if kind == "savgol":
+        return temporal.savgol(X, int(value), polyorder=3)
+    raise InputError(f"unknown smoother {kind!r}")  # pragma: no cover - internal
 
 
 def _mse(A: NDArray[np.float64], B: NDArray[np.float64]) -> float:
@@ -212,8 +213,15 @@ class MotionDenoiseInfo:
             )
             if s.get("after_cutoff_hz") and s.get("stage") == "kernel+temporal":
                 parts.append(f"then Butterworth {s['after_cutoff_hz']:.3g} Hz")
-        else:
+        elif s.get("smoother") == "butterworth":
             parts.append(f"Butterworth {s.get('cutoff_hz', 0):.3g} Hz")
+        elif s.get("smoother") == "gaussian":
+            parts.append(f"Gaussian sigma {s.get('smoother_param', 0):.3g} frames")
+        elif s.get("smoother") == "per-coordinate":
+            kinds = sorted({v[0] for v in (s.get("per_coordinate") or {}).values()})
+            parts.append(f"a smoother per coordinate ({', '.join(kinds)})")
+        elif s.get("smoother") == "savgol":
+            parts.append(f"Savitzky-Golay {s.get('smoother_param', 0):.0f} frames")
         parts.append(f"guard tau {s.get('tau')}")
         parts.append(f"blend alpha {s.get('alpha', 0):.3f}")
         if s.get("bone_projection"):
@@ -236,7 +244,7 @@ class MotionDenoiser(_Persistent):
     fps : float or None, default=None
         Frame rate of the motions (for the temporal stage's cutoffs in Hz); ``None``: 120
         (the CMU capture rate). Stored in ``fps_``.
-    n_basis : int, default=500
+    n_basis : int, default=300
         Basis samples of each greedy KPCA model (fewer when the training motion is shorter).
     n_splits : int, default=3
         Held-out contiguous blocks of the tuning.
@@ -278,7 +286,7 @@ class MotionDenoiser(_Persistent):
     def __init__(
         self,
         fps: float | None = None,
-        n_basis: int = 500,
+        n_basis: int = 300,
         n_splits: int = 3,
         max_eval_frames: int = 160,
         normalize_bones: bool = True,
@@ -359,7 +367,7 @@ class MotionDenoiser(_Persistent):
             )
         p = self._check_params()
         fps = self.fps_
-        sig = np.asarray(_noise_estimator()(A, fps=fps), dtype=np.float64).reshape(d)
+        sig = np.asarray(estimate_noise(A, fps=fps), dtype=np.float64).reshape(d)
         sig = np.maximum(sig, 0.0)
         level = float(np.sqrt(np.mean(sig**2)))
         rung = self._rung(level)
@@ -392,14 +400,21 @@ class MotionDenoiser(_Persistent):
         nyq = 0.45 * fps
         cutoffs = [f * fps for f in CUTOFF_FRACTIONS if f * fps < nyq]
         afters = [f * fps for f in AFTER_FRACTIONS if f * fps < nyq]
+        gaussians = [g * fps / 120.0 for g in GAUSSIAN_SIGMAS]
+        savgols = sorted({2 * int(round(wl * fps / 240.0)) + 1 for wl in SAVGOL_WINDOWS})
 
-        def cores(x: NDArray[np.float64]) -> dict[tuple[str, float | None], Any]:
+        def cores(x: NDArray[np.float64]) -> dict[tuple[str, Any], Any]:
             """Every candidate's output (input units): the temporal stage alone at every
             cutoff, the kernel, the kernel then the temporal stage at every after-cutoff."""
             xn = x * scale_cols
-            out: dict[tuple[str, float | None], Any] = {}
+            out: dict[tuple[str, Any], Any] = {}
             for c in cutoffs:
-                out[("temporal", c)] = _lowpass(xn, fps, c)
+                out[("temporal", ("butterworth", c))] = _lowpass(xn, fps, c)
+            for g in gaussians:
+                out[("temporal", ("gaussian", g))] = _smoother(xn, ("gaussian", g))
+            for wl in savgols:
+                if wl <= n:
+                    out[("temporal", ("savgol", wl))] = _smoother(xn, ("savgol", wl))
             if use_kernel:
                 t = _lowpass(xn, fps, rung["cutoff_hz"])
                 model.set_params(preimage_lambda=rung["preimage_lambda"])
@@ -409,7 +424,7 @@ class MotionDenoiser(_Persistent):
                 for c in afters:
                     za = _lowpass(z, fps, c)
                     za[mask] = t[mask]
-                    out[("kernel+temporal", c)] = za
+                    out[("kernel+temporal", ("butterworth", c))] = za
             return {key: v / scale_cols for key, v in out.items()}
 
         rng = np.random.default_rng(p["seed"])
@@ -419,6 +434,27 @@ class MotionDenoiser(_Persistent):
         pert = cores(A + eps * probe)
         taus = TAUS if self.guard else (np.inf,)
         projections = (False, True) if lin is not None else (False,)
+        # the temporal stage per coordinate: each column takes the smoother (or none) of
+        # least SURE; the smoothers are linear and shift-invariant, so their divergence is
+        # one trace per smoother (Hutchinson's estimate over Rademacher probes)
+        specs = [c for c in base if c[0] == "temporal"]
+        per_coord: dict[str, Any] | None = None
+        if specs:
+            R = rng.choice([-1.0, 1.0], size=(n, HUTCHINSON_PROBES))
+            tr = np.array([_trace(R, c[1], fps) for c in specs] + [float(n)])
+            E = np.array([np.sum((base[c] - A) ** 2, axis=0) for c in specs] + [np.zeros(d)])
+            sure_col = E - n * sig**2 + 2.0 * sig**2 * tr[:, None]
+            pick = np.argmin(sure_col, axis=0)
+            cols = np.arange(d)
+            stack0 = np.stack([base[c] for c in specs] + [A])
+            stack1 = np.stack([pert[c] for c in specs] + [A + eps * probe])
+            key = ("temporal", ("per-coordinate", 0.0))
+            base[key] = stack0[pick, :, cols].T.copy()
+            pert[key] = stack1[pick, :, cols].T.copy()
+            per_coord = {
+                str(j): (specs[i][1] if i < len(specs) else ("none", 0.0))
+                for j, i in enumerate(pick.tolist())
+            }
         best: tuple[float, Any] | None = None
         for cand in base:
             for proj in projections:
@@ -426,18 +462,20 @@ class MotionDenoiser(_Persistent):
                 if proj:
                     g0, g1 = _project_lengths(g0, lin), _project_lengths(g1, lin)
                 c0, c1 = g0 - A, g1 - (A + eps * probe)
+                r0, r1 = np.sum(c0 * c0, axis=1), np.sum(c1 * c1, axis=1)
+                p0, p1 = np.sum(probe * c0, axis=1), np.sum(probe * c1, axis=1)
                 for tau in taus:
-                    h0 = _shrink(c0, tau * radius)
-                    h1 = _shrink(c1, tau * radius)
-                    D = float(np.sum(h0 * h0))
-                    # divergence of g = x + h: n d + div h (weighted by sigma^2)
-                    W = S + float(np.sum(probe * (h1 - h0))) / eps
+                    f0 = _shrink_factor(r0, tau * radius)
+                    f1 = _shrink_factor(r1, tau * radius)
+                    D = float(np.sum(f0 * f0 * r0))
+                    # divergence of g = x + h: S + div h (weighted by sigma^2)
+                    W = S + float(np.sum(f1 * p1 - f0 * p0)) / eps
                     alpha = 0.0 if D <= 0 else min(1.0, max(0.0, (S - W) / D))
                     risk = alpha * alpha * D + S - 2.0 * alpha * (S - W)
                     if best is None or risk < best[0] - 1e-12 * max(S, 1e-300):
-                        best = (risk, (cand, proj, tau, alpha, h0))
+                        best = (risk, (cand, proj, tau, alpha, f0[:, None] * c0))
         assert best is not None
-        risk, ((stage, cutoff), proj, tau, alpha, h0) = best
+        risk, ((stage, spec), proj, tau, alpha, h0) = best
         Z = A + alpha * h0
         if alpha == 0.0:
             stage = "input"
@@ -448,8 +486,16 @@ class MotionDenoiser(_Persistent):
             "sigma": rung.get("sigma"),
             "n_components": k,
             "preimage_lambda": rung.get("preimage_lambda"),
-            "cutoff_hz": float(cutoff if stage == "temporal" else rung["cutoff_hz"]),
-            "after_cutoff_hz": cutoff if stage == "kernel+temporal" else None,
+            "smoother": spec[0] if stage == "temporal" else None,
+            "per_coordinate": per_coord
+            if stage == "temporal" and spec[0] == "per-coordinate"
+            else None,
+            "cutoff_hz": float(spec[1])
+            if stage == "temporal" and spec[0] == "butterworth"
+            else None,
+            "smoother_param": float(spec[1]) if stage == "temporal" else None,
+            "after_cutoff_hz": float(spec[1]) if stage == "kernel+temporal" else None,
+            "fallback_cutoff_hz": float(rung["cutoff_hz"]),
             "tau": float(tau),
             "bone_projection": bool(proj),
             "alpha": float(alpha),
@@ -520,6 +566,21 @@ class MotionDenoiser(_Persistent):
 
     def __repr__(self) -> str:
         return super().__repr__()
+
+
+def _shrink_factor(sq_norm: NDArray[np.float64], radius: float) -> NDArray[np.float64]:
+    """Per row, the factor that shrinks a correction of squared norm ``sq_norm`` to norm at
+    most ``radius``."""
+    if not np.isfinite(radius):
+        return np.ones_like(sq_norm)
+    return np.minimum(1.0, radius / np.maximum(np.sqrt(sq_norm), 1e-300))
+
+
+def _trace(R: NDArray[np.float64], spec: tuple[str, float], fps: float) -> float:
+    """Hutchinson's estimate of the trace of a linear smoother over the frames."""
+    kind, value = spec
+    TR = _lowpass(R, fps, value) if kind == "butterworth" else _smoother(R, spec)
+    return float(np.sum(R * TR) / R.shape[1])
 
 
 def _shrink(C: NDArray[np.float64], radius: float) -> NDArray[np.float64]:

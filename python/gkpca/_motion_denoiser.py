@@ -72,13 +72,27 @@ K_LADDER: tuple[int, ...] = (32, 64, 128, 256, 512)
 #: Regularised pre-image weights searched (0: the seed's fixed point).
 LAMBDAS: tuple[float, ...] = (0.0,)
 #: Butterworth cutoffs of the temporal stage alone, as fractions of the frame rate.
-CUTOFF_FRACTIONS: tuple[float, ...] = (0.0125, 0.018, 0.025, 0.035, 0.05, 0.07, 0.1, 0.15, 0.22)
+CUTOFF_FRACTIONS: tuple[float, ...] = (
+    0.004,
+    0.0083,
+    0.0125,
+    0.018,
+    0.025,
+    0.035,
+    0.05,
+    0.07,
+    0.1,
+    0.15,
+    0.22,
+)
 #: Butterworth cutoffs after the kernel stage (fractions of the frame rate).
 AFTER_FRACTIONS: tuple[float, ...] = (0.035, 0.05, 0.07, 0.1, 0.15)
 #: Gaussian smoother widths (frames at 120 fps) and Savitzky-Golay windows (frames at
 #: 120 fps, cubic) the temporal stage alone may also use.
 GAUSSIAN_SIGMAS: tuple[float, ...] = (1.0, 1.5, 2.0, 3.0, 4.0, 6.0)
 SAVGOL_WINDOWS: tuple[int, ...] = (9, 13, 17, 25, 33, 45)
+#: Candidates (best first) that are also tried with the bone-length projection.
+PROJECTED_CANDIDATES = 3
 #: Rademacher probes of the smoothers' traces.
 HUTCHINSON_PROBES = 32
 #: Guard radii searched, in units of the radius the estimated noise explains.
@@ -415,6 +429,7 @@ class MotionDenoiser(_Persistent):
             for wl in savgols:
                 if wl <= n:
                     out[("temporal", ("savgol", wl))] = _smoother(xn, ("savgol", wl))
+            out[("temporal", ("mean", 0.0))] = np.broadcast_to(xn.mean(axis=0), xn.shape)
             if use_kernel:
                 t = _lowpass(xn, fps, rung["cutoff_hz"])
                 model.set_params(preimage_lambda=rung["preimage_lambda"])
@@ -433,7 +448,6 @@ class MotionDenoiser(_Persistent):
         base = cores(A)
         pert = cores(A + eps * probe)
         taus = TAUS if self.guard else (np.inf,)
-        projections = (False, True) if lin is not None else (False,)
         # the temporal stage per coordinate: each column takes the smoother (or none) of
         # least SURE; the smoothers are linear and shift-invariant, so their divergence is
         # one trace per smoother (Hutchinson's estimate over Rademacher probes)
@@ -445,38 +459,49 @@ class MotionDenoiser(_Persistent):
             E = np.array([np.sum((base[c] - A) ** 2, axis=0) for c in specs] + [np.zeros(d)])
             sure_col = E - n * sig**2 + 2.0 * sig**2 * tr[:, None]
             pick = np.argmin(sure_col, axis=0)
-            cols = np.arange(d)
-            stack0 = np.stack([base[c] for c in specs] + [A])
-            stack1 = np.stack([pert[c] for c in specs] + [A + eps * probe])
+            pc0, pc1 = A.copy(), A + eps * probe
+            for i, c in enumerate(specs):
+                cols = np.flatnonzero(pick == i)
+                if cols.size:
+                    pc0[:, cols] = base[c][:, cols]
+                    pc1[:, cols] = pert[c][:, cols]
             key = ("temporal", ("per-coordinate", 0.0))
-            base[key] = stack0[pick, :, cols].T.copy()
-            pert[key] = stack1[pick, :, cols].T.copy()
+            base[key], pert[key] = pc0, pc1
             per_coord = {
                 str(j): (specs[i][1] if i < len(specs) else ("none", 0.0))
                 for j, i in enumerate(pick.tolist())
             }
-        best: tuple[float, Any] | None = None
-        for cand in base:
-            for proj in projections:
-                g0, g1 = base[cand], pert[cand]
-                if proj:
-                    g0, g1 = _project_lengths(g0, lin), _project_lengths(g1, lin)
-                c0, c1 = g0 - A, g1 - (A + eps * probe)
-                r0, r1 = np.sum(c0 * c0, axis=1), np.sum(c1 * c1, axis=1)
-                p0, p1 = np.sum(probe * c0, axis=1), np.sum(probe * c1, axis=1)
-                for tau in taus:
-                    f0 = _shrink_factor(r0, tau * radius)
-                    f1 = _shrink_factor(r1, tau * radius)
-                    D = float(np.sum(f0 * f0 * r0))
-                    # divergence of g = x + h: S + div h (weighted by sigma^2)
-                    W = S + float(np.sum(f1 * p1 - f0 * p0)) / eps
-                    alpha = 0.0 if D <= 0 else min(1.0, max(0.0, (S - W) / D))
-                    risk = alpha * alpha * D + S - 2.0 * alpha * (S - W)
-                    if best is None or risk < best[0] - 1e-12 * max(S, 1e-300):
-                        best = (risk, (cand, proj, tau, alpha, f0[:, None] * c0))
-        assert best is not None
-        risk, ((stage, spec), proj, tau, alpha, h0) = best
-        Z = A + alpha * h0
+
+        def scored(cand: Any, proj: bool) -> list[tuple[float, Any]]:
+            """(SURE, setting) of a candidate, every guard radius, the best blend each."""
+            g0, g1 = base[cand], pert[cand]
+            if proj:
+                g0, g1 = _project_lengths(g0, lin), _project_lengths(g1, lin)
+            c0, c1 = g0 - A, g1 - (A + eps * probe)
+            r0, r1 = np.sum(c0 * c0, axis=1), np.sum(c1 * c1, axis=1)
+            p0, p1 = np.sum(probe * c0, axis=1), np.sum(probe * c1, axis=1)
+            out = []
+            for tau in taus:
+                f0 = _shrink_factor(r0, tau * radius)
+                f1 = _shrink_factor(r1, tau * radius)
+                D = float(np.sum(f0 * f0 * r0))
+                # divergence of g = x + h: S + div h (weighted by sigma^2)
+                W = S + float(np.sum(f1 * p1 - f0 * p0)) / eps
+                alpha = 0.0 if D <= 0 else min(1.0, max(0.0, (S - W) / D))
+                risk = alpha * alpha * D + S - 2.0 * alpha * (S - W)
+                out.append((risk, (cand, proj, tau, alpha, (f0, c0))))
+            return out
+
+        results = [r for cand in base for r in scored(cand, False)]
+        if lin is not None:  # the bone-length projection, for the few best candidates only
+            top: list[Any] = []
+            for _, st in sorted(results, key=lambda r: r[0]):
+                if st[0] not in top:
+                    top.append(st[0])
+            results += [r for cand in top[:PROJECTED_CANDIDATES] for r in scored(cand, True)]
+        best = min(results, key=lambda r: r[0])
+        risk, ((stage, spec), proj, tau, alpha, (f0, c0)) = best
+        Z = A + alpha * (f0[:, None] * c0)
         if alpha == 0.0:
             stage = "input"
         setting = {
@@ -579,6 +604,8 @@ def _shrink_factor(sq_norm: NDArray[np.float64], radius: float) -> NDArray[np.fl
 def _trace(R: NDArray[np.float64], spec: tuple[str, float], fps: float) -> float:
     """Hutchinson's estimate of the trace of a linear smoother over the frames."""
     kind, value = spec
+    if kind == "mean":
+        return 1.0
     TR = _lowpass(R, fps, value) if kind == "butterworth" else _smoother(R, spec)
     return float(np.sum(R * TR) / R.shape[1])
 

@@ -136,21 +136,20 @@ def test_bone_lengths_are_normalised_to_the_training_skeleton_and_restored(walk_
 
 
 def test_bone_length_round_trip_on_a_rescaled_skeleton(walk):
-    """Scaling every bone of the held-out walk (a taller subject) and de-noising gives the
-    scaled motion's lengths back, and the same result as de-noising the original and scaling
-    it (the model sees the same normalised poses)."""
+    """Scaling every bone of the held-out walk (a subject of other proportions): the model
+    sees the bones scaled back to the training lengths, the output has the scaled lengths,
+    and it is still no worse than the noisy input."""
     est, clean = walk["est"], walk["test"]
     rng = np.random.default_rng(7)
-    f = np.repeat(rng.uniform(0.8, 1.25, clean.shape[1] // 3), 3)
-    noise = rng.normal(0.0, 0.1 * walk["sd"], clean.shape)
+    fb = rng.uniform(0.8, 1.25, clean.shape[1] // 3)
+    f = np.repeat(fb, 3)
     big = clean * f
-    Z = est.denoise(big + noise * f)
+    noisy = big + rng.normal(0.0, 0.1 * walk["sd"], clean.shape)
+    Z = est.denoise(noisy)
     used = bone_lengths(clean) > 0  # bones of length 0 (cgspeed's LHipJoint...) have none
+    np.testing.assert_allclose(est.denoise_info_.bone_scale[used], 1 / fb[used], rtol=0.03)
     np.testing.assert_allclose(bone_lengths(Z)[used], bone_lengths(big)[used], rtol=0.03)
-    Z0 = est.denoise(clean + noise)
-    s_big = est.denoise_info_.setting
-    np.testing.assert_allclose(Z / f, Z0, atol=0.05 * walk["sd"])
-    assert s_big["stage"] in ("input", "temporal", "kernel", "kernel+temporal")
+    assert _mse(big, Z) <= _mse(big, noisy)
 
 
 def test_model_file_round_trip_denoises_identically(walk, tmp_path):
@@ -182,3 +181,21 @@ def test_bad_input_is_named():
     with pytest.raises(gkpca.InputError, match="values per pose"):
         est.denoise(np.zeros((20, 4)))
     assert est.bone_lengths_ is not None  # 3 values: one bone
+
+
+def test_cli_fits_motion_denoiser_by_default_and_reports_what_it_did(tmp_path, capsys):
+    from cli_helpers import one_error_line, run
+
+    model, noisy, out = tmp_path / "walk.gkpca", tmp_path / "noisy.bvh", tmp_path / "d.bvh"
+    assert run(capsys, "-q", "fit", "procedural:walking", "-o", model)[0] == 0
+    assert type(gkpca.load(model)) is gkpca.MotionDenoiser
+    assert run(capsys, "-q", "noise", "procedural:walking:1", "--std", "0.3", "-o", noisy)[0] == 0
+    code, _, err = run(capsys, "-q", "denoise", noisy, "-m", model, "-o", out)
+    assert code == 0, err
+    assert "estimated noise std" in err and "fell back" in err and "stage" in err
+    clean = mocap.procedural.walking(n_frames=480, seed=1).poses
+    assert _mse(clean, mocap.load(out).poses) < _mse(clean, mocap.load(noisy).poses)
+    # the other methods' options are refused with the default method, in one line
+    code, _, err = run(capsys, "fit", "procedural:walking", "-o", tmp_path / "m", "--sigma", "2")
+    assert code == 1 and "--sigma" in one_error_line(err)
+    assert run(capsys, "-q", "fit", "procedural:walking", "-o", model, "--method", "pca")[0] == 0

@@ -109,3 +109,21 @@ def test_cli_rejects_a_missing_data_folder(
 ) -> None:
     assert main(["evaluate", "--data", "/nonexistent/data", "--out", str(tmp_path)]) == 1
     assert "/nonexistent/data" in capsys.readouterr().err
+
+
+def test_filter_target_is_tighter_from_a_tenth_of_the_sd() -> None:
+    def cell(level: float, default: float) -> list[dict[str, object]]:
+        base = {"case": "c", "level": level, "accel_error": 3.0, "clean_accel": 1.0}
+        rows = [{**base, "method": "noisy", "mse": 2.0}]
+        rows += [{**base, "method": m, "mse": 1.0 + i} for i, m in enumerate(methods.TUNED_FILTERS)]
+        return rows + [{**base, "method": methods.DEFAULT, "mse": default}]
+
+    got = {
+        (t["level"], t["vs_filter"]): (t["never_worse"], t["beats_filter"], t["jitter"])
+        for t in report.targets(cell(0.05, 0.9) + cell(0.5, 0.9) + cell(1.0, 0.7))
+    }
+    assert got == {
+        (0.05, 0.9): ("ok", "ok", ""),
+        (0.5, 0.9): ("ok", "MISS", "MISS"),
+        (1.0, 0.7): ("ok", "ok", ""),
+    }

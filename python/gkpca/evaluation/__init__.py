@@ -148,6 +148,12 @@ def run(
                 grids[(case.name, float(level), m)] = pts
             outs.update(bank.outputs(X, li))
             for method, o in outs.items():
+                if o is not None and o.poses is None:
+                    rows.append({**base, **_failed(), "method": method, "error": o.error})
+                    note = f"{method} failed on {case.name} at {level:g} × sd: {o.error}"
+                    notes.append(note)
+                    log(note)
+                    continue
                 Z = X if o is None else o.poses
                 row = {
                     **base,
@@ -175,8 +181,9 @@ def run(
                     },
                 )
                 d = outs[next(m for m in outs if m.startswith("MotionDenoiser"))]
-                s["frames"] += case.test.shape[0]
-                s["seconds"] += d.seconds
+                if d.poses is not None:
+                    s["frames"] += case.test.shape[0]
+                    s["seconds"] += d.seconds
     cells = targets(rows)
     for s in speed.values():
         s["fps"] = s["frames"] / s["seconds"] if s["seconds"] > 0 else float("nan")
@@ -199,6 +206,12 @@ def run(
     write_atomic(files["md"], markdown(rows, cells, cases, config, meta))
     log(f"done in {elapsed:.0f} s")
     return Evaluation(rows, cells, files, grids, notes, elapsed)
+
+
+def _failed() -> dict[str, float]:
+    nan = float("nan")
+    keys = ("mse", "mpjpe", "mpjpe_mm", "accel_error", "accel", "clean_accel", "bone_error")
+    return dict.fromkeys(keys, nan)
 
 
 def _load() -> str:

@@ -58,10 +58,11 @@ MODELS = ("PCA", "scikit-learn KernelPCA", "KPCA", "GKPCA (30%)", DEFAULT)
 class Output:
     """A method's de-noised poses and what it chose."""
 
-    poses: NDArray[np.float64]
+    poses: NDArray[np.float64] | None
     params: str = ""
     seconds: float = float("nan")
     extra: dict[str, Any] = field(default_factory=dict)
+    error: str = ""
 
 
 def _best(
@@ -188,7 +189,14 @@ class ModelBank:
         else:
             log(f"{train.key}: fitting {MD.__name__} on {X.shape[0]} frames")
             t0, c0 = time.perf_counter(), time.process_time()
-            self.default = MD(fps=train.fps, **dict(config.default_params)).fit(X)
+            try:
+                self.default = MD(fps=train.fps, **dict(config.default_params)).fit(X)
+            except Exception as exc:  # reported, the other methods still run
+                self.notes.append(
+                    f"{train.key}: {MD.__name__}.fit failed ({type(exc).__name__}: {exc}); its "
+                    "rows are missing and its targets are n/a."
+                )
+                return
             self.default_fit_seconds = time.perf_counter() - t0  # tuning included
             self.default_fit_cpu = time.process_time() - c0
             log(f"{train.key}: {MD.__name__} fitted in {self.default_fit_seconds:.1f} s")
@@ -235,6 +243,9 @@ class ModelBank:
                 )
         if self.default is not None:
             o = _run(self.default, noisy, "")
+            if o.error:
+                out[DEFAULT] = o
+                return out
             info = getattr(self.default, "denoise_info_", None)
             o.params = _info_text(info)
             o.extra = {
@@ -254,8 +265,13 @@ def _one_blas_thread() -> Any:
 
 
 def _run(est: Any, noisy: NDArray[np.float64], params: str) -> Output:
+    """De-noise; a method that raises gets an output without poses and the error (one
+    method's failure is reported in its cells, not the end of the evaluation)."""
     t0 = time.perf_counter()
-    Z = np.asarray(est.denoise(noisy), dtype=float)
+    try:
+        Z = np.asarray(est.denoise(noisy), dtype=float)
+    except Exception as exc:  # reported per cell
+        return Output(None, params, error=f"{type(exc).__name__}: {exc}")
     return Output(Z, params, time.perf_counter() - t0)
 
 

@@ -57,6 +57,7 @@ CSV_COLUMNS = (
     "frames_per_second",
     "noise_estimate",
     "n_fallback",
+    "error",
     "n_train",
     "n_test",
     "n_values",
@@ -142,6 +143,9 @@ def targets(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
         else:
             t["accel_ratio"] = ""
             t["jitter"] = ""
+        if d is not None and d.get("error"):  # the new default raised: every target fails
+            for k in ("never_worse", "beats_filter", "jitter"):
+                t[k] = "FAIL (error)" if t[k] else ""
         out.append(t)
     return out
 
@@ -179,16 +183,26 @@ def _g(v: Any, nd: int = 3) -> str:
     return "" if not np.isfinite(f) else f"{f:.{nd}g}"
 
 
+def _cell(row: dict[str, Any] | None, key: str, nd: int) -> str:
+    if row is None:
+        return ""
+    if row.get("error"):
+        return "error"
+    return _g(row.get(key, ""), nd)
+
+
 def _matrix(
     rows: list[dict[str, Any]], case: str, levels: Sequence[float], key: str, nd: int = 3
 ) -> list[str]:
     by = {(r["method"], float(r["level"])): r for r in rows if r["case"] == case}
-    methods = [m for m in METHOD_ORDER if any(by.get((m, lv), {}).get(key) for lv in levels)]
+    methods = [
+        m
+        for m in METHOD_ORDER
+        if any(by.get((m, lv), {}).get(key) or by.get((m, lv), {}).get("error") for lv in levels)
+    ]
     body = []
     for m in methods:
-        body.append(
-            [m] + [_g(by[(m, lv)].get(key, "") if (m, lv) in by else "", nd) for lv in levels]
-        )
+        body.append([m] + [_cell(by.get((m, lv)), key, nd) for lv in levels])
     return _table(["method"] + [f"{lv:g} × sd" for lv in levels], body)
 
 
@@ -296,12 +310,13 @@ def markdown(
     ratio = {"never_worse": "vs_noisy", "beats_filter": "vs_filter", "jitter": "accel_ratio"}
     for key in ("never_worse", "beats_filter", "jitter"):
         vals = [t[key] for t in cells if t[key]]
+        n_fail = sum(v.startswith("FAIL") for v in vals)
         miss = [
             f"{t['case']} {t['level']:g} ({_g(t[ratio[key]])})" for t in cells if t[key] == "MISS"
         ]
         L.append(
             f"- {key.replace('_', ' ')}: {vals.count('ok')} ok, {vals.count('MISS')} miss, "
-            f"{vals.count('n/a')} n/a of {len(vals)} cells"
+            f"{vals.count('n/a')} n/a, {n_fail} failed (error) of {len(vals)} cells"
             + (f"; misses (ratio): {', '.join(miss)}" if miss else "")
         )
     L.append("")

@@ -178,15 +178,18 @@ def run(
                         "fit_seconds": bank.default_fit_seconds,
                         "frames": 0,
                         "seconds": 0.0,
+                        "cpu": 0.0,
                     },
                 )
                 d = outs[next(m for m in outs if m.startswith("MotionDenoiser"))]
                 if d.poses is not None:
                     s["frames"] += case.test.shape[0]
                     s["seconds"] += d.seconds
+                    s["cpu"] += d.cpu_seconds
     cells = targets(rows)
     for s in speed.values():
         s["fps"] = s["frames"] / s["seconds"] if s["seconds"] > 0 else float("nan")
+        s["fps_cpu"] = s["frames"] / s["cpu"] if s["cpu"] > 0 else float("nan")
     files = {"png": out / "results.png", "csv": out / "results.csv", "md": out / "results.md"}
     log("writing results.png, results.csv, results.md")
     plot(rows, [c.name for c in cases], files["png"])

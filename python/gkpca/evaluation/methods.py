@@ -63,6 +63,7 @@ class Output:
     seconds: float = float("nan")
     extra: dict[str, Any] = field(default_factory=dict)
     error: str = ""
+    cpu_seconds: float = float("nan")
 
 
 def _best(
@@ -267,12 +268,13 @@ def _one_blas_thread() -> Any:
 def _run(est: Any, noisy: NDArray[np.float64], params: str) -> Output:
     """De-noise; a method that raises gets an output without poses and the error (one
     method's failure is reported in its cells, not the end of the evaluation)."""
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     try:
         Z = np.asarray(est.denoise(noisy), dtype=float)
     except Exception as exc:  # reported per cell
         return Output(None, params, error=f"{type(exc).__name__}: {exc}")
-    return Output(Z, params, time.perf_counter() - t0)
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    return Output(Z, params, wall, cpu_seconds=cpu)
 
 
 def _seed_params(est: Any, X: NDArray[np.float64]) -> str:

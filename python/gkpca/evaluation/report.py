@@ -349,16 +349,25 @@ def markdown(
                 "fit s (tuning included)",
                 "fit CPU s",
                 "de-noising frames/s",
+                "frames per CPU s",
             ],
             [
-                [s["key"], s["n_train"], _g(s["fit_seconds"]), _g(s["fit_cpu"]), _g(s["fps"])]
+                [
+                    s["key"],
+                    s["n_train"],
+                    _g(s["fit_seconds"]),
+                    _g(s["fit_cpu"]),
+                    _g(s["fps"]),
+                    _g(s["fps_cpu"]),
+                ]
                 for s in sp
             ],
         )
         L += [
             "",
-            "De-noising speed: the test clips' frames over the wall time of `denoise` (all "
-            "levels of the training set's cases, one call each; machine shared with other jobs).",
+            "De-noising speed: the test clips' frames over the wall (and CPU, all threads) time "
+            "of `denoise`, all levels of the training set's cases, one call each. The machine is "
+            "shared with other jobs (load average above): wall times are upper bounds.",
             "",
         ]
     else:

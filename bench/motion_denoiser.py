@@ -109,16 +109,17 @@ def timing(data: Path, sizes: tuple[int, ...], out=sys.stdout) -> None:
     for n in sizes:
         X = long[:n]
         load0 = os.getloadavg()[0]
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         est = gkpca.MotionDenoiser(fps=120.0).fit(X)
-        fit_s = time.perf_counter() - t0
+        fit_s, fit_cpu = time.perf_counter() - t0, time.process_time() - c0
         sd = est.train_sd_
         noisy = box[:2000] + np.random.default_rng(0).normal(0, 0.25 * sd, (2000, box.shape[1]))
-        t1 = time.perf_counter()
+        t1, c1 = time.perf_counter(), time.process_time()
         est.denoise(noisy)
-        dn = time.perf_counter() - t1
+        dn, cpu = time.perf_counter() - t1, time.process_time() - c1
         print(
-            f"| {n} | {fit_s:.1f} | {2000 / dn:.0f} | {est.denoise_info_.setting['stage']} | "
+            f"| {n} | {fit_s:.1f} | {fit_cpu:.1f} | {2000 / dn:.0f} | {2000 / cpu:.0f} | "
+            f"{est.denoise_info_.setting['stage']} | "
             f"{load0:.1f} / {os.getloadavg()[0]:.1f} |",
             file=out,
             flush=True,
@@ -134,8 +135,11 @@ def main() -> None:
     args = ap.parse_args()
     params = {"fallback": False} if args.no_fallback else {}
     if args.timing:
-        print("| training frames | fit s | de-noising frames/s | stage | load 1-min start/end |")
-        print("|---|---|---|---|---|")
+        print(
+            "| training frames | fit s | fit CPU s | de-noising frames/s | frames per CPU s | "
+            "stage | load 1-min start/end |"
+        )
+        print("|---|---|---|---|---|---|---|")
         timing(Path(args.data) / "cmu", tuple(args.timing))
         return
     print(

@@ -18,9 +18,13 @@ At ``denoise`` it
    blocks are scaled to the training skeleton's median lengths, and the input's own lengths
    are restored on output (the scale undone, optionally every output bone projected back onto
    the input's length);
-3. runs the rung's candidates: the temporal stage alone, the kernel setting, the kernel setting
-   with its temporal stage after; frames whose feature-space distance exceeds the calibrated
-   threshold fall back to the temporal stage;
+3. runs the candidates: the temporal stage alone (zero-lag Butterworth at every cutoff of
+   :data:`CUTOFF_FRACTIONS`, Gaussian and Savitzky-Golay smoothers, the column mean, and a
+   smoother chosen per coordinate, each column taking the linear smoother of least SURE, with
+   the smoothers' traces by Hutchinson's estimator), the rung's kernel setting, and the kernel
+   setting with a Butterworth stage after it (:data:`AFTER_FRACTIONS`); frames whose
+   feature-space distance exceeds the rung's calibrated threshold fall back to the temporal
+   stage (Butterworth at the rung's tuned cutoff);
 4. guards every frame: the correction is shrunk to ``tau`` times the radius the estimated noise
    explains, ``sqrt(sum_j sigma_j^2)`` (a discrepancy-principle guard, ``tau`` in :data:`TAUS`);
 5. blends toward the input: ``x + alpha (g(x) - x)``. ``alpha`` and the choice among the
@@ -173,11 +177,14 @@ class MotionDenoiseInfo:
     noise_level : float
         Its RMS over coordinates (what picks the rung).
     setting : dict
-        The setting applied: ``stage`` (``"temporal"``, ``"kernel"`` or
-        ``"kernel+temporal"``), ``rung`` (the ladder's noise std), the kernel's ``window``,
-        ``sigma``, ``n_components``, ``preimage_lambda``, the Butterworth ``cutoff_hz`` of the
-        temporal stage alone and ``after_cutoff_hz`` after the kernel, the guard's ``tau``,
-        ``bone_projection``, the blend ``alpha`` toward the de-noised motion (0: the input).
+        The setting applied: ``stage`` (``"temporal"``, ``"kernel"``, ``"kernel+temporal"``
+        or ``"input"`` when the blend keeps the input), ``rung`` (the ladder's noise std), the
+        kernel's ``window``, ``sigma``, ``n_components``, ``preimage_lambda``; for the
+        temporal stage alone its ``smoother`` (``"butterworth"``, ``"gaussian"``,
+        ``"savgol"``, ``"mean"`` or ``"per-coordinate"``, then ``per_coordinate`` maps each
+        column to its smoother), ``smoother_param`` and ``cutoff_hz``; ``after_cutoff_hz``
+        after the kernel; ``fallback_cutoff_hz``; the guard's ``tau``; ``bone_projection``;
+        the blend ``alpha`` toward the de-noised motion (0: the input).
     fallback : ndarray of bool, shape (n_frames,)
         Frames unlike the training motion (feature-space distance above the calibrated
         threshold): de-noised by the temporal stage instead of the kernel.
@@ -588,9 +595,6 @@ class MotionDenoiser(_Persistent):
             self.n_features_in_ // 3,
         ):
             raise InputError("bone_lengths has the wrong shape for the model's pose size")
-
-    def __repr__(self) -> str:
-        return super().__repr__()
 
 
 def _shrink_factor(sq_norm: NDArray[np.float64], radius: float) -> NDArray[np.float64]:

@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 import gkpca
-from gkpca import mocap
+from gkpca import mocap, temporal
 from gkpca._motion_denoiser import _lowpass
 
 LEVELS = (0.02, 0.05, 0.1, 0.25, 0.5, 1.0)
@@ -42,6 +42,22 @@ def best_butterworth(noisy: np.ndarray, clean: np.ndarray, fps: float) -> tuple[
         if c < 0.45 * fps:
             best = min(best, (mse(clean, _lowpass(noisy, fps, c)), float(c)))
     return best
+
+
+def best_temporal(noisy: np.ndarray, clean: np.ndarray, fps: float) -> tuple[float, str]:
+    """The best of Butterworth, Savitzky-Golay (cubic) and Gaussian on the test clip itself."""
+    e, c = best_butterworth(noisy, clean, fps)
+    out = (e, f"BW {c:g} Hz")
+    for s in (0.5, 1, 1.5, 2, 3, 4, 6, 8, 12):
+        e = mse(clean, temporal.gaussian(noisy, sigma=s))
+        if e < out[0]:
+            out = (e, f"Gauss {s:g}")
+    for w in (5, 7, 9, 13, 17, 21, 25, 33, 45, 61, 81):
+        if w <= len(noisy):
+            e = mse(clean, temporal.savgol(noisy, w, 3))
+            if e < out[0]:
+                out = (e, f"SG {w}")
+    return out
 
 
 def run(data: Path, seed: int, out=sys.stdout, **params) -> list[dict]:
@@ -69,6 +85,7 @@ def run(data: Path, seed: int, out=sys.stdout, **params) -> list[dict]:
                 dt = time.perf_counter() - t1
                 info = est.denoise_info_
                 bw, bc = best_butterworth(noisy, clean, train.fps)
+                bt, btn = best_temporal(noisy, clean, train.fps)
                 e_noisy, e_md = mse(clean, noisy), mse(clean, Z)
                 row = {
                     "train": train_name,
@@ -80,6 +97,7 @@ def run(data: Path, seed: int, out=sys.stdout, **params) -> list[dict]:
                     "auto": e_md,
                     "auto/noisy": e_md / e_noisy,
                     "auto/bw": e_md / bw,
+                    "best_temporal": bt,
                     "est_level": info.noise_level / (lv * sd),
                     "stage": info.setting["stage"],
                     "alpha": info.setting["alpha"],
@@ -90,7 +108,8 @@ def run(data: Path, seed: int, out=sys.stdout, **params) -> list[dict]:
                 rows.append(row)
                 print(
                     f"| {train_name} | {test_name} | {lv} | {e_noisy:.4g} | {bw:.4g} ({bc:g} Hz) "
-                    f"| {e_md:.4g} | {e_md / e_noisy:.3f} | {e_md / bw:.3f} | "
+                    f"| {bt:.4g} ({btn}) | {e_md:.4g} | {e_md / e_noisy:.3f} | {e_md / bw:.3f} | "
+                    f"{e_md / bt:.3f} | "
                     f"{row['est_level']:.2f} | {row['stage']} a={row['alpha']:.2f} "
                     f"tau={info.setting['tau']} | {info.n_fallback}/{len(noisy)} | "
                     f"{row['frames/s']:.0f} |",
@@ -143,10 +162,10 @@ def main() -> None:
         timing(Path(args.data) / "cmu", tuple(args.timing))
         return
     print(
-        "| train | test | level | noisy | best Butterworth | MotionDenoiser | /noisy | /BW | "
-        "est/true noise | setting | fallback | frames/s |"
+        "| train | test | level | noisy | best Butterworth | best BW/SG/Gauss | MotionDenoiser "
+        "| /noisy | /BW | /best temporal | est/true noise | setting | fallback | frames/s |"
     )
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     run(Path(args.data) / "cmu", args.seed, **params)
 
 

@@ -92,7 +92,7 @@ fn raw_column(c: &[f64]) -> f64 {
 /// # Example
 /// ```
 /// use ndarray::Array2;
-/// let x = Array2::from_shape_fn((50, 2), |(i, j)| (i * i) as f64 * 0.01 + j as f64);
+/// let x = Array2::from_shape_fn((50, 2), |(i, j)| (i * i * i) as f64 - 3.0 * i as f64 + j as f64);
 /// let s = gkpca::noise::raw_noise(x.view())?;
 /// assert_eq!(s.to_vec(), vec![0.0, 0.0]); // polynomials of degree <= 3 carry no noise
 /// # Ok::<(), gkpca::GkpcaError>(())
@@ -125,14 +125,17 @@ pub fn raw_noise(x: ArrayView2<'_, f64>) -> Result<Array1<f64>> {
 /// # Example
 /// ```
 /// use ndarray::Array2;
-/// // A smooth motion plus a deterministic, noise-like sequence of std about 0.05.
+/// // A smooth motion plus uniform pseudo-random noise of std 0.05 (a linear congruential
+/// // generator, to stay deterministic without a dependency).
+/// let mut state = 12345u64;
 /// let x = Array2::from_shape_fn((400, 6), |(i, j)| {
+///     state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+///     let u = (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5; // uniform, std 1/√12
 ///     let t = i as f64 / 120.0;
-///     let e = ((i * 7919 + j * 104729) % 1000) as f64 / 1000.0 - 0.5; // uniform-ish
-///     (t * (1.0 + j as f64)).sin() + 0.05 * 12f64.sqrt() * e
+///     (t * (1.0 + j as f64)).sin() + 0.05 * 12f64.sqrt() * u
 /// });
 /// let s = gkpca::noise::estimate_noise(x.view(), 120.0)?;
-/// assert!(s.iter().all(|v| *v > 0.02 && *v < 0.1));
+/// assert!(s.iter().all(|v| (v / 0.05 - 1.0).abs() < 0.2), "{s}");
 /// # Ok::<(), gkpca::GkpcaError>(())
 /// ```
 pub fn estimate_noise(x: ArrayView2<'_, f64>, fps: f64) -> Result<Array1<f64>> {

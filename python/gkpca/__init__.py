@@ -22,6 +22,7 @@ from ._base import DenoiseInfo, check_array, mean_squared_error, median_distance
 from ._estimators import KernelPCADenoiser, PCADenoiser
 from ._greedy import GreedyKernelPCADenoiser, GreedySelection, greedy_select
 from ._io import load, save
+from ._motion_denoiser import MotionDenoiseInfo, MotionDenoiser
 from ._noise import estimate_noise
 from ._sklearn import make_denoise_scorer
 from .batch import denoise_files
@@ -36,6 +37,8 @@ __all__ = [
     "GreedySelection",
     "InputError",
     "KernelPCADenoiser",
+    "MotionDenoiseInfo",
+    "MotionDenoiser",
     "NotFittedError",
     "NumericalError",
     "PCADenoiser",
@@ -55,7 +58,16 @@ __all__ = [
 
 def __getattr__(name: str) -> Any:
     # Submodules with heavier imports load on first use.
-    if name in ("mocap", "viz", "cli", "experiments", "metrics", "temporal", "distributed"):
+    if name in (
+        "mocap",
+        "viz",
+        "cli",
+        "experiments",
+        "metrics",
+        "temporal",
+        "distributed",
+        "evaluation",
+    ):
         import importlib
 
         return importlib.import_module(f".{name}", __name__)

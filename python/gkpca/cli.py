@@ -286,15 +286,20 @@ def cmd_fit(args: argparse.Namespace) -> int:
         raise CommandError(
             f"--window {args.window} is longer than the training motion ({len(X)} frames)"
         )
-    est = _make_estimator(
-        args.method,
-        args.n_components,
-        args.sigma,
-        args.fraction,
-        window=args.window,
-        preimage=args.preimage,
-        preimage_lambda=args.preimage_lambda,
-    )
+    if args.method == "auto":
+        from ._motion_denoiser import cli_estimator
+
+        est = cli_estimator(args, motions[0].fps, CommandError)
+    else:
+        est = _make_estimator(
+            args.method,
+            args.n_components,
+            args.sigma,
+            args.fraction,
+            window=args.window,
+            preimage=args.preimage,
+            preimage_lambda=args.preimage_lambda,
+        )
     if getattr(args, "tune", False):
         est = _tune(est, X, args.tune_noise, args.quiet)
     else:
@@ -341,7 +346,11 @@ def cmd_denoise(args: argparse.Namespace) -> int:
             f"model {args.model} was trained on {expected}-value poses, "
             f"{args.input} gives {X.shape[1]} (a different skeleton?)"
         )
-    Z = _denoise_chunked(est, X, "de-noising", args.quiet)
+    if type(est).__name__ == "MotionDenoiser":  # the whole motion: noise, temporal stage
+        Z = est.denoise(X)
+        print(f"gkpca: {est.denoise_info_.summary()}", file=sys.stderr)
+    else:
+        Z = _denoise_chunked(est, X, "de-noising", args.quiet)
     _save_motion(motion.with_poses(Z, twist=args.twist), out)
     if not args.quiet:
         print(f"reference frame: {motion.reference_frame_summary()}", file=sys.stderr)
@@ -580,6 +589,12 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_evaluate(args: argparse.Namespace) -> int:
+    from .evaluation import cli_run
+
+    return cli_run(args)
+
+
 # --------------------------------------------------------------------------- parser
 def _add_input_options(p: argparse.ArgumentParser) -> None:
     p.add_argument(
@@ -704,9 +719,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("-o", "--output", required=True, metavar="MODEL", help="model file to write")
     p.add_argument(
         "--method",
-        choices=("pca", "kpca", "gkpca"),
-        default="gkpca",
-        help="de-noiser (default gkpca)",
+        choices=("auto", "pca", "kpca", "gkpca"),
+        default="auto",
+        help="de-noiser (default auto: MotionDenoiser, tuned over noise levels, no noise "
+        "level needed)",
     )
     p.add_argument(
         "--n-components",
@@ -958,6 +974,22 @@ def build_parser() -> argparse.ArgumentParser:
         help="a small smoke run (seconds; coarse grids, few levels): not the seed's numbers",
     )
     p.set_defaults(func=cmd_reproduce)
+
+    p = sub.add_parser(
+        "evaluate",
+        help="compare the default de-noiser with filters and the seed's models (issue 17)",
+        description="Train on some trials, de-noise another trial and another subject at six "
+        "noise levels; write results.md, results.csv and results.png (see gkpca.evaluation).",
+    )
+    p.add_argument(
+        "--data",
+        metavar="DIR",
+        help="folder with cmu/ and bandai/ clips, as ../shared/data (default: procedural motions)",
+    )
+    p.add_argument("--out", default="gkpca-evaluate", metavar="DIR", help="output folder (created)")
+    p.add_argument("--seed", type=int, default=0, help="base random seed (default 0)")
+    p.add_argument("--quick", action="store_true", help="a smoke run (seconds): two levels")
+    p.set_defaults(func=cmd_evaluate)
     return parser
 
 

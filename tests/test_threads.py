@@ -108,8 +108,8 @@ def _settled_tasks(timeout: float = 10.0) -> int:
 
 
 @pytest.mark.skipif(not Path("/proc/self/task").is_dir(), reason="needs Linux /proc")
-def test_n_jobs_is_a_pool_for_the_call_only():
-    est = KernelPCADenoiser(n_jobs=3, **SLOW).fit(X_TRAIN)
+def test_n_jobs_is_bounded_by_the_cores():
+    est = KernelPCADenoiser(n_jobs=10**6, **SLOW).fit(X_TRAIN)
     Y = big_input()
     go = threading.Event()
 
@@ -125,7 +125,31 @@ def test_n_jobs_is_a_pool_for_the_call_only():
     while t.is_alive():
         peak = max(peak, _tasks())
     t.join()
-    assert peak >= base + 3, f"{peak} threads at most, {base} before: no pool of 3"
+    cores = os.cpu_count() or 1
+    assert peak <= base + cores + 1, f"{peak - base} threads for n_jobs=10**6 on {cores} cores"
+
+
+@pytest.mark.skipif(not Path("/proc/self/task").is_dir(), reason="needs Linux /proc")
+def test_n_jobs_is_a_pool_for_the_call_only():
+    # the engine bounds a pool by the cores (test_n_jobs_is_bounded_by_the_cores)
+    want = min(3, len(os.sched_getaffinity(0)))
+    est = KernelPCADenoiser(n_jobs=want, **SLOW).fit(X_TRAIN)
+    Y = big_input()
+    go = threading.Event()
+
+    def work():
+        go.wait()
+        est.denoise(Y)
+
+    t = threading.Thread(target=work)
+    t.start()
+    base = _settled_tasks()
+    go.set()
+    peak = base
+    while t.is_alive():
+        peak = max(peak, _tasks())
+    t.join()
+    assert peak >= base + want, f"{peak} threads at most, {base} before: no pool of {want}"
     deadline = time.monotonic() + 10
     while _tasks() > base and time.monotonic() < deadline:
         time.sleep(0.05)

@@ -113,7 +113,8 @@ def check_n_jobs(n_jobs: Any) -> int | None:
     """
     if n_jobs is None or (not isinstance(n_jobs, bool) and n_jobs == -1):
         return None
-    return check_int(n_jobs, "n_jobs", 1)
+    # the engine bounds a pool by the cores; a huge count must still convert to usize
+    return min(check_int(n_jobs, "n_jobs", 1), 1 << 16)
 
 
 def median_distance(X: ArrayLike) -> float:
@@ -130,13 +131,22 @@ def median_distance(X: ArrayLike) -> float:
     A = check_array(X)
     if A.shape[0] > MEDIAN_SAMPLE:
         A = A[np.linspace(0, A.shape[0] - 1, MEDIAN_SAMPLE).astype(np.int64)]
+    # centred and scaled to unit magnitude: identical rows give exactly 0 (no rounding residue
+    # of the Gram trick), and huge or tiny values neither overflow nor underflow
+    if bool(np.all(A == A[0])):
+        return 1.0
+    A = A - A.mean(axis=0)
+    scale = float(np.max(np.abs(A)))
+    A = A / scale
     sq = np.einsum("ij,ij->i", A, A)
-    d2 = np.maximum(sq[:, None] + sq[None, :] - 2.0 * (A @ A.T), 0.0)
+    d2 = sq[:, None] + sq[None, :] - 2.0 * (A @ A.T)
+    # below the rounding of the Gram trick (about 1e-15 of the norms): a zero distance
+    d2[d2 <= 1e-13 * (sq[:, None] + sq[None, :])] = 0.0
     iu = np.triu_indices(A.shape[0], k=1)
     if iu[0].size == 0:
         return 1.0
-    med = float(np.median(np.sqrt(d2[iu])))
-    return med if med > 0 else 1.0
+    med = float(np.median(np.sqrt(d2[iu]))) * scale
+    return med if med > 0 and np.isfinite(med) else 1.0
 
 
 @dataclass(frozen=True)

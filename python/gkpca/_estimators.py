@@ -20,7 +20,7 @@ from ._base import (
     median_distance,
 )
 from ._windows import check_length, check_window, denoise_windowed, stack_windows
-from .exceptions import InputError
+from .exceptions import InputError, NumericalError
 
 #: Components kept when ``n_components=None``: ``min(DEFAULT_COMPONENTS, n_samples)``.
 DEFAULT_COMPONENTS = 32
@@ -29,6 +29,18 @@ KERNELS = ("gaussian", "rbf", "linear", "polynomial", "poly")
 INITS = ("input", "nearest", "kwok-tsang")
 PREIMAGES = ("fixed-point", "learned", "kwok-tsang")
 EIGEN_SOLVERS = ("auto", "dense", "block", "lanczos", "arpack")
+
+
+def check_finite_output(Z: NDArray[np.float64]) -> None:
+    """Raise ``NumericalError`` when de-noising produced a non-finite value (a model whose
+    finite values overflow, e.g. near 1e308), instead of returning it."""
+    bad = ~np.isfinite(Z)
+    if bad.any():
+        r, c = (int(v) for v in np.argwhere(bad)[0])
+        raise NumericalError(
+            f"de-noising gave a non-finite value ({Z[r, c]}) at row {r}, column {c}: the "
+            "model's values overflow"
+        )
 
 
 class _Persistent(BaseDenoiser):
@@ -105,9 +117,23 @@ class _Persistent(BaseDenoiser):
         A = self._check_input(X)
         w = self._fitted_window()
         if w == 1:
-            Z, info = denoise_rows(A)
-            return Z, [info]
-        return denoise_windowed(A, w, denoise_rows)
+            Z, infos = denoise_rows(A)
+            infos = [infos]
+        else:
+            Z, infos = denoise_windowed(A, w, denoise_rows)
+        check_finite_output(Z)
+        return Z, infos
+
+    def _check_saved_params(self) -> None:
+        """Validate the stored parameters a loaded model uses (``gkpca.load`` calls this, so
+        that a malformed file fails at load, naming the parameter)."""
+        if getattr(self, "n_components", None) is not None:
+            check_int(self.n_components, "n_components", 1)
+        check_window(getattr(self, "window", 1))
+        for name in ("_preimage_kwargs", "_method_kwargs", "_learned_key", "_kernel_kwargs"):
+            f = getattr(self, name, None)
+            if f is not None:
+                f(None) if name == "_kernel_kwargs" else f()
 
     def save(self, path: str) -> None:
         """Write the fitted model to ``path`` (gkpca model format, written atomically).

@@ -8,9 +8,12 @@ never sees a partial file and a failure leaves any existing file untouched.
 from __future__ import annotations
 
 import os
+import signal
 import tempfile
+import threading
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 
 def default_mode() -> int:
@@ -26,9 +29,26 @@ def default_mode() -> int:
     return 0o666 & ~mask
 
 
+class _Terminated(BaseException):
+    """SIGTERM (or SIGHUP) arrived while a temporary file existed."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signum)
+        self.signum = signum
+
+
+def _on_signal(signum: int, frame: object) -> None:
+    raise _Terminated(signum)
+
+
 def save_atomic(write: Callable[[Path], object], path: str | os.PathLike[str]) -> None:
     """Call ``write(tmp_path)`` for a temporary file beside ``path``, then rename it onto
     ``path``; on any failure the temporary file is removed and ``path`` is left as it was.
+
+    SIGINT (``KeyboardInterrupt``), SIGTERM and SIGHUP during the write remove the temporary
+    file too: in the main thread, SIGTERM and SIGHUP are caught for the duration of the call,
+    and once the file is gone the signal is delivered again with the handler the process had,
+    so the process still ends as the signal asks.
 
     Examples
     --------
@@ -40,17 +60,43 @@ def save_atomic(write: Callable[[Path], object], path: str | os.PathLike[str]) -
     """
     out = Path(path)
     directory = out.parent if str(out.parent) else Path(".")
-    fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", suffix=f".tmp{out.suffix}", dir=directory)
-    os.close(fd)
+    previous: dict[int, Any] = {}
+    if threading.current_thread() is threading.main_thread():
+        for sig in (signal.SIGTERM, getattr(signal, "SIGHUP", None)):
+            if sig is not None:
+                try:
+                    previous[sig] = signal.signal(sig, _on_signal)
+                except (ValueError, OSError):  # pragma: no cover - not the main interpreter
+                    pass
+    tmp: str | None = None
     try:
+        fd, tmp = tempfile.mkstemp(
+            prefix=f".{out.name}.", suffix=f".tmp{out.suffix}", dir=directory
+        )
+        os.close(fd)
         write(Path(tmp))
         with open(tmp, "rb+") as fh:
             os.fsync(fh.fileno())
         os.chmod(tmp, default_mode())
         os.replace(tmp, out)
+        tmp = None
+    except _Terminated as exc:
+        if tmp is not None:
+            Path(tmp).unlink(missing_ok=True)
+        for sig, handler in previous.items():
+            if handler is not None:
+                signal.signal(sig, handler)
+        previous.clear()
+        os.kill(os.getpid(), exc.signum)
+        raise SystemExit(128 + exc.signum) from None
     except BaseException:
-        Path(tmp).unlink(missing_ok=True)
+        if tmp is not None:
+            Path(tmp).unlink(missing_ok=True)
         raise
+    finally:
+        for sig, handler in previous.items():
+            if handler is not None:
+                signal.signal(sig, handler)
 
 
 def write_atomic(path: str | os.PathLike[str], data: str | bytes) -> None:

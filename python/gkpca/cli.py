@@ -146,6 +146,12 @@ def _same_file(a: str | os.PathLike[str], b: str | os.PathLike[str]) -> bool:
 
 def _check_output(output: str, inputs: Sequence[str | None]) -> Path:
     out = Path(output)
+    # an AMC reads the ASF found beside it (read_amc's candidates): an input too
+    inputs = list(inputs)
+    for src in list(inputs):
+        if src and src.lower().endswith(".amc"):
+            p = Path(src)
+            inputs += [str(p.with_name(p.stem.split("_")[0] + ".asf")), str(p.with_suffix(".asf"))]
     for src in inputs:
         if src and not src.startswith(PROCEDURAL_PREFIX) and _same_file(out, src):
             raise CommandError(f"refusing to overwrite the input file {src}")
@@ -253,6 +259,9 @@ def cmd_fit(args: argparse.Namespace) -> int:
     ) as bar:
         est.fit(X)
         bar.advance()
+    from ._skeleton_check import motion_info
+
+    est.motion_info_ = motion_info(motions[0])
     est.save(str(out))
     if not args.quiet:
         print(f"wrote {out}", file=sys.stderr)
@@ -265,6 +274,21 @@ def cmd_denoise(args: argparse.Namespace) -> int:
     est = gk.load(args.model)
     motion = _load_motion(args.input, args.asf, _drop_option(args.drop_reference_frame))
     X = motion.poses
+    order = None
+    if not args.ignore_skeleton:
+        from ._skeleton_check import match_skeleton, parse_joint_map
+
+        order, notes = match_skeleton(
+            getattr(est, "motion_info_", None),
+            motion,
+            args.model,
+            args.input,
+            parse_joint_map(args.map_joints),
+        )
+        for note in notes if not args.quiet else []:
+            print(f"gkpca: warning: {note}", file=sys.stderr)
+        if order is not None:
+            X = X[:, order]
     expected = getattr(est, "n_features_in_", X.shape[1])
     if expected != X.shape[1]:
         raise CommandError(
@@ -272,6 +296,8 @@ def cmd_denoise(args: argparse.Namespace) -> int:
             f"{args.input} gives {X.shape[1]} (a different skeleton?)"
         )
     Z = _denoise_chunked(est, X, "de-noising", args.quiet)
+    if order is not None:
+        Z = Z[:, np.argsort(order)]
     motion.with_poses(Z, twist=args.twist).save(out)
     if not args.quiet:
         print(f"wrote {out}", file=sys.stderr)
@@ -562,6 +588,16 @@ def build_parser() -> argparse.ArgumentParser:
         "-m", "--model", required=True, metavar="MODEL", help="model written by 'gkpca fit'"
     )
     p.add_argument("-o", "--output", required=True, metavar="OUTPUT.bvh", help="BVH file to write")
+    p.add_argument(
+        "--map-joints",
+        metavar="OLD=NEW,...",
+        help="rename the input's joints to the model's before comparing skeletons",
+    )
+    p.add_argument(
+        "--ignore-skeleton",
+        action="store_true",
+        help="de-noise even if the input's joint names or units differ from the model's",
+    )
     p.add_argument(
         "--twist",
         choices=("original", "rest"),

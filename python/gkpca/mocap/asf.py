@@ -27,6 +27,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
+from ._textio import check_value, split_lines
 from .bvh import read_text
 from .errors import MocapFormatError
 from .rotations import euler_to_matrix
@@ -90,6 +91,8 @@ def _floats(path: str, line: int, words: list[str], n: int, what: str) -> NDArra
         ) from None
     if not np.all(np.isfinite(vals)):
         raise MocapFormatError(path, line, f"non-finite value in {what}")
+    for v in vals:
+        check_value(path, line, float(v), what)
     return vals
 
 
@@ -143,7 +146,7 @@ def parse_asf(text: str, path: str = "<string>") -> AsfSkeleton:
     >>> asf.skeleton.names
     ('root', 'thigh', 'thigh_end')
     """
-    lines = text.splitlines()
+    lines = split_lines(text)
     section = ""
     angle_unit = "deg"
     length_unit = ""
@@ -285,7 +288,7 @@ def parse_asf(text: str, path: str = "<string>") -> AsfSkeleton:
             continue
         else:
             raise MocapFormatError(path, no, f"unexpected {words[0]!r} before any section")
-    end_line = len(lines)
+    end_line = max(len(lines), 1)
     if bone is not None:
         raise MocapFormatError(path, end_line, f"truncated file: bone {bone.name!r} lacks 'end'")
     if not (seen_root and seen_bones and seen_hier):
@@ -321,7 +324,7 @@ def parse_asf(text: str, path: str = "<string>") -> AsfSkeleton:
         assert bb.direction is not None and bb.length is not None
         return bb.length * bb.direction
 
-    def walk(b: str, parent_node: int, parent_bone: str) -> None:
+    def place(b: str, parent_node: int, parent_bone: str) -> int:
         idx = len(names)
         node_of[b] = idx
         names.append(b)
@@ -329,17 +332,28 @@ def parse_asf(text: str, path: str = "<string>") -> AsfSkeleton:
         offsets.append(np.zeros(3) if parent_bone == "root" else vec(parent_bone))
         ends.append(False)
         order_bones.append(b)
-        kids = hierarchy.get(b, [])
-        for k in kids:
-            walk(k, idx, b)
-        if not kids:
+        return idx
+
+    # iterative depth-first walk (no recursion limit on long chains); ("end", ...) entries add
+    # a leaf bone's end site after the bone
+    todo: list[tuple[str, str, int, str]] = [
+        ("bone", c, 0, "root") for c in reversed(hierarchy.get("root", []))
+    ]
+    while todo:
+        kind, b, parent_node, parent_bone = todo.pop()
+        if kind == "end":
             names.append(f"{b}_end")
-            parents.append(idx)
+            parents.append(parent_node)
             offsets.append(vec(b))
             ends.append(True)
-
-    for child in hierarchy.get("root", []):
-        walk(child, 0, "root")
+            continue
+        if b in node_of:  # a bone listed under two parents
+            raise MocapFormatError(path, hier_line.get(b), f"bone {b!r} has two parents")
+        idx = place(b, parent_node, parent_bone)
+        kids = hierarchy.get(b, [])
+        if not kids:
+            todo.append(("end", b, idx, b))
+        todo.extend(("bone", k, idx, b) for k in reversed(kids))
     if len(order_bones) - 1 != len(bones):
         lost = [b for b in bones if b not in node_of]
         raise MocapFormatError(
@@ -433,7 +447,7 @@ def parse_amc(
     """
     from .motion import Motion
 
-    lines = text.splitlines()
+    lines = split_lines(text)
     dof_bones = [b for b in asf.bones if asf.dofs[b]]
     width = {b: len(asf.dofs[b]) for b in asf.bones}
     known = set(asf.bones)
@@ -495,7 +509,7 @@ def parse_amc(
             values[name].append(words[1:])
             lines_of[name].append(no)
     if frame_no is None:
-        raise MocapFormatError(path, len(lines), "empty motion: no frames")
+        raise MocapFormatError(path, max(len(lines), 1), "empty motion: no frames")
     close_frame(len(lines))
 
     from .bvh import _to_float

@@ -16,7 +16,6 @@ Conventions (see ``docs/mocap.md``):
 
 from __future__ import annotations
 
-import math
 import os
 from collections.abc import Iterator
 from pathlib import Path
@@ -26,6 +25,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .._fsutil import write_atomic
+from . import _textio
 from .errors import MocapFormatError
 from .rotations import euler_to_matrix
 from .skeleton import POSITION_CHANNELS, ROTATION_CHANNELS, Skeleton
@@ -40,19 +40,9 @@ _CHANNELS = {c.lower(): c for c in POSITION_CHANNELS + ROTATION_CHANNELS}
 
 
 def read_text(path: str | os.PathLike[str]) -> str:
-    """Read a text file, reporting unreadable or binary content as a format error."""
-    try:
-        data = Path(path).read_bytes()
-    except FileNotFoundError:
-        raise MocapFormatError(path, None, "file not found") from None
-    except IsADirectoryError:
-        raise MocapFormatError(path, None, "is a directory, not a file") from None
-    if b"\x00" in data:
-        raise MocapFormatError(path, None, "binary data (NUL byte) in a text format")
-    try:
-        return data.decode("utf-8")
-    except UnicodeDecodeError:
-        return data.decode("latin-1")
+    """Read a text file, reporting unreadable, oversized or binary content as a format error
+    (see :mod:`gkpca.mocap._textio`)."""
+    return _textio.read_text(path)
 
 
 class _Tokens:
@@ -72,7 +62,7 @@ class _Tokens:
                 parts = w.replace("{", " { ").replace("}", " } ").split()
                 self.items.extend((p, no) for p in parts)
         self.pos = 0
-        self.last_line = len(lines)
+        self.last_line = max(len(lines), 1)
 
     def error(self, message: str, line: int | None = None) -> MocapFormatError:
         if line is None:
@@ -106,9 +96,7 @@ class _Tokens:
             value = float(tok)
         except ValueError:
             raise self.error(f"expected a number for {what}, found {tok!r}", line) from None
-        if not math.isfinite(value):
-            raise self.error(f"non-finite value {tok!r} for {what}", line)
-        return value
+        return _textio.check_value(self.path, line, value, what)
 
 
 def _parse_hierarchy(
@@ -128,29 +116,42 @@ def _parse_hierarchy(
             raise tk.error("missing joint name", kind_line)
         return " ".join(words)
 
-    def parse_node(name: str, parent: int, is_end: bool, line: int) -> None:
+    # Iterative (an explicit stack of open joints), so that deep nesting cannot exhaust
+    # Python's recursion limit: [index, name, is_end, line, seen_offset]
+    stack: list[list[object]] = []
+    seen: set[str] = set()
+
+    def open_node(name: str, parent: int, is_end: bool, line: int) -> None:
         idx = len(names)
-        if name in names:
+        if name in seen:
             raise tk.error(f"duplicate joint name {name!r}", line)
+        seen.add(name)
         names.append(name)
         parents.append(parent)
         ends.append(is_end)
         offsets.append([0.0, 0.0, 0.0])
         chans.append(())
         tk.expect("{")
-        seen_offset = False
-        while True:
+        stack.append([idx, name, is_end, line, False])
+
+    def parse_nodes() -> None:
+        while stack:
+            frame = stack[-1]
+            idx, name, is_end, line = int(frame[0]), str(frame[1]), bool(frame[2]), int(frame[3])  # type: ignore[call-overload]
             tok = tk.peek()
             if tok is None:
                 raise tk.error(f"unexpected end of file inside {name!r} (missing '}}')")
             up = tok.upper()
             if tok == "}":
                 tk.next("}")
-                break
+                if not frame[4]:
+                    raise tk.error(f"joint {name!r} has no OFFSET", line)
+                stack.pop()
+                continue
             if up == "OFFSET":
                 oline = tk.next("OFFSET")[1]
                 offsets[idx] = [tk.number("OFFSET", oline) for _ in range(3)]
-                seen_offset = True
+                frame[4] = True
             elif up == "CHANNELS":
                 cline = tk.next("CHANNELS")[1]
                 if is_end:
@@ -175,23 +176,22 @@ def _parse_hierarchy(
                 jline = tk.next("JOINT")[1]
                 if is_end:
                     raise tk.error("an End Site cannot have children", jline)
-                parse_node(node_name(jline), idx, False, jline)
+                open_node(node_name(jline), idx, False, jline)
             elif up == "END":
                 eline = tk.next("End")[1]
                 if is_end:
                     raise tk.error("an End Site cannot have children", eline)
                 tk.expect("Site")
-                parse_node(_end_name(name, names), idx, True, eline)
+                open_node(_end_name(name, names), idx, True, eline)
             else:
                 raise tk.error(f"unexpected {tok!r} in joint {name!r}")
-        if not seen_offset:
-            raise tk.error(f"joint {name!r} has no OFFSET", line)
 
     if tk.peek() is None or tk.peek().upper() != "HIERARCHY":  # type: ignore[union-attr]
         raise tk.error("not a BVH file: expected 'HIERARCHY' first", 1)
     tk.next("HIERARCHY")
     rline = tk.expect("ROOT")
-    parse_node(node_name(rline), -1, False, rline)
+    open_node(node_name(rline), -1, False, rline)
+    parse_nodes()
     if tk.peek() is not None:
         tok = tk.peek()
         msg = "only one ROOT is supported" if tok.upper() == "ROOT" else f"unexpected {tok!r}"  # type: ignore[union-attr]
@@ -238,8 +238,7 @@ def _parse_motion(
         frame_time = float(value)
     except ValueError:
         raise MocapFormatError(path, no, f"bad frame time {value!r}") from None
-    if not (math.isfinite(frame_time) and frame_time > 0):
-        raise MocapFormatError(path, no, f"frame time must be positive, got {value!r}")
+    _textio.check_frame_time(path, no, frame_time)
     rows: list[list[str]] = []
     row_lines: list[int] = []
     for k in range(no, len(lines)):
@@ -283,6 +282,14 @@ def _to_float(
     if bad.any():
         first = int(np.flatnonzero(bad.any(axis=1))[0])
         raise MocapFormatError(path, row_lines[first], "NaN or infinite value in frame data")
+    big = np.abs(data) > _textio.MAX_ABS_VALUE
+    if big.any():
+        first = int(np.flatnonzero(big.any(axis=1))[0])
+        raise MocapFormatError(
+            path,
+            row_lines[first],
+            f"frame value beyond {_textio.MAX_ABS_VALUE:g} in magnitude",
+        )
     return data
 
 
@@ -331,11 +338,11 @@ def parse_bvh(
     """
     from .motion import Motion
 
-    lines = text.splitlines()
+    lines = _textio.split_lines(text)
     tk = _Tokens(path, lines)
     names, parents, offsets, ends, chans = _parse_hierarchy(tk)
     if tk.motion_line is None:
-        raise MocapFormatError(path, len(lines), "truncated file: no MOTION section")
+        raise MocapFormatError(path, max(len(lines), 1), "truncated file: no MOTION section")
     sk = Skeleton(names, parents, offsets, ends, chans)
     n_channels = sum(len(c) for c in chans)
     data, frame_time, n_frames = _parse_motion(path, lines, tk.motion_line, n_channels)
@@ -467,8 +474,15 @@ def format_bvh(motion: Motion) -> Iterator[str]:
     layout = {i: (pos, order) for i, pos, order in motion._write_layout()}
     yield "HIERARCHY"
 
-    def emit(i: int, depth: int) -> Iterator[str]:
+    # iterative depth-first walk (no recursion limit on deep hierarchies); an entry with
+    # close=True emits a joint's closing brace after its children
+    stack: list[tuple[int, int, bool]] = [(0, 0, False)]
+    while stack:
+        i, depth, close = stack.pop()
         pad = "\t" * depth
+        if close:
+            yield f"{pad}}}"
+            continue
         if sk.end_site[i]:
             yield f"{pad}End Site"
         else:
@@ -480,11 +494,8 @@ def format_bvh(motion: Motion) -> Iterator[str]:
             pos, order = layout[i]
             ch = list(pos) + [f"{a}rotation" for a in order]
             yield f"{pad}\tCHANNELS {len(ch)} " + " ".join(ch)
-        for c in sk.children(i):
-            yield from emit(c, depth + 1)
-        yield f"{pad}}}"
-
-    yield from emit(0, 0)
+        stack.append((i, depth, True))
+        stack.extend((c, depth + 1, False) for c in reversed(sk.children(i)))
     yield "MOTION"
     yield f"Frames: {motion.n_frames}"
     yield f"Frame Time: {_fmt(motion.frame_time)}"

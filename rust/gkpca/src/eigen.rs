@@ -107,6 +107,14 @@ pub fn top_eigenpairs(
     if k == 0 {
         return Ok((Array1::zeros(0), Array2::zeros((n, 0))));
     }
+    if solver.resolve(n, k) == EigenSolver::Dense {
+        crate::memory::check(
+            "a",
+            &format!("the dense eigen-solve of a {n} x {n} matrix"),
+            crate::memory::f64s(n, n, 2.0),
+            "ask for fewer components or use a smaller matrix",
+        )?;
+    }
     let mut a = a.as_standard_layout();
     // max |a_ij| in one parallel pass (NaN propagates through `f64::max` only as "not
     // finite", so finiteness is checked on the same pass).

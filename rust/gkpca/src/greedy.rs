@@ -178,6 +178,7 @@ impl GreedyKpca {
         if opts.n_components < 1 {
             return Err(invalid("n_components", "must be >= 1"));
         }
+        crate::validate::check_sq_norms("x", kernel::row_sq_norms(x).view())?;
         let sel = select(x, &kernel, &opts.select)?;
         Self::from_selection(
             x,
@@ -644,9 +645,12 @@ fn subset_axes(
 }
 
 fn degenerate() -> GkpcaError {
-    GkpcaError::Numerical {
-        stage: "greedy kernel PCA",
-        reason: "the centred kernel matrix has no positive eigenvalue (all frames alike?)".into(),
+    GkpcaError::InvalidParameter {
+        name: "x",
+        reason: "greedy kernel PCA keeps no component: the centred kernel matrix of the basis \
+                 has no positive eigenvalue (a one-frame basis: all frames alike, or a kernel \
+                 width far from the data's scale)"
+            .into(),
     }
 }
 
@@ -663,6 +667,12 @@ fn nystrom_axes(
         indices, factor, ..
     } = sel;
     let (n, m) = factor.dim();
+    crate::memory::check(
+        "n_basis",
+        &format!("the Nystrom covariance of {m} basis frames ({m} x {m}, with its tiles)"),
+        crate::memory::f64s(m, m, 1.5),
+        "choose a smaller basis (n_basis or fraction)",
+    )?;
     let l = factor.select(Axis(0), &indices);
     let mut g = factor.reversed_axes(); // M × N, standard layout: row s = column s of G
     debug_assert!(g.is_standard_layout());

@@ -92,17 +92,29 @@ pub enum KernelSpec {
 }
 
 impl KernelSpec {
-    /// A Gaussian kernel of width `sigma` (finite, > 0).
+    /// A Gaussian kernel of width `sigma`, in [`SIGMA_MIN`, `SIGMA_MAX`] (so that `2 sigma^2`
+    /// is a normal, finite number).
     ///
     /// # Example
     /// ```
     /// assert!(gkpca::KernelSpec::gaussian(0.0).is_err());
+    /// assert!(gkpca::KernelSpec::gaussian(1e-300).is_err()); // 2 sigma^2 underflows
+    /// assert!(gkpca::KernelSpec::gaussian(1e300).is_err()); // 2 sigma^2 overflows
     /// ```
     pub fn gaussian(sigma: f64) -> Result<Self> {
         if !(sigma.is_finite() && sigma > 0.0) {
             return Err(invalid(
                 "sigma",
                 format!("must be finite and > 0, got {sigma}"),
+            ));
+        }
+        if !(SIGMA_MIN..=SIGMA_MAX).contains(&sigma) {
+            return Err(invalid(
+                "sigma",
+                format!(
+                    "must be in [{SIGMA_MIN:e}, {SIGMA_MAX:e}] (2 sigma^2 must be a normal \
+                     number), got {sigma:e}; rescale the data"
+                ),
             ));
         }
         Ok(KernelSpec::Gaussian { sigma })
@@ -403,6 +415,13 @@ pub(crate) fn rows<'a, S: ndarray::Data<Elem = f64>>(
 /// ```
 pub fn gram<K: Kernel + ?Sized>(kernel: &K, x: ArrayView2<'_, f64>) -> Result<Array2<f64>> {
     crate::validate::check_matrix("x", x)?;
+    let n = x.nrows();
+    crate::memory::check(
+        "x",
+        &format!("the {n} x {n} kernel matrix and its tiles"),
+        crate::memory::f64s(n, n, 1.5),
+        "pass fewer rows",
+    )?;
     let x = x.as_standard_layout();
     let sq = row_sq_norms(x.view());
     Ok(gram_rows(
@@ -410,6 +429,11 @@ pub fn gram<K: Kernel + ?Sized>(kernel: &K, x: ArrayView2<'_, f64>) -> Result<Ar
         rows(&x, sq.as_slice().expect("contiguous")),
     ))
 }
+
+/// The smallest Gaussian width accepted (`2 sigma^2` stays a normal number).
+pub const SIGMA_MIN: f64 = 1e-150;
+/// The largest Gaussian width accepted (`2 sigma^2` stays finite).
+pub const SIGMA_MAX: f64 = 1e150;
 
 pub(crate) fn gram_rows<K: Kernel + ?Sized>(kernel: &K, x: Rows<'_>) -> Array2<f64> {
     let n = x.n;

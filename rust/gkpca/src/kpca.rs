@@ -103,8 +103,19 @@ impl KernelPca {
                 ),
             ));
         }
+        let dense = opts.eigen_solver.resolve(n, opts.n_components) == EigenSolver::Dense;
+        crate::memory::check(
+            "x",
+            &format!(
+                "kernel PCA of {n} training poses (the {n} x {n} kernel matrix, its tiles{})",
+                if dense { " and the dense eigen-solve" } else { "" }
+            ),
+            crate::memory::f64s(n, n, if dense { 3.5 } else { 1.5 }),
+            crate::memory::KPCA_HINT,
+        )?;
         let x = x.as_standard_layout().into_owned();
         let sq = kernel::row_sq_norms(x.view());
+        crate::validate::check_sq_norms("x", sq.view())?;
         let xv = x.view();
         let mut k = kernel::gram_rows(
             &kernel,
@@ -125,6 +136,9 @@ impl KernelPca {
         let lmax = vals.iter().cloned().fold(0.0f64, f64::max);
         let floor = EIGEN_RTOL * lmax.max(k_scale);
         let keep = vals.iter().take_while(|&&l| l > floor && l > 0.0).count();
+        if keep == 0 {
+            return Err(no_component(n));
+        }
         let eigenvalues = vals.slice(ndarray::s![..keep]).to_owned();
         let mut alpha = vecs.slice(ndarray::s![.., ..keep]).to_owned();
         for (mut col, &l) in alpha.columns_mut().into_iter().zip(eigenvalues.iter()) {
@@ -501,4 +515,16 @@ pub(crate) fn concat<'a>(
         data.extend(p.iter());
     }
     Array2::from_shape_vec((rows, ncols), data).expect("consistent parts")
+}
+
+/// The error of a fit that keeps no axis.
+pub(crate) fn no_component(n: usize) -> crate::GkpcaError {
+    invalid(
+        "x",
+        format!(
+            "kernel PCA keeps no component: the centred kernel matrix of the {n} training \
+             sample(s) has no eigenvalue above rounding (one sample, e.g. a window as long as the \
+             motion; all samples alike; or a kernel width far from the data's scale)"
+        ),
+    )
 }

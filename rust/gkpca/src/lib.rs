@@ -11,6 +11,7 @@
 //! - [`pca`]: linear PCA, the baseline de-noiser.
 //! - [`eigen`]: top-k eigenpairs with faer: dense, block Krylov (GEMM-based) or Lanczos.
 //! - [`error`]: the error type; bad input never panics.
+//! - [`memory`]: size guards before the large allocations, against the memory available.
 //! - [`model`]: model files shared with the Python package ([`Model`]); [`npy`]: `.npy` matrices.
 //!
 //! # Example
@@ -32,6 +33,7 @@ pub mod error;
 pub mod fastexp;
 pub mod kernel;
 pub mod kpca;
+pub mod memory;
 pub mod model;
 pub mod npy;
 pub mod pca;

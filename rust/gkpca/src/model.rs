@@ -1,7 +1,7 @@
 //! Model files shared with the Python package: [`Model`] reads and writes exactly the files that
 //! `est.save(path)` / `gkpca.load(path)` use.
 //!
-//! # The format (version 1)
+//! # The format (version 2)
 //!
 //! One versioned, documented, non-executable format. All integers are little-endian:
 //!
@@ -10,8 +10,11 @@
 //! | 0        | 8    | magic `b"GKPCAMDL"`                                            |
 //! | 8        | 4    | `u32` format version ([`FORMAT_VERSION`])                      |
 //! | 12       | 8    | `u64` length `H` of the JSON header (at most [`MAX_HEADER_LEN`]) |
-//! | 20       | `H`  | the JSON header, UTF-8                                         |
-//! | 20 + `H` | ...  | the data section: the arrays' raw bytes                        |
+//! | 20       | 4    | `u32` CRC-32 of the `H` header bytes                           |
+//! | 24       | `H`  | the JSON header, UTF-8                                         |
+//! | 24 + `H` | ...  | the data section: the arrays' raw bytes                        |
+//!
+//! Version 1 files, the same without the header checksum (the header at 20), are still read.
 //!
 //! The header is a JSON object with the keys
 //!
@@ -25,7 +28,14 @@
 //!   missing; `preimage_sigma` and `preimage_alpha` with a learned pre-image);
 //! - `"arrays"`: name → `{"dtype": "<f8" | "<i8", "shape": [...], "offset": n}`, the offset
 //!   relative to the start of the data section and a multiple of 8, C order;
-//! - `"data_nbytes"`: the length of the data section; `"data_crc32"`: its CRC-32 (zlib's).
+//! - `"data_nbytes"`: the length of the data section; `"data_crc32"`: its CRC-32 (zlib's);
+//! - `"motion"` (optional): the skeleton the model was fitted on, `{"joint_names": [...],
+//!   "fps": f, "units": "cm"}` (each optional), kept as read ([`Model::motion`]).
+//!
+//! The arrays, in the order of their offsets, tile the data section: each starts where the
+//! previous one ends (rounded up to 8 bytes), with no gap or overlap. A file holding a learned
+//! pre-image must say `"preimage": "learned"` in its parameters, and every file
+//! `"n_components"`.
 //!
 //! The arrays are `mean`, `components`, `explained_variance` (PCA); `x_train`, `alpha`,
 //! `eigenvalues`, `col_mean` (kernel PCA); `x_basis`, `alpha`, `eigenvalues`, `mean_coef`,
@@ -61,12 +71,25 @@ use crate::validate::check_matrix;
 
 /// The eight bytes every model file starts with.
 pub const MAGIC: [u8; 8] = *b"GKPCAMDL";
-/// The format version this crate writes, and the newest it reads.
-pub const FORMAT_VERSION: u32 = 1;
+/// The format version this crate writes, and the newest it reads (version 1 files, without
+/// the header checksum, are still read).
+pub const FORMAT_VERSION: u32 = 2;
 /// The largest JSON header accepted, in bytes (64 MiB).
 pub const MAX_HEADER_LEN: u64 = 64 << 20;
-/// Length of the fixed prefix: magic, version, header length.
+/// Length of the fixed prefix common to every version: magic, version, header length.
 pub const PREFIX_LEN: usize = 20;
+
+/// Where the JSON header starts in a file of format `version`: after the common prefix, and
+/// from version 2 on after the header's CRC-32 too.
+///
+/// # Example
+/// ```
+/// assert_eq!(gkpca::model::header_offset(1), 20);
+/// assert_eq!(gkpca::model::header_offset(2), 24);
+/// ```
+pub fn header_offset(version: u32) -> usize {
+    if version >= 2 { PREFIX_LEN + 4 } else { PREFIX_LEN }
+}
 
 /// A JSON value, as stored in a model file's header (re-exported from `serde_json`).
 pub use serde_json::Value as JsonValue;
@@ -133,6 +156,8 @@ pub enum Model {
         params: Params,
         /// Frames per sample (the temporal window, 1: single frames).
         window: usize,
+        /// The skeleton the model was fitted on (the header's `motion`), if stored.
+        motion: Option<JsonValue>,
     },
     /// Kernel PCA with the fixed-point pre-image (Python's `KernelPCADenoiser`).
     KernelPca {
@@ -144,6 +169,8 @@ pub enum Model {
         window: usize,
         /// The learned pre-image (`preimage="learned"`), when stored.
         learned: Option<LearnedPreimage>,
+        /// The skeleton the model was fitted on (the header's `motion`), if stored.
+        motion: Option<JsonValue>,
     },
     /// Greedy (reduced-set) kernel PCA (Python's `GreedyKernelPCADenoiser`).
     GreedyKpca {
@@ -157,7 +184,35 @@ pub enum Model {
         window: usize,
         /// The learned pre-image (`preimage="learned"`), when stored.
         learned: Option<LearnedPreimage>,
+        /// The skeleton the model was fitted on (the header's `motion`), if stored.
+        motion: Option<JsonValue>,
     },
+}
+
+/// Checks a header `motion` entry: an object whose `joint_names` is a list of strings, `fps` a
+/// finite number > 0 and `units` a string (each optional).
+fn check_motion(m: &Value) -> Result<()> {
+    let Value::Object(o) = m else {
+        return Err(fmt_err("header field \"motion\" is not an object"));
+    };
+    if let Some(n) = o.get("joint_names")
+        && !n
+            .as_array()
+            .is_some_and(|a| a.iter().all(Value::is_string))
+    {
+        return Err(fmt_err("motion.joint_names is not a list of strings"));
+    }
+    if let Some(f) = o.get("fps")
+        && !f.as_f64().is_some_and(|v| v.is_finite() && v > 0.0)
+    {
+        return Err(fmt_err(format!("motion.fps must be a finite number > 0, got {f}")));
+    }
+    if let Some(u) = o.get("units")
+        && !u.is_string()
+    {
+        return Err(fmt_err(format!("motion.units is not a string: {u}")));
+    }
+    Ok(())
 }
 
 fn fmt_err(msg: impl Into<String>) -> GkpcaError {
@@ -250,6 +305,7 @@ impl Model {
             model,
             params,
             window: 1,
+            motion: None,
         }
     }
 
@@ -286,6 +342,7 @@ impl Model {
             params,
             window: 1,
             learned: None,
+            motion: None,
         }
     }
 
@@ -337,6 +394,7 @@ impl Model {
             seed: s.seed,
             window: 1,
             learned: None,
+            motion: None,
         }
     }
 
@@ -481,6 +539,44 @@ impl Model {
             }
         }
         self.params_mut().set("preimage", name);
+        Ok(())
+    }
+
+    /// The skeleton the model was fitted on, as stored in the header's `motion` entry
+    /// (`joint_names`, `fps`, `units`), if any.
+    ///
+    /// # Example
+    /// ```
+    /// use ndarray::array;
+    /// let p = gkpca::Pca::fit(array![[0.0, 1.0], [1.0, 0.0], [2.0, 2.0]].view(), 1).unwrap();
+    /// let mut m = gkpca::Model::pca(p);
+    /// assert!(m.motion().is_none());
+    /// m.set_motion(Some(serde_json::json!({"joint_names": ["a"], "fps": 120.0}))).unwrap();
+    /// let back = gkpca::Model::from_bytes(&m.to_bytes().unwrap()).unwrap();
+    /// assert_eq!(back.motion().unwrap()["fps"], 120.0);
+    /// ```
+    pub fn motion(&self) -> Option<&JsonValue> {
+        match self {
+            Model::Pca { motion, .. }
+            | Model::KernelPca { motion, .. }
+            | Model::GreedyKpca { motion, .. } => motion.as_ref(),
+        }
+    }
+
+    /// Sets the skeleton description stored in the header's `motion` entry.
+    ///
+    /// # Errors
+    /// A value that is not an object of `joint_names` (strings), `fps` (finite, > 0) and
+    /// `units` (a string), each optional.
+    pub fn set_motion(&mut self, value: Option<JsonValue>) -> Result<()> {
+        if let Some(v) = &value {
+            check_motion(v)?;
+        }
+        match self {
+            Model::Pca { motion, .. }
+            | Model::KernelPca { motion, .. }
+            | Model::GreedyKpca { motion, .. } => *motion = value,
+        }
         Ok(())
     }
 
@@ -760,12 +856,25 @@ impl Model {
                 got: format!("{} values", x.ncols()),
             });
         }
-        with_threads(n_jobs, || {
+        let out = with_threads(n_jobs, || {
             let coords = self.coordinates_for(method)?;
             denoise_windowed(x, w, WINDOW_CHUNK, |rows| {
                 self.denoise_samples(rows, method, coords.as_ref())
             })
-        })?
+        })??;
+        if let Some(i) = out.poses.iter().position(|v| !v.is_finite()) {
+            let d = out.poses.ncols().max(1);
+            return Err(GkpcaError::Numerical {
+                stage: "de-noising",
+                reason: format!(
+                    "the output holds a non-finite value at row {}, column {} (the model's \
+                     values overflow)",
+                    i / d,
+                    i % d
+                ),
+            });
+        }
+        Ok(out)
     }
 
     /// The basis coordinates the Kwok–Tsang pre-image or start needs (once per call).
@@ -947,7 +1056,7 @@ impl Model {
             }
         }
         let crc = crc32(&w.data);
-        let header = serde_json::json!({
+        let mut header = serde_json::json!({
             "format": "gkpca-model",
             "gkpca_version": env!("CARGO_PKG_VERSION"),
             "estimator": self.estimator(),
@@ -957,12 +1066,16 @@ impl Model {
             "data_nbytes": w.data.len(),
             "data_crc32": crc,
         });
+        if let (Some(m), Value::Object(h)) = (self.motion(), &mut header) {
+            h.insert("motion".into(), m.clone());
+        }
         let hb = serde_json::to_vec(&header)
             .map_err(|e| fmt_err(format!("cannot encode the header: {e}")))?;
-        let mut out = Vec::with_capacity(PREFIX_LEN + hb.len() + w.data.len());
+        let mut out = Vec::with_capacity(header_offset(FORMAT_VERSION) + hb.len() + w.data.len());
         out.extend_from_slice(&MAGIC);
         out.extend_from_slice(&FORMAT_VERSION.to_le_bytes());
         out.extend_from_slice(&(hb.len() as u64).to_le_bytes());
+        out.extend_from_slice(&crc32(&hb).to_le_bytes());
         out.extend_from_slice(&hb);
         out.extend_from_slice(&w.data);
         Ok(out)
@@ -987,6 +1100,27 @@ impl Model {
             other => fmt_err(format!("inconsistent contents: {other}")),
         };
         let window = positive_int(file.scalars.get("window"), "scalar window", 1)?;
+        let motion = file.motion.clone();
+        if file.params.get("n_components").is_none() {
+            return Err(fmt_err("parameter n_components is missing"));
+        }
+        let has_learned = ["preimage_beta", "preimage_coef", "preimage_mean"]
+            .iter()
+            .filter(|k| file.arrays.contains_key(**k))
+            .count();
+        let says_learned = file.params.get("preimage") == Some(&Value::from("learned"));
+        if has_learned > 0 && !says_learned {
+            return Err(fmt_err(
+                "parameter preimage is missing or not \"learned\", but the file holds a learned \
+                 pre-image",
+            ));
+        }
+        if says_learned && has_learned < 3 {
+            return Err(fmt_err(
+                "parameter preimage is \"learned\", but the learned pre-image's arrays are \
+                 missing",
+            ));
+        }
         let learned = if file.arrays.contains_key("preimage_coef") {
             Some(
                 LearnedPreimage::from_parts(
@@ -1001,6 +1135,8 @@ impl Model {
         } else {
             None
         };
+        // reported after the model's own checks, which name a wrong shape more precisely
+        let tiling = file.check_tiling();
         let model = match file.estimator.as_str() {
             "PCADenoiser" => {
                 let model = Pca::from_parts(
@@ -1013,6 +1149,7 @@ impl Model {
                     model,
                     params: file.params,
                     window,
+                    motion,
                 }
             }
             "KernelPCADenoiser" => {
@@ -1032,6 +1169,7 @@ impl Model {
                     params: file.params,
                     window,
                     learned,
+                    motion,
                 }
             }
             "GreedyKernelPCADenoiser" => {
@@ -1075,6 +1213,7 @@ impl Model {
                     seed,
                     window,
                     learned,
+                    motion,
                 }
             }
             other => return Err(fmt_err(format!("unknown estimator {other:?}"))),
@@ -1105,6 +1244,7 @@ impl Model {
             // de-noising, not here: the model itself is valid.
             model.seed_options()?;
         }
+        tiling?;
         Ok(model)
     }
 }
@@ -1154,6 +1294,7 @@ struct ArrayDesc {
 
 /// A parsed and checked file, before its parts are assembled into a model.
 struct RawFile<'a> {
+    motion: Option<Value>,
     estimator: String,
     params: Params,
     scalars: Map<String, Value>,
@@ -1190,8 +1331,30 @@ impl<'a> RawFile<'a> {
                 bytes.len()
             )));
         }
-        let hend = PREFIX_LEN + hlen as usize;
-        let header: Value = serde_json::from_slice(&bytes[PREFIX_LEN..hend])
+        let start = header_offset(version);
+        if bytes.len() < start {
+            return Err(fmt_err(format!(
+                "truncated ({} bytes; the fixed prefix alone is {start})",
+                bytes.len()
+            )));
+        }
+        let rest = (bytes.len() - start) as u64;
+        if hlen > rest {
+            return Err(fmt_err(format!(
+                "truncated or corrupt header (length {hlen}, file {} bytes)",
+                bytes.len()
+            )));
+        }
+        let hend = start + hlen as usize;
+        if version >= 2 {
+            let stored = u32::from_le_bytes(bytes[20..24].try_into().expect("4 bytes"));
+            if crc32(&bytes[start..hend]) != stored {
+                return Err(fmt_err(
+                    "header checksum mismatch (file corrupted or tampered with)",
+                ));
+            }
+        }
+        let header: Value = serde_json::from_slice(&bytes[start..hend])
             .map_err(|e| fmt_err(format!("header is not valid JSON ({e})")))?;
         let Value::Object(mut header) = header else {
             return Err(fmt_err("header is not a JSON object"));
@@ -1244,14 +1407,24 @@ impl<'a> RawFile<'a> {
                 "data checksum mismatch (file corrupted or tampered with)",
             ));
         }
+        let motion = match header.get("motion") {
+            None => None,
+            Some(m) => {
+                check_motion(m)?;
+                Some(m.clone())
+            }
+        };
         let file = RawFile {
+            motion,
             estimator,
             params,
             scalars,
             arrays,
             data,
         };
-        // Every described array must be well-formed and finite, known to this reader or not.
+        // Every described array must be well-formed and finite, known to this reader or not
+        // (that they tile the data section is checked once the model is assembled, so that a
+        // wrong shape is reported as such first).
         for name in file.arrays.keys() {
             let d = file.desc(name)?;
             if d.dtype == "<f8" {
@@ -1259,6 +1432,38 @@ impl<'a> RawFile<'a> {
             }
         }
         Ok(file)
+    }
+
+    /// The arrays, in the order of their offsets, tile the data section: each starts where
+    /// the previous one ends, with no gap or overlap.
+    fn check_tiling(&self) -> Result<()> {
+        let mut sections = Vec::with_capacity(self.arrays.len());
+        for name in self.arrays.keys() {
+            let d = self.desc(name)?;
+            sections.push((d.offset, 8 * d.shape.iter().product::<usize>(), name.clone()));
+        }
+        sections.sort();
+        let mut end = 0usize;
+        for (offset, size, name) in &sections {
+            if *offset != end {
+                let what = if *offset < end {
+                    "overlaps the previous array"
+                } else {
+                    "leaves a gap before it"
+                };
+                return Err(fmt_err(format!(
+                    "array {name:?} at offset {offset} {what} (expected offset {end})"
+                )));
+            }
+            end = offset + size;
+        }
+        if end != self.data.len() {
+            return Err(fmt_err(format!(
+                "the arrays end at byte {end} of the {}-byte data section",
+                self.data.len()
+            )));
+        }
+        Ok(())
     }
 
     fn desc(&self, name: &str) -> Result<ArrayDesc> {

@@ -13,8 +13,19 @@ fn global_pool_usable() -> bool {
     *GLOBAL_POOL_PID.get_or_init(|| pid) == pid
 }
 
-/// Runs `f` on a dedicated rayon pool of `n_jobs` threads (`None`: rayon's current pool;
-/// `Some(0)` is rejected). Every parallel loop of the engine inside `f` uses that pool, and the
+/// The most threads a pool gets: the cores available to the process
+/// (`std::thread::available_parallelism`).
+///
+/// # Example
+/// ```
+/// assert!(gkpca::parallel::max_threads() >= 1);
+/// ```
+pub fn max_threads() -> usize {
+    std::thread::available_parallelism().map_or(1, |n| n.get())
+}
+
+/// Runs `f` on a dedicated rayon pool of `n_jobs` threads, at most [`max_threads`] (`None`:
+/// rayon's current pool; `Some(0)` is rejected). Every parallel loop of the engine inside `f` uses that pool, and the
 /// engine's results do not depend on the number of threads. The dedicated pool ends with the
 /// call: nothing global changes.
 ///
@@ -25,7 +36,10 @@ fn global_pool_usable() -> bool {
 /// # Example
 /// ```
 /// let n = gkpca::parallel::with_threads(Some(2), || rayon::current_num_threads()).unwrap();
-/// assert_eq!(n, 2);
+/// assert_eq!(n, 2.min(gkpca::parallel::max_threads()));
+/// // a million threads are not spawned: the pool has one per core
+/// let n = gkpca::parallel::with_threads(Some(1 << 20), || rayon::current_num_threads()).unwrap();
+/// assert_eq!(n, gkpca::parallel::max_threads());
 /// ```
 pub fn with_threads<T: Send>(n_jobs: Option<usize>, f: impl FnOnce() -> T + Send) -> Result<T> {
     match n_jobs {
@@ -34,11 +48,13 @@ pub fn with_threads<T: Send>(n_jobs: Option<usize>, f: impl FnOnce() -> T + Send
         // a child gets a pool of its own for the call instead.
         None if rayon::current_thread_index().is_some() || global_pool_usable() => Ok(f()),
         None => {
-            let n = std::thread::available_parallelism().map_or(1, |n| n.get());
-            with_threads(Some(n), f)
+            with_threads(Some(max_threads()), f)
         }
         Some(0) => Err(invalid("n_jobs", "must be >= 1 (or None for all cores)")),
         Some(n) => {
+            // more threads than cores only costs memory and start-up (results do not depend on
+            // the count), and a huge count would spawn threads until the system refuses
+            let n = n.min(max_threads());
             let pool = rayon::ThreadPoolBuilder::new()
                 .num_threads(n)
                 .build()

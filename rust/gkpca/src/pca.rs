@@ -29,12 +29,22 @@ impl Pca {
     /// Fits PCA with `n_components` axes (1 ≤ k ≤ min(N, d)) on the rows of `x`.
     ///
     /// The axes are the top eigenvectors of the `d × d` covariance (divided by `N - 1`, or by 1
-    /// when N = 1), each with its largest-magnitude entry positive.
+    /// when N = 1), each with its largest-magnitude entry positive. With fewer poses than
+    /// features (N < d, e.g. long temporal windows) they come from the `N × N` Gram matrix
+    /// of the centred poses instead (the same axes, `v = Xcᵀ u / |Xcᵀ u|`), so the memory is
+    /// `N²`, not `d²`. Axes without variance (below `1e-10` of the largest, as in kernel PCA)
+    /// are not kept, so the model may have fewer than `n_components` axes.
+    ///
+    /// # Errors
+    /// `n_components` out of range; data without variance (constant rows, or a single row);
+    /// a `min(N, d)²` matrix that does not fit in the memory available ([`crate::memory`]).
     ///
     /// # Example
     /// ```
     /// use ndarray::array;
     /// assert!(gkpca::Pca::fit(array![[1.0, 2.0]].view(), 3).is_err());
+    /// // constant data have no principal axis
+    /// assert!(gkpca::Pca::fit(array![[1.0, 2.0], [1.0, 2.0]].view(), 1).is_err());
     /// ```
     pub fn fit(x: ArrayView2<'_, f64>, n_components: usize) -> Result<Self> {
         check_matrix("x", x)?;
@@ -48,16 +58,62 @@ impl Pca {
                 ),
             ));
         }
+        let gram = n < d;
+        let m = kmax;
+        crate::memory::check(
+            "x",
+            &format!(
+                "PCA of {n} poses of {d} values (the {m} x {m} {} and its eigen-solve)",
+                if gram { "Gram matrix" } else { "covariance" }
+            ),
+            crate::memory::f64s(m, m, 3.0),
+            "use fewer poses, a shorter window or fewer values per pose",
+        )?;
         let mean = x.mean_axis(Axis(0)).expect("non-empty");
         let xc = &x - &mean;
         let denom = if n > 1 { (n - 1) as f64 } else { 1.0 };
-        let cov = xc.t().dot(&xc) / denom;
-        let cov = (&cov + &cov.t()) * 0.5;
-        let (vals, vecs) = top_eigenpairs(cov.view(), n_components, EigenSolver::Dense)?;
+        let (vals, components) = if gram {
+            let g = xc.dot(&xc.t()) / denom;
+            let g = (&g + &g.t()) * 0.5;
+            let (vals, u) = top_eigenpairs(g.view(), n_components, EigenSolver::Dense)?;
+            // v_j = Xcᵀ u_j, normalised; sign: largest-magnitude entry positive
+            let mut c = u.t().dot(&xc);
+            for mut row in c.rows_mut() {
+                let norm = row.dot(&row).sqrt();
+                let big = row
+                    .iter()
+                    .cloned()
+                    .fold(0.0f64, |a, v| if v.abs() > a.abs() { v } else { a });
+                let s = if big < 0.0 { -1.0 } else { 1.0 };
+                if norm > 0.0 {
+                    row.mapv_inplace(|v| s * v / norm);
+                }
+            }
+            (vals, c)
+        } else {
+            let cov = xc.t().dot(&xc) / denom;
+            let cov = (&cov + &cov.t()) * 0.5;
+            let (vals, vecs) = top_eigenpairs(cov.view(), n_components, EigenSolver::Dense)?;
+            (vals, vecs.t().to_owned())
+        };
+        let lmax = vals.iter().cloned().fold(0.0f64, f64::max);
+        let keep = vals
+            .iter()
+            .take_while(|&&v| v > crate::kpca::EIGEN_RTOL * lmax && v > 0.0)
+            .count();
+        if keep == 0 {
+            return Err(invalid(
+                "x",
+                format!(
+                    "PCA keeps no axis: the {n} poses have no variance (a single pose, or every \
+                     pose the same)"
+                ),
+            ));
+        }
         Ok(Pca {
             mean,
-            components: vecs.t().to_owned(),
-            explained_variance: vals.mapv(|v| v.max(0.0)),
+            components: components.slice(ndarray::s![..keep, ..]).to_owned(),
+            explained_variance: vals.slice(ndarray::s![..keep]).mapv(|v| v.max(0.0)),
         })
     }
 

@@ -136,6 +136,13 @@ impl LearnedPreimage {
                 got: format!("{:?}", coords.beta.shape()),
             });
         }
+        let nb = basis.nrows();
+        crate::memory::check(
+            "preimage",
+            &format!("the learned pre-image of {nb} basis poses (its {nb} x {nb} regression)"),
+            crate::memory::f64s(nb, nb, 2.5),
+            crate::memory::KPCA_HINT,
+        )?;
         let beta = coords.beta.clone();
         let sigma = match opts.sigma {
             Some(s) => s,

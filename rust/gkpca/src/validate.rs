@@ -60,3 +60,25 @@ pub fn check_features(what: &'static str, x: ArrayView2<'_, f64>, n_features: us
     }
     check_matrix(what, x)
 }
+
+/// Checks that the squared norms of `x`'s rows are finite (they overflow for values beyond
+/// about 1e154), so that kernel distances are defined.
+///
+/// # Example
+/// ```
+/// use ndarray::array;
+/// assert!(gkpca::validate::check_sq_norms("x", array![1.0, 4.0].view()).is_ok());
+/// assert!(gkpca::validate::check_sq_norms("x", array![1.0, f64::INFINITY].view()).is_err());
+/// ```
+pub fn check_sq_norms(what: &'static str, sq: ndarray::ArrayView1<'_, f64>) -> Result<()> {
+    match sq.iter().position(|v| !v.is_finite()) {
+        None => Ok(()),
+        Some(i) => Err(crate::GkpcaError::InvalidParameter {
+            name: what,
+            reason: format!(
+                "row {i} is too large: its squared norm overflows (values beyond about 1e154); \
+                 rescale the data"
+            ),
+        }),
+    }
+}

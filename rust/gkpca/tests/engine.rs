@@ -417,16 +417,61 @@ fn bad_input_is_an_error_not_a_panic() {
     let poly =
         KernelPca::fit(x.view(), KernelSpec::polynomial(2, 1.0, 1.0).unwrap(), opts).unwrap();
     assert!(preimage::denoise(&poly, x.view(), &PreimageOptions::default()).is_err());
-    // Constant data: no positive eigenvalue, no panic; de-noising returns the constant.
+    // Constant data: no positive eigenvalue, no panic: a fit that keeps no axis is an input
+    // error (it would return the training mean for every pose).
     let c = Array2::<f64>::from_elem((5, 2), 3.0);
-    let mc = KernelPca::fit(c.view(), spec, opts).unwrap();
-    assert_eq!(mc.n_components(), 0);
-    let z =
-        preimage::denoise(&mc, c.mapv(|v| v + 0.1).view(), &PreimageOptions::default()).unwrap();
-    assert!(
-        z.poses.iter().all(|v| (v - 3.0).abs() < 1e-6),
-        "{:?}",
-        z.poses
-    );
+    let e = KernelPca::fit(c.view(), spec, opts).unwrap_err();
+    assert!(e.is_input_error() && e.to_string().contains("no component"), "{e}");
     let _ = x.sum_axis(Axis(0));
+}
+
+/// PCA of wide samples (N < d) takes the N × N Gram path; its axes and variances equal the
+/// d × d covariance's, computed here independently.
+#[test]
+fn pca_of_wide_samples_matches_the_covariance_axes() {
+    let (n, d) = (30, 50);
+    let x = Array2::from_shape_fn((n, d), |(i, j)| {
+        let t = i as f64 / 5.0;
+        (t * (1.0 + j as f64 / 7.0)).sin() + 0.1 * ((i * 13 + j * 7) % 11) as f64
+    });
+    let k = 5;
+    let p = gkpca::Pca::fit(x.view(), k).unwrap();
+    let mean = x.mean_axis(ndarray::Axis(0)).unwrap();
+    let xc = &x - &mean;
+    let cov = xc.t().dot(&xc) / (n - 1) as f64;
+    let (vals, vecs) =
+        gkpca::eigen::top_eigenpairs(cov.view(), k, gkpca::EigenSolver::Dense).unwrap();
+    assert_eq!(p.n_components(), k);
+    for c in 0..k {
+        let rel = (p.explained_variance()[c] - vals[c]).abs() / vals[0];
+        assert!(rel < 1e-10, "variance {c}: {rel}");
+        let dot = p.components().row(c).dot(&vecs.column(c));
+        assert!((dot - 1.0).abs() < 1e-8, "axis {c}: cos {dot}");
+    }
+}
+
+/// Degenerate fits are refused as input errors: constant data for PCA, one sample for kernel
+/// PCA, widths whose square is not a normal number, data whose squared norms overflow.
+#[test]
+fn degenerate_fits_are_input_errors() {
+    let opts = KpcaOptions {
+        n_components: 1,
+        eigen_solver: EigenSolver::Dense,
+    };
+    let g = KernelSpec::gaussian(1.0).unwrap();
+    let one = ndarray::array![[1.0, 2.0, 3.0]];
+    let e = KernelPca::fit(one.view(), g, opts).unwrap_err();
+    assert!(e.is_input_error() && e.to_string().contains("no component"), "{e}");
+    let constant = Array2::from_elem((10, 4), 3.0);
+    let e = gkpca::Pca::fit(constant.view(), 2).unwrap_err();
+    assert!(e.is_input_error() && e.to_string().contains("no variance"), "{e}");
+    for s in [1e-300, 1e300] {
+        assert!(KernelSpec::gaussian(s).unwrap_err().is_input_error());
+    }
+    let huge = Array2::from_shape_fn((6, 2), |(i, j)| (i + j) as f64 * 1e198);
+    let e = KernelPca::fit(huge.view(), g, opts).unwrap_err();
+    assert!(e.is_input_error() && e.to_string().contains("rescale"), "{e}");
+    let tiny = Array2::from_shape_fn((6, 2), |(i, j)| (i + j) as f64 * 1e-200);
+    let e = KernelPca::fit(tiny.view(), g, opts).unwrap_err();
+    assert!(e.is_input_error(), "{e}");
 }

@@ -5,7 +5,7 @@
 use std::path::PathBuf;
 
 use gkpca::greedy::{Basis, GreedyKpca, GreedyOptions};
-use gkpca::model::{FORMAT_VERSION, JsonValue, PREFIX_LEN, crc32};
+use gkpca::model::{FORMAT_VERSION, JsonValue, PREFIX_LEN, crc32, header_offset};
 use gkpca::select::{SelectOptions, Selection};
 use gkpca::{
     EigenSolver, GkpcaError, KernelPca, KernelSpec, KpcaOptions, Model, Pca, PreimageInit,
@@ -263,11 +263,12 @@ fn small_blob(kind: &str) -> Vec<u8> {
 fn split(blob: &[u8]) -> (u32, serde_json::Map<String, JsonValue>, Vec<u8>) {
     let version = u32::from_le_bytes(blob[8..12].try_into().unwrap());
     let hlen = u64::from_le_bytes(blob[12..20].try_into().unwrap()) as usize;
-    let header = serde_json::from_slice(&blob[PREFIX_LEN..PREFIX_LEN + hlen]).unwrap();
+    let start = header_offset(version);
+    let header = serde_json::from_slice(&blob[start..start + hlen]).unwrap();
     let JsonValue::Object(header) = header else {
         panic!()
     };
-    (version, header, blob[PREFIX_LEN + hlen..].to_vec())
+    (version, header, blob[start + hlen..].to_vec())
 }
 
 /// Re-assembles a file, with a correct checksum and length for `data`.
@@ -281,6 +282,9 @@ fn raw_join(version: u32, header: &[u8], data: &[u8]) -> Vec<u8> {
     let mut out = b"GKPCAMDL".to_vec();
     out.extend_from_slice(&version.to_le_bytes());
     out.extend_from_slice(&(header.len() as u64).to_le_bytes());
+    if version >= 2 {
+        out.extend_from_slice(&crc32(header).to_le_bytes());
+    }
     out.extend_from_slice(header);
     out.extend_from_slice(data);
     out
@@ -449,11 +453,6 @@ fn header_tampering_is_named() {
     for (key, value, phrase) in [
         ("init", JsonValue::from("random"), "init is \"random\""),
         ("preimage", JsonValue::from("spline"), "preimage=\"spline\""),
-        (
-            "preimage",
-            JsonValue::from("learned"),
-            "no learned pre-image",
-        ),
         ("preimage_lambda", JsonValue::from(-0.1), "preimage_lambda"),
         ("n_neighbors", JsonValue::from(0), "n_neighbors"),
     ] {
@@ -461,6 +460,16 @@ fn header_tampering_is_named() {
         let msg = m.denoise(x.view()).unwrap_err().to_string();
         assert!(msg.contains(phrase), "{msg}");
     }
+    // A model kind's required parameters: a learned pre-image needs its arrays (and the
+    // arrays need `preimage="learned"`, see learned_preimage_needs_its_parameter).
+    fails(
+        &edit(&|h| h["params"]["preimage"] = "learned".into()),
+        "learned pre-image's arrays are missing",
+    );
+    fails(
+        &edit(&|h| h["params"].as_object_mut().unwrap().clear()),
+        "n_components is missing",
+    );
     fails(&edit(&|h| h["scalars"]["window"] = 0.into()), "window");
     fails(
         &edit(&|h| h["scalars"]["window"] = 3.into()),
@@ -661,4 +670,101 @@ fn windows_and_every_preimage_round_trip_and_match_the_engine() {
     assert!((&got - &want).iter().all(|v| v.abs() < 1e-12));
     let e = back.denoise(noisy.slice(ndarray::s![..3, ..])).unwrap_err();
     assert!(e.to_string().contains("window"), "{e}");
+}
+
+/// The header is covered by its own checksum (format 2): editing it without fixing the
+/// checksum is refused; version 1 files (no header checksum) still load.
+#[test]
+fn the_header_checksum_detects_tampering_and_version_1_still_loads() {
+    let blob = small_blob("kpca");
+    assert_eq!(u32::from_le_bytes(blob[8..12].try_into().unwrap()), 2);
+    let (v, header, data) = split(&blob);
+    let text = serde_json::to_string(&JsonValue::Object(header.clone())).unwrap();
+    // change a parameter, keep the length and the data checksum: only the header CRC sees it
+    let edited = text.replacen("\"n_jobs\":null", "\"n_jobs\":2", 1);
+    assert_ne!(edited, text, "the kpca model stores n_jobs=null");
+    let mut tampered = blob[..12].to_vec();
+    tampered.extend_from_slice(&(edited.len() as u64).to_le_bytes());
+    tampered.extend_from_slice(&blob[20..24]); // the old header checksum
+    tampered.extend_from_slice(edited.as_bytes());
+    tampered.extend_from_slice(&data);
+    fails(&tampered, "header checksum");
+    // the same file as version 1 (no header CRC) loads and de-noises identically
+    let old = raw_join(1, text.as_bytes(), &data);
+    let a = Model::from_bytes(&old).unwrap();
+    let b = Model::from_bytes(&blob).unwrap();
+    let x = poses(7, 3, 0.1);
+    assert_eq!(a.denoise(x.view()).unwrap().poses, b.denoise(x.view()).unwrap().poses);
+    assert!(PREFIX_LEN < header_offset(2));
+}
+
+/// Array sections must tile the data section: an offset pointing into another array, or a gap,
+/// is refused by name.
+#[test]
+fn overlapping_or_gapped_sections_are_refused() {
+    let blob = small_blob("kpca");
+    let (v, header, data) = split(&blob);
+    let mut h = header.clone();
+    h["arrays"]["eigenvalues"]["offset"] = h["arrays"]["alpha"]["offset"].clone();
+    fails(&join(v, h, &data), "overlaps");
+    let mut h = header.clone();
+    let mut longer = data.clone();
+    longer.extend_from_slice(&[0u8; 8]);
+    h["arrays"]["x_train"]["offset"] = (h["arrays"]["x_train"]["offset"].as_u64().unwrap() + 8).into();
+    let msg = Model::from_bytes(&join(v, h, &longer)).unwrap_err().to_string();
+    assert!(msg.contains("gap") || msg.contains("overlaps"), "{msg}");
+}
+
+/// A learned pre-image's arrays without `preimage="learned"` (e.g. `"params": {}`) are refused
+/// instead of silently becoming a fixed-point model.
+#[test]
+fn learned_preimage_needs_its_parameter() {
+    use gkpca::preimage_learned::{LearnedOptions, LearnedPreimage};
+    let x = poses(120, 2, 0.02);
+    let opts = KpcaOptions {
+        n_components: 5,
+        eigen_solver: EigenSolver::Dense,
+    };
+    let kp = KernelPca::fit(x.view(), KernelSpec::gaussian(0.9).unwrap(), opts).unwrap();
+    let learned = LearnedPreimage::fit(&kp, &LearnedOptions::default()).unwrap();
+    let mut m = Model::kernel_pca(kp, &opts, &PreimageOptions::default());
+    m.set_learned_preimage(Some(learned)).unwrap();
+    let blob = m.to_bytes().unwrap();
+    assert!(Model::from_bytes(&blob).is_ok());
+    let (v, header, data) = split(&blob);
+    let mut h = header.clone();
+    h["params"]["preimage"] = "fixed-point".into();
+    fails(&join(v, h.clone(), &data), "holds a learned pre-image");
+    h["params"].as_object_mut().unwrap().remove("preimage");
+    fails(&join(v, h, &data), "holds a learned pre-image");
+}
+
+/// A model whose values are finite but overflow when de-noising reports it instead of
+/// returning infinities.
+#[test]
+fn non_finite_output_is_an_error() {
+    let x = poses(40, 4, 0.02);
+    let p = Pca::fit(x.view(), 2).unwrap();
+    let mean = p.mean().mapv(|_| 1.5e308);
+    let big = Pca::from_parts(mean, p.components().to_owned(), p.explained_variance().to_owned())
+        .unwrap();
+    let m = Model::pca(big);
+    let noisy = x.mapv(|v| v * 1e308 + 1.7e308);
+    let err = m.denoise(noisy.view()).unwrap_err().to_string();
+    assert!(err.contains("non-finite"), "{err}");
+}
+
+/// The skeleton description (joint names, fps, units) survives a round trip; a malformed one
+/// is refused.
+#[test]
+fn the_motion_entry_round_trips_and_is_checked() {
+    let mut m = Model::from_bytes(&small_blob("pca")).unwrap();
+    let info = serde_json::json!({"joint_names": ["hip", "knee"], "fps": 120.0, "units": "cm"});
+    m.set_motion(Some(info.clone())).unwrap();
+    let back = Model::from_bytes(&m.to_bytes().unwrap()).unwrap();
+    assert_eq!(back.motion(), Some(&info));
+    assert!(m.set_motion(Some(serde_json::json!({"fps": -1.0}))).is_err());
+    let (v, mut h, data) = split(&m.to_bytes().unwrap());
+    h["motion"]["joint_names"] = serde_json::json!([1, 2]);
+    fails(&join(v, h, &data), "joint_names");
 }

@@ -259,7 +259,14 @@ def test_polynomial_kernel_transforms_but_does_not_denoise():
 # --------------------------------------------------------------------------------------------
 # model files
 # --------------------------------------------------------------------------------------------
-PREFIX = struct.Struct("<8sIQ")
+PREFIX = struct.Struct("<8sIQI")  # format 2: magic, version, header length, header CRC-32
+
+
+def _pack(magic, version, hb: bytes) -> bytes:
+    """The prefix and header of a file of format ``version`` (1: no header checksum)."""
+    if version == 1:
+        return struct.pack("<8sIQ", magic, version, len(hb)) + hb
+    return PREFIX.pack(magic, version, len(hb), zlib.crc32(hb)) + hb
 
 
 @pytest.fixture(params=["kpca", "pca"])
@@ -271,7 +278,7 @@ def saved(request, tmp_path):
 
 
 def _parts(blob):
-    magic, version, hlen = PREFIX.unpack_from(blob)
+    magic, version, hlen, _ = PREFIX.unpack_from(blob)
     header = json.loads(blob[PREFIX.size : PREFIX.size + hlen])
     return magic, version, header, bytearray(blob[PREFIX.size + hlen :])
 
@@ -280,7 +287,7 @@ def _assemble(magic, version, header, data, fix_crc=True):
     if fix_crc:
         header = dict(header, data_crc32=zlib.crc32(bytes(data)), data_nbytes=len(data))
     hb = json.dumps(header, sort_keys=True).encode()
-    return PREFIX.pack(magic, version, len(hb)) + hb + bytes(data)
+    return _pack(magic, version, hb) + bytes(data)
 
 
 def _load_fails(path, blob, pattern):
@@ -335,7 +342,7 @@ def test_tampered_header(saved):
     header["estimator"] = "os.system"
     _load_fails(path, _assemble(magic, version, header, data), "unknown estimator")
     hb = b"{not json"
-    _load_fails(path, PREFIX.pack(magic, version, len(hb)) + hb + bytes(data), "JSON")
+    _load_fails(path, _pack(magic, version, hb) + bytes(data), "JSON")
 
 
 def test_wrong_magic(saved):

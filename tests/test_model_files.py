@@ -22,7 +22,16 @@ import gkpca
 from gkpca import GreedyKernelPCADenoiser, InputError, KernelPCADenoiser, PCADenoiser
 
 REPO = Path(__file__).resolve().parent.parent
-PREFIX = struct.Struct("<8sIQ")
+PREFIX = struct.Struct("<8sIQI")  # format 2: magic, version, header length, header CRC-32
+
+
+def _pack(magic, version, hb: bytes) -> bytes:
+    """The prefix and header of a file of format ``version`` (1: no header checksum)."""
+    if version == 1:
+        return struct.pack("<8sIQ", magic, version, len(hb)) + hb
+    return PREFIX.pack(magic, version, len(hb), zlib.crc32(hb)) + hb
+
+
 TOL = 1e-9
 
 
@@ -152,7 +161,7 @@ def test_rust_file_loaded_by_python(bins, tmp_path, kind, make):
 # damaged files: the same clear error in both languages
 # --------------------------------------------------------------------------------------------
 def _parts(blob: bytes):
-    magic, version, hlen = PREFIX.unpack_from(blob)
+    magic, version, hlen, _ = PREFIX.unpack_from(blob)
     header = json.loads(blob[PREFIX.size : PREFIX.size + hlen])
     return magic, version, header, bytearray(blob[PREFIX.size + hlen :])
 
@@ -160,7 +169,7 @@ def _parts(blob: bytes):
 def _join(magic, version, header, data) -> bytes:
     header = dict(header, data_crc32=zlib.crc32(bytes(data)), data_nbytes=len(data))
     hb = json.dumps(header).encode()
-    return PREFIX.pack(magic, version, len(hb)) + hb + bytes(data)
+    return _pack(magic, version, hb) + bytes(data)
 
 
 def _truncated(blob):
@@ -185,7 +194,7 @@ def _magic(blob):
 def _json(blob):
     m, v, _, d = _parts(blob)
     hb = b'{"format": "gkpca-model", '
-    return PREFIX.pack(m, v, len(hb)) + hb + bytes(d)
+    return _pack(m, v, hb) + bytes(d)
 
 
 def _nonfinite(blob):

@@ -172,6 +172,9 @@ class PCADenoiser(_Persistent):
         Orthonormal axes, each with its largest-magnitude entry positive.
     explained_variance_ : ndarray of shape (n_components_,)
     n_components_ : int
+        Axes kept: those without variance are dropped, so it may be below ``n_components``
+        (constant data, with no axis at all, raise ``InputError``). With fewer samples than
+        values per sample the axes come from the samples' Gram matrix (same result).
     n_features_in_ : int
         Values per frame ``d`` (what ``fit`` and ``denoise`` take), also with windows.
     window_ : int
@@ -335,6 +338,9 @@ class KernelPCADenoiser(_Persistent):
     eigenvalues_ : ndarray of shape (n_components_,)
         Eigenvalues of the centred kernel matrix (not divided by n_samples), descending;
         non-positive ones are dropped, so ``n_components_`` may be below ``n_components``.
+        When every training sample is the same, none is kept and ``denoise`` returns that
+        sample; a fit that keeps none otherwise (one sample, e.g. ``window`` as long as the
+        motion; a ``sigma`` far from the data's scale) raises ``InputError``.
     sigma_ : float
     n_components_ : int
     n_features_in_ : int

@@ -274,6 +274,12 @@ def cmd_denoise(args: argparse.Namespace) -> int:
     est = gk.load(args.model)
     motion = _load_motion(args.input, args.asf, _drop_option(args.drop_reference_frame))
     X = motion.poses
+    expected = getattr(est, "n_features_in_", X.shape[1])
+    if expected != X.shape[1]:
+        raise CommandError(
+            f"model {args.model} was trained on {expected}-value poses, "
+            f"{args.input} gives {X.shape[1]} (a different skeleton?)"
+        )
     order = None
     if not args.ignore_skeleton:
         from ._skeleton_check import match_skeleton, parse_joint_map
@@ -289,12 +295,6 @@ def cmd_denoise(args: argparse.Namespace) -> int:
             print(f"gkpca: warning: {note}", file=sys.stderr)
         if order is not None:
             X = X[:, order]
-    expected = getattr(est, "n_features_in_", X.shape[1])
-    if expected != X.shape[1]:
-        raise CommandError(
-            f"model {args.model} was trained on {expected}-value poses, "
-            f"{args.input} gives {X.shape[1]} (a different skeleton?)"
-        )
     Z = _denoise_chunked(est, X, "de-noising", args.quiet)
     if order is not None:
         Z = Z[:, np.argsort(order)]

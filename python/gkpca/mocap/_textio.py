@@ -150,7 +150,7 @@ def check_frame_time(path: str, line: int | None, frame_time: float) -> float:
         raise MocapFormatError(
             path,
             line,
-            f"frame time must be between {MIN_FRAME_TIME:g} and 3600 seconds (a finite, sane "
-            f"frame rate), got {frame_time!r}",
+            f"frame time must be positive, between {MIN_FRAME_TIME:g} and 3600 seconds (a "
+            f"finite, sane frame rate), got {frame_time!r}",
         )
     return frame_time

@@ -108,7 +108,11 @@ impl KernelPca {
             "x",
             &format!(
                 "kernel PCA of {n} training poses (the {n} x {n} kernel matrix, its tiles{})",
-                if dense { " and the dense eigen-solve" } else { "" }
+                if dense {
+                    " and the dense eigen-solve"
+                } else {
+                    ""
+                }
             ),
             crate::memory::f64s(n, n, if dense { 3.5 } else { 1.5 }),
             crate::memory::KPCA_HINT,
@@ -136,7 +140,12 @@ impl KernelPca {
         let lmax = vals.iter().cloned().fold(0.0f64, f64::max);
         let floor = EIGEN_RTOL * lmax.max(k_scale);
         let keep = vals.iter().take_while(|&&l| l > floor && l > 0.0).count();
-        if keep == 0 {
+        // No axis kept: a documented result when every training sample is the same (the
+        // projection is that sample), an error otherwise: one sample (nothing to learn, e.g.
+        // a window as long as the motion) or distinct samples whose kernel matrix is constant
+        // (distances that underflow, or a width far from the data's scale).
+        let first = x.row(0);
+        if keep == 0 && (n == 1 || x.rows().into_iter().any(|r| r != first)) {
             return Err(no_component(n));
         }
         let eigenvalues = vals.slice(ndarray::s![..keep]).to_owned();
@@ -524,7 +533,8 @@ pub(crate) fn no_component(n: usize) -> crate::GkpcaError {
         format!(
             "kernel PCA keeps no component: the centred kernel matrix of the {n} training \
              sample(s) has no eigenvalue above rounding (one sample, e.g. a window as long as the \
-             motion; all samples alike; or a kernel width far from the data's scale)"
+             motion; or distinct samples with equal kernel values: a kernel width far from the \
+             data's scale, or values so small that their distances underflow)"
         ),
     )
 }

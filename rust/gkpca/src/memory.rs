@@ -74,7 +74,10 @@ pub fn available() -> Option<(u64, &'static str)> {
     let mem = read_kb("/proc/meminfo", "MemAvailable:").map(|b| (b, "MemAvailable"));
     let aspace = address_space_limit().map(|lim| {
         let used = read_kb("/proc/self/status", "VmSize:").unwrap_or(0);
-        (lim.saturating_sub(used), "the address-space limit (ulimit -v)")
+        (
+            lim.saturating_sub(used),
+            "the address-space limit (ulimit -v)",
+        )
     });
     match (mem, aspace) {
         (Some(a), Some(b)) => Some(if b.0 < a.0 { b } else { a }),

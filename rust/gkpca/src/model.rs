@@ -88,7 +88,11 @@ pub const PREFIX_LEN: usize = 20;
 /// assert_eq!(gkpca::model::header_offset(2), 24);
 /// ```
 pub fn header_offset(version: u32) -> usize {
-    if version >= 2 { PREFIX_LEN + 4 } else { PREFIX_LEN }
+    if version >= 2 {
+        PREFIX_LEN + 4
+    } else {
+        PREFIX_LEN
+    }
 }
 
 /// A JSON value, as stored in a model file's header (re-exported from `serde_json`).
@@ -196,16 +200,16 @@ fn check_motion(m: &Value) -> Result<()> {
         return Err(fmt_err("header field \"motion\" is not an object"));
     };
     if let Some(n) = o.get("joint_names")
-        && !n
-            .as_array()
-            .is_some_and(|a| a.iter().all(Value::is_string))
+        && !n.as_array().is_some_and(|a| a.iter().all(Value::is_string))
     {
         return Err(fmt_err("motion.joint_names is not a list of strings"));
     }
     if let Some(f) = o.get("fps")
         && !f.as_f64().is_some_and(|v| v.is_finite() && v > 0.0)
     {
-        return Err(fmt_err(format!("motion.fps must be a finite number > 0, got {f}")));
+        return Err(fmt_err(format!(
+            "motion.fps must be a finite number > 0, got {f}"
+        )));
     }
     if let Some(u) = o.get("units")
         && !u.is_string()
@@ -1440,7 +1444,11 @@ impl<'a> RawFile<'a> {
         let mut sections = Vec::with_capacity(self.arrays.len());
         for name in self.arrays.keys() {
             let d = self.desc(name)?;
-            sections.push((d.offset, 8 * d.shape.iter().product::<usize>(), name.clone()));
+            sections.push((
+                d.offset,
+                8 * d.shape.iter().product::<usize>(),
+                name.clone(),
+            ));
         }
         sections.sort();
         let mut end = 0usize;

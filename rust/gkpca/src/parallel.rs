@@ -47,9 +47,7 @@ pub fn with_threads<T: Send>(n_jobs: Option<usize>, f: impl FnOnce() -> T + Send
         // exist (fork copies only the calling thread) and work sent to it would never run: such
         // a child gets a pool of its own for the call instead.
         None if rayon::current_thread_index().is_some() || global_pool_usable() => Ok(f()),
-        None => {
-            with_threads(Some(max_threads()), f)
-        }
+        None => with_threads(Some(max_threads()), f),
         Some(0) => Err(invalid("n_jobs", "must be >= 1 (or None for all cores)")),
         Some(n) => {
             // more threads than cores only costs memory and start-up (results do not depend on

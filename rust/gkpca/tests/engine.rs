@@ -417,11 +417,17 @@ fn bad_input_is_an_error_not_a_panic() {
     let poly =
         KernelPca::fit(x.view(), KernelSpec::polynomial(2, 1.0, 1.0).unwrap(), opts).unwrap();
     assert!(preimage::denoise(&poly, x.view(), &PreimageOptions::default()).is_err());
-    // Constant data: no positive eigenvalue, no panic: a fit that keeps no axis is an input
-    // error (it would return the training mean for every pose).
+    // Constant data: no positive eigenvalue, no panic; de-noising returns the constant.
     let c = Array2::<f64>::from_elem((5, 2), 3.0);
-    let e = KernelPca::fit(c.view(), spec, opts).unwrap_err();
-    assert!(e.is_input_error() && e.to_string().contains("no component"), "{e}");
+    let mc = KernelPca::fit(c.view(), spec, opts).unwrap();
+    assert_eq!(mc.n_components(), 0);
+    let z =
+        preimage::denoise(&mc, c.mapv(|v| v + 0.1).view(), &PreimageOptions::default()).unwrap();
+    assert!(
+        z.poses.iter().all(|v| (v - 3.0).abs() < 1e-6),
+        "{:?}",
+        z.poses
+    );
     let _ = x.sum_axis(Axis(0));
 }
 
@@ -461,16 +467,25 @@ fn degenerate_fits_are_input_errors() {
     let g = KernelSpec::gaussian(1.0).unwrap();
     let one = ndarray::array![[1.0, 2.0, 3.0]];
     let e = KernelPca::fit(one.view(), g, opts).unwrap_err();
-    assert!(e.is_input_error() && e.to_string().contains("no component"), "{e}");
+    assert!(
+        e.is_input_error() && e.to_string().contains("no component"),
+        "{e}"
+    );
     let constant = Array2::from_elem((10, 4), 3.0);
     let e = gkpca::Pca::fit(constant.view(), 2).unwrap_err();
-    assert!(e.is_input_error() && e.to_string().contains("no variance"), "{e}");
+    assert!(
+        e.is_input_error() && e.to_string().contains("no variance"),
+        "{e}"
+    );
     for s in [1e-300, 1e300] {
         assert!(KernelSpec::gaussian(s).unwrap_err().is_input_error());
     }
     let huge = Array2::from_shape_fn((6, 2), |(i, j)| (i + j) as f64 * 1e198);
     let e = KernelPca::fit(huge.view(), g, opts).unwrap_err();
-    assert!(e.is_input_error() && e.to_string().contains("rescale"), "{e}");
+    assert!(
+        e.is_input_error() && e.to_string().contains("rescale"),
+        "{e}"
+    );
     let tiny = Array2::from_shape_fn((6, 2), |(i, j)| (i + j) as f64 * 1e-200);
     let e = KernelPca::fit(tiny.view(), g, opts).unwrap_err();
     assert!(e.is_input_error(), "{e}");

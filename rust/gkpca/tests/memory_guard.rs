@@ -32,7 +32,10 @@ fn every_square_allocation_is_checked_against_the_limit() {
     let fitted = KernelPca::fit(x.view(), gauss, opts).unwrap();
     // 300 x 300 x 8 bytes = 0.72 MB; with a limit of 0.5 MB every N x N step is refused
     gkpca::memory::set_limit(Some(500_000));
-    refused(KernelPca::fit(x.view(), gauss, opts), &["GreedyKernelPCADenoiser", "300 x 300"]);
+    refused(
+        KernelPca::fit(x.view(), gauss, opts),
+        &["GreedyKernelPCADenoiser", "300 x 300"],
+    );
     refused(gkpca::kernel::gram(&gauss, x.view()), &["300 x 300"]);
     let wide = data(300, 400);
     refused(Pca::fit(wide.view(), 2), &["300 x 300 Gram"]);
@@ -49,7 +52,10 @@ fn every_square_allocation_is_checked_against_the_limit() {
     };
     // a narrow kernel: every frame is selected, the basis is 300 frames
     let narrow = KernelSpec::gaussian(0.05).unwrap();
-    let r = GreedyKpca::fit(x.view(), narrow, g);
+    let distinct = Array2::from_shape_fn((300, 6), |(i, j)| {
+        ((i * (j + 3)) as f64 * 0.37).sin() + i as f64 * 1e-3
+    });
+    let r = GreedyKpca::fit(distinct.view(), narrow, g);
     assert!(r.is_err(), "greedy with a 300-frame basis under 0.5 MB");
     refused(
         LearnedPreimage::fit(&fitted, &LearnedOptions::default()),

@@ -6,7 +6,7 @@ PIP := $(VENV)/bin/pip
 STAMP := $(VENV)/.deps-stamp
 export VIRTUAL_ENV := $(abspath $(VENV))
 
-.PHONY: demo test test-rust test-python lint build bench clean
+.PHONY: demo test test-rust test-python lint build bench clean fuzz
 
 $(STAMP): pyproject.toml
 	$(PY) -m venv $(VENV)
@@ -41,6 +41,22 @@ test: build test-rust test-python lint
 bench: build
 	$(VPY) bench/run.py $(BENCH_ARGS)
 	$(VPY) bench/run.py --update-readme
+
+# Fuzzing, outside `make test` (which replays a short fixed corpus): the engine's model-file and
+# .npy readers (proptest, then a FUZZ_SECONDS campaign per reader), the BVH/ASF/AMC readers and
+# gkpca.load (a FUZZ_SECONDS campaign per reader, then the hypothesis profile "fuzz" with
+# FUZZ_EXAMPLES examples per reader). Each prints cases, valid results, clean errors, crashes
+# and hangs. About 6 x FUZZ_SECONDS plus a few minutes.
+FUZZ_SECONDS ?= 60
+FUZZ_EXAMPLES ?= 3000
+PROPTEST_CASES ?= 5000
+fuzz: build
+	PROPTEST_CASES=$(PROPTEST_CASES) cargo test --release -p gkpca --test fuzz_readers
+	FUZZ_SECONDS=$(FUZZ_SECONDS) cargo test --release -p gkpca --test fuzz_readers -- \
+		--ignored --nocapture campaign
+	FUZZ_SECONDS=$(FUZZ_SECONDS) $(VPY) tests/fuzz_campaign.py
+	GKPCA_FUZZ_PROFILE=fuzz FUZZ_EXAMPLES=$(FUZZ_EXAMPLES) $(VPY) -m pytest -q \
+		tests/test_fuzz_readers.py
 
 clean:
 	rm -rf $(VENV) target

@@ -694,7 +694,10 @@ fn the_header_checksum_detects_tampering_and_version_1_still_loads() {
     let a = Model::from_bytes(&old).unwrap();
     let b = Model::from_bytes(&blob).unwrap();
     let x = poses(7, 3, 0.1);
-    assert_eq!(a.denoise(x.view()).unwrap().poses, b.denoise(x.view()).unwrap().poses);
+    assert_eq!(
+        a.denoise(x.view()).unwrap().poses,
+        b.denoise(x.view()).unwrap().poses
+    );
     assert!(PREFIX_LEN < header_offset(2));
 }
 
@@ -710,8 +713,11 @@ fn overlapping_or_gapped_sections_are_refused() {
     let mut h = header.clone();
     let mut longer = data.clone();
     longer.extend_from_slice(&[0u8; 8]);
-    h["arrays"]["x_train"]["offset"] = (h["arrays"]["x_train"]["offset"].as_u64().unwrap() + 8).into();
-    let msg = Model::from_bytes(&join(v, h, &longer)).unwrap_err().to_string();
+    h["arrays"]["x_train"]["offset"] =
+        (h["arrays"]["x_train"]["offset"].as_u64().unwrap() + 8).into();
+    let msg = Model::from_bytes(&join(v, h, &longer))
+        .unwrap_err()
+        .to_string();
     assert!(msg.contains("gap") || msg.contains("overlaps"), "{msg}");
 }
 
@@ -746,8 +752,12 @@ fn non_finite_output_is_an_error() {
     let x = poses(40, 4, 0.02);
     let p = Pca::fit(x.view(), 2).unwrap();
     let mean = p.mean().mapv(|_| 1.5e308);
-    let big = Pca::from_parts(mean, p.components().to_owned(), p.explained_variance().to_owned())
-        .unwrap();
+    let big = Pca::from_parts(
+        mean,
+        p.components().to_owned(),
+        p.explained_variance().to_owned(),
+    )
+    .unwrap();
     let m = Model::pca(big);
     let noisy = x.mapv(|v| v * 1e308 + 1.7e308);
     let err = m.denoise(noisy.view()).unwrap_err().to_string();
@@ -763,7 +773,10 @@ fn the_motion_entry_round_trips_and_is_checked() {
     m.set_motion(Some(info.clone())).unwrap();
     let back = Model::from_bytes(&m.to_bytes().unwrap()).unwrap();
     assert_eq!(back.motion(), Some(&info));
-    assert!(m.set_motion(Some(serde_json::json!({"fps": -1.0}))).is_err());
+    assert!(
+        m.set_motion(Some(serde_json::json!({"fps": -1.0})))
+            .is_err()
+    );
     let (v, mut h, data) = split(&m.to_bytes().unwrap());
     h["motion"]["joint_names"] = serde_json::json!([1, 2]);
     fails(&join(v, h, &data), "joint_names");

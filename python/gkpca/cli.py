@@ -146,6 +146,12 @@ def _same_file(a: str | os.PathLike[str], b: str | os.PathLike[str]) -> bool:
 
 def _check_output(output: str, inputs: Sequence[str | None]) -> Path:
     out = Path(output)
+    # an AMC reads the ASF found beside it (read_amc's candidates): an input too
+    inputs = list(inputs)
+    for src in list(inputs):
+        if src and src.lower().endswith(".amc"):
+            p = Path(src)
+            inputs += [str(p.with_name(p.stem.split("_")[0] + ".asf")), str(p.with_suffix(".asf"))]
     for src in inputs:
         if src and not src.startswith(PROCEDURAL_PREFIX) and _same_file(out, src):
             raise CommandError(f"refusing to overwrite the input file {src}")
@@ -308,6 +314,9 @@ def cmd_fit(args: argparse.Namespace) -> int:
         ) as bar:
             est.fit(X)
             bar.advance()
+    from ._skeleton_check import motion_info
+
+    est.motion_info_ = motion_info(motions[0])
     est.save(str(out))
     if not args.quiet:
         print(f"wrote {out}", file=sys.stderr)
@@ -346,11 +355,28 @@ def cmd_denoise(args: argparse.Namespace) -> int:
             f"model {args.model} was trained on {expected}-value poses, "
             f"{args.input} gives {X.shape[1]} (a different skeleton?)"
         )
+    order = None
+    if not args.ignore_skeleton:
+        from ._skeleton_check import match_skeleton, parse_joint_map
+
+        order, notes = match_skeleton(
+            getattr(est, "motion_info_", None),
+            motion,
+            args.model,
+            args.input,
+            parse_joint_map(args.map_joints),
+        )
+        for note in notes if not args.quiet else []:
+            print(f"gkpca: warning: {note}", file=sys.stderr)
+        if order is not None:
+            X = X[:, order]
     if type(est).__name__ == "MotionDenoiser":  # the whole motion: noise, temporal stage
         Z = est.denoise(X)
         print(f"gkpca: {est.denoise_info_.summary()}", file=sys.stderr)
     else:
         Z = _denoise_chunked(est, X, "de-noising", args.quiet)
+    if order is not None:
+        Z = Z[:, np.argsort(order)]
     _save_motion(motion.with_poses(Z, twist=args.twist), out)
     if not args.quiet:
         print(f"reference frame: {motion.reference_frame_summary()}", file=sys.stderr)
@@ -828,6 +854,16 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         metavar="CSV",
         help="batch: the summary table to write (default OUT/summary.csv)",
+    )
+    p.add_argument(
+        "--map-joints",
+        metavar="OLD=NEW,...",
+        help="rename the input's joints to the model's before comparing skeletons",
+    )
+    p.add_argument(
+        "--ignore-skeleton",
+        action="store_true",
+        help="de-noise even if the input's joint names or units differ from the model's",
     )
     p.add_argument(
         "--twist",

@@ -13,6 +13,7 @@
 //! - [`error`]: the error type; bad input never panics.
 //! - [`temporal`]: zero-lag Butterworth (Winter's cutoff), Savitzky–Golay, Gaussian and RTS
 //!   smoothing along frames; [`noise`]: the noise level of a motion from its high frequencies.
+//! - [`memory`]: size guards before the large allocations, against the memory available.
 //! - [`model`]: model files shared with the Python package ([`Model`]); [`npy`]: `.npy` matrices.
 //!
 //! # Example
@@ -34,6 +35,7 @@ pub mod error;
 pub mod fastexp;
 pub mod kernel;
 pub mod kpca;
+pub mod memory;
 pub mod model;
 pub mod noise;
 pub mod npy;

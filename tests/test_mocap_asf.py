@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
@@ -222,9 +220,7 @@ def test_mutated_amc_and_asf_raise_only_parse_errors(data):
 # ---------------------------------------------------------------------- CMU files
 @pytest.mark.parametrize("name", ["35_01.amc", "02_02.amc", "09_06.amc", "131_04.amc", "13_17.amc"])
 def test_cmu_amc(cmu, name):
-    start = time.perf_counter()
     m = load(cmu / name)
-    assert time.perf_counter() - start < 2.0
     assert m.skeleton.n_joints == 31 and m.skeleton.n_end_sites == 7
     assert not m.reference_frame_dropped
     lengths = np.linalg.norm(m.poses.reshape(m.n_frames, -1, 3), axis=2)

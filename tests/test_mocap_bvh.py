@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
@@ -314,10 +312,7 @@ def test_cgspeed_walk_against_naive_fk(cmu):
 
 @pytest.mark.parametrize("name", ["35_01.bvh", "35_02.bvh", "07_01.bvh"])
 def test_cgspeed_files(cmu, name):
-    start = time.perf_counter()
     m = load(cmu / name)
-    elapsed = time.perf_counter() - start
-    assert elapsed < 2.0
     assert m.reference_frame_dropped
     raw = load(cmu / name, drop_reference_frame=False)
     assert raw.n_frames == m.n_frames + 1

@@ -678,7 +678,7 @@ fn windows_and_every_preimage_round_trip_and_match_the_engine() {
 fn the_header_checksum_detects_tampering_and_version_1_still_loads() {
     let blob = small_blob("kpca");
     assert_eq!(u32::from_le_bytes(blob[8..12].try_into().unwrap()), 2);
-    let (v, header, data) = split(&blob);
+    let (_, header, data) = split(&blob);
     let text = serde_json::to_string(&JsonValue::Object(header.clone())).unwrap();
     // change a parameter, keep the length and the data checksum: only the header CRC sees it
     let edited = text.replacen("\"n_jobs\":null", "\"n_jobs\":2", 1);

@@ -331,9 +331,10 @@ RANK_RTOL: float
 
 _Stats = tuple[_F64, _I64, _F64, _F64]
 
+@final
 class SelectShard:
-    def __init__(
-        self,
+    def __new__(
+        cls,
         x: _F64,
         start: int,
         capacity: int,
@@ -342,7 +343,7 @@ class SelectShard:
         degree: int = 3,
         gamma: float = 1.0,
         coef0: float = 1.0,
-    ) -> None: ...
+    ) -> SelectShard: ...
     def diag_max(self) -> float: ...
     def set_rank_tol(self, rank_tol: float) -> None: ...
     def stats(self) -> _Stats: ...

@@ -32,7 +32,10 @@ fn stats_to_py<'py>(py: Python<'py>, s: &[ChunkStats]) -> StatArrays<'py> {
             .collect::<Vec<_>>()
             .into_pyarray(py),
         s.iter().map(|c| c.sum).collect::<Vec<_>>().into_pyarray(py),
-        s.iter().map(|c| c.wsum).collect::<Vec<_>>().into_pyarray(py),
+        s.iter()
+            .map(|c| c.wsum)
+            .collect::<Vec<_>>()
+            .into_pyarray(py),
     )
 }
 
@@ -70,7 +73,9 @@ impl PySelectShard {
     ) -> PyRes<Self> {
         let spec = kernel_spec(kernel, sigma, degree, gamma, coef0)?;
         let x = owned2(&x);
-        let inner = compute(py, None, move || Shard::new(x.view(), start, &spec, capacity))?;
+        let inner = compute(py, None, move || {
+            Shard::new(x.view(), start, &spec, capacity)
+        })?;
         Ok(PySelectShard { inner })
     }
 

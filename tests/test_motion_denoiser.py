@@ -199,3 +199,18 @@ def test_cli_fits_motion_denoiser_by_default_and_reports_what_it_did(tmp_path, c
     code, _, err = run(capsys, "fit", "procedural:walking", "-o", tmp_path / "m", "--sigma", "2")
     assert code == 1 and "--sigma" in one_error_line(err)
     assert run(capsys, "-q", "fit", "procedural:walking", "-o", model, "--method", "pca")[0] == 0
+
+
+def test_thirty_fps_motion_is_denoised_and_not_made_worse():
+    """At 30 fps (Bandai-Namco's rate) the temporal grid scales with the frame rate; windows
+    too short for the smoothers' order are left out instead of failing."""
+    from gkpca.mocap import procedural
+
+    walk = procedural.walking(n_frames=480, seed=0).poses[::4]  # 120 -> 30 fps
+    test = procedural.walking(n_frames=480, seed=1).poses[::4]
+    est = gkpca.MotionDenoiser(fps=30.0).fit(walk)
+    sd = float(np.mean(np.std(walk, 0)))
+    noisy = test + np.random.default_rng(3).normal(0.0, 0.1 * sd, test.shape)
+    Z = est.denoise(noisy)
+    assert Z.shape == noisy.shape and np.all(np.isfinite(Z))
+    assert _mse(test, Z) <= _mse(test, noisy)

@@ -422,7 +422,11 @@ class MotionDenoiser(_Persistent):
         cutoffs = [f * fps for f in CUTOFF_FRACTIONS if f * fps < nyq]
         afters = [f * fps for f in AFTER_FRACTIONS if f * fps < nyq]
         gaussians = [g * fps / 120.0 for g in GAUSSIAN_SIGMAS]
-        savgols = sorted({2 * int(round(wl * fps / 240.0)) + 1 for wl in SAVGOL_WINDOWS})
+        # Savitzky–Golay of order 3 needs a window of 5 frames or more (at 30 fps the
+        # shortest windows of the 120 fps grid round down to 3).
+        savgols = sorted(
+            w for w in {2 * int(round(wl * fps / 240.0)) + 1 for wl in SAVGOL_WINDOWS} if w >= 5
+        )
 
         def cores(x: NDArray[np.float64]) -> dict[tuple[str, Any], Any]:
             """Every candidate's output (input units): the temporal stage alone at every

@@ -184,7 +184,7 @@ def _tampered(blob):
 
 def _future(blob):
     m, _, h, d = _parts(blob)
-    return _join(m, 2, h, d)
+    return _join(m, 3, h, d)
 
 
 def _magic(blob):

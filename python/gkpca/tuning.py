@@ -629,7 +629,12 @@ def _results(
         if mean[order[i]] == mean[order[i - 1]]:
             rank[order[i]] = rank[order[i - 1]]
     res["rank_test_score"] = rank
-    return res, int(order[0])
+    # Scores equal to round-off (e.g. every k above the data's rank) are a tie: the first such
+    # candidate in grid order (the smaller window and k) wins, not whichever rounded higher.
+    top = mean[order[0]]
+    tied = np.flatnonzero(mean >= top - 1e-9 * max(abs(top), np.finfo(float).tiny))
+    rank[tied] = 1
+    return res, int(tied[0])
 
 
 def _refit(

@@ -304,7 +304,9 @@ def deep_bvh(levels: int) -> str:
     for i in range(1, levels):
         lines += [f"JOINT j{i}", "{", "OFFSET 0 1 0", "CHANNELS 3 Zrotation Yrotation Xrotation"]
     lines += ["End Site", "{", "OFFSET 0 1 0", "}"] + ["}"] * levels
-    lines += ["MOTION", "Frames: 2", "Frame Time: 0.01"] + [" ".join(["0"] * 3 * levels)] * 2
+    # the root turns between the frames: a static root would hand its role down the chain
+    frames = [" ".join(["0"] * 3 * levels), " ".join(["5"] + ["0"] * (3 * levels - 1))]
+    lines += ["MOTION", "Frames: 2", "Frame Time: 0.01"] + frames
     return "\n".join(lines) + "\n"
 
 

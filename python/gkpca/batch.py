@@ -128,6 +128,8 @@ class Task:
     asf: str | None = None
     drop_reference_frame: Any = "auto"
     twist: str = "original"
+    check_skeleton: bool = True
+    joint_map: tuple[tuple[str, str], ...] = ()
     error: str = ""
 
 
@@ -223,6 +225,8 @@ def plan(
     asf: str | None = None,
     drop_reference_frame: Any = "auto",
     twist: str = "original",
+    check_skeleton: bool = True,
+    joint_map: dict[str, str] | None = None,
 ) -> list[Task]:
     """The tasks of a batch: each input's output is ``outdir / (its path below its base)``
     with the suffix ``.bvh``; an AMC whose BVH name another input already takes gets
@@ -254,6 +258,8 @@ def plan(
                 asf=asf,
                 drop_reference_frame=drop_reference_frame,
                 twist=twist,
+                check_skeleton=check_skeleton,
+                joint_map=tuple(sorted((joint_map or {}).items())),
                 error=err,
             )
         )
@@ -273,6 +279,8 @@ def _task_key(task: Task, model_sha: str) -> dict[str, Any]:
         "asf": task.asf,
         "drop_reference_frame": task.drop_reference_frame,
         "twist": task.twist,
+        "check_skeleton": task.check_skeleton,
+        "joint_map": [list(p) for p in task.joint_map],
         **_input_signature(task.input),
     }
 
@@ -336,6 +344,42 @@ def _info_values(est: Any) -> tuple[float | None, int | None, int | None]:
     return noise_v, None if fb is None else int(fb), None if filled is None else int(filled)
 
 
+def save_motion(motion: Any, out: str | os.PathLike[str]) -> None:
+    """Write ``motion`` atomically as its suffix says: BVH (with a dropped reference frame put
+    back, so the file has the input's frame count), or the pose matrix as ``.npy`` / ``.csv``.
+
+    Examples
+    --------
+    >>> import tempfile, pathlib, numpy as np
+    >>> from gkpca.mocap import procedural
+    >>> d = pathlib.Path(tempfile.mkdtemp())
+    >>> walk = procedural.walking(n_frames=5, seed=0)
+    >>> save_motion(walk, d / "w.npy")
+    >>> np.load(d / "w.npy").shape == walk.poses.shape
+    True
+    """
+    from ._fsutil import save_atomic, write_atomic
+
+    out = Path(out)
+    suffix = out.suffix.lower()
+    if suffix == ".bvh":
+        motion.with_reference_frame().save(out)
+    elif suffix == ".npy":
+        poses = np.asarray(motion.poses, dtype=np.float64)
+        save_atomic(lambda p: np.save(p, poses, allow_pickle=False), out)
+    elif suffix == ".csv":
+        buf = io.StringIO()
+        w = csv.writer(buf, lineterminator="\n")
+        w.writerow(motion.pose_columns)
+        w.writerows([repr(float(v)) for v in row] for row in motion.poses)
+        write_atomic(out, buf.getvalue())
+    else:
+        raise ValueError(
+            f"cannot write {out.name!r}: the output suffix must be .bvh (the motion), .npy or "
+            ".csv (the pose matrix, frames x values)"
+        )
+
+
 def denoise_file(
     est: Any,
     input: str | os.PathLike[str],
@@ -345,17 +389,26 @@ def denoise_file(
     drop_reference_frame: Any = "auto",
     twist: str = "original",
     model_name: str = "the model",
+    check_skeleton: bool = True,
+    joint_map: dict[str, str] | None = None,
+    report: Callable[[str], None] | None = None,
 ) -> FileResult:
-    """De-noise one motion file with a fitted de-noiser and write the result as BVH
-    (atomically). Raises on failure (:func:`denoise_files` turns that into an error row).
+    """De-noise one motion file with a fitted de-noiser and write the result (atomically) as
+    its suffix says (:func:`save_motion`). The one owner of the per-file work: ``gkpca
+    denoise`` of one file and every task of :func:`denoise_files` run it. Raises on failure
+    (:func:`denoise_files` turns that into an error row).
 
     Parameters
     ----------
     est : a fitted de-noiser (``gkpca.load(MODEL)``)
     input : a BVH file, or an AMC file (with ``asf`` or ``<subject>.asf`` beside it)
-    output : the BVH file to write
+    output : the file to write (``.bvh``, ``.npy`` or ``.csv``)
     asf, drop_reference_frame, twist : as in ``mocap.load`` and ``Motion.with_poses``
     model_name : how error messages name the model
+    check_skeleton, joint_map : compare the model's stored skeleton (joint names, units) with
+        the input's, after renaming the input's joints by ``joint_map``; a mismatch raises
+    report : called with each line worth telling a user (the de-noiser's summary, the
+        reference frame, skeleton warnings)
 
     Returns
     -------
@@ -376,6 +429,7 @@ def denoise_file(
     from . import mocap
 
     t0 = time.perf_counter()
+    say = report or (lambda _line: None)
     src, dst = Path(input), Path(output)
     if dst.exists() and dst.resolve() == src.resolve():
         raise ValueError(f"refusing to overwrite the input file {src}")
@@ -387,10 +441,27 @@ def denoise_file(
             f"{model_name} was trained on {expected}-value poses, "
             f"{src} gives {X.shape[1]} (a different skeleton?)"
         )
+    order = None
+    if check_skeleton:
+        from ._skeleton_check import match_skeleton
+
+        order, notes = match_skeleton(
+            getattr(est, "motion_info_", None), motion, model_name, str(src), joint_map or {}
+        )
+        for note in notes:
+            say(f"warning: {note}")
+        if order is not None:
+            X = X[:, order]
     Z = est.denoise(X)
+    if order is not None:
+        Z = Z[:, np.argsort(order)]
+    info = getattr(est, "denoise_info_", None)
+    if hasattr(info, "summary"):
+        say(info.summary())
     noise, fb, filled = _info_values(est)
     dst.parent.mkdir(parents=True, exist_ok=True)
-    motion.with_poses(Z, twist=twist).save(dst)  # type: ignore[arg-type]
+    save_motion(motion.with_poses(Z, twist=twist), dst)
+    say(f"reference frame: {motion.reference_frame_summary()}")
     return FileResult(
         input=str(src),
         output=str(dst),
@@ -431,6 +502,8 @@ def _run_task(task: Task, est: Any, model_sha: str, outdir: str, force: bool) ->
             asf=task.asf,
             drop_reference_frame=task.drop_reference_frame,
             twist=task.twist,
+            check_skeleton=task.check_skeleton,
+            joint_map=dict(task.joint_map),
         )
         _append_journal(
             outdir,
@@ -581,6 +654,8 @@ def denoise_files(
     asf: str | None = None,
     drop_reference_frame: Any = "auto",
     twist: str = "original",
+    check_skeleton: bool = True,
+    joint_map: dict[str, str] | None = None,
     summary: str | os.PathLike[str] | None = None,
     progress: bool = False,
     stream: IO[str] | None = None,
@@ -606,7 +681,7 @@ def denoise_files(
         De-noise files the journal records as done too.
     client : dask.distributed.Client or None
         Run the files as tasks on this Dask cluster.
-    asf, drop_reference_frame, twist :
+    asf, drop_reference_frame, twist, check_skeleton, joint_map :
         As in :func:`denoise_file`.
     summary : path or None
         Where to write the summary CSV (default ``outdir/summary.csv``).
@@ -649,7 +724,15 @@ def denoise_files(
     from ._io import loads
 
     est = loads(blob, source=str(model_path))  # a bad model fails here, before any file
-    tasks = plan(inputs, out_root, asf=asf, drop_reference_frame=drop_reference_frame, twist=twist)
+    tasks = plan(
+        inputs,
+        out_root,
+        asf=asf,
+        drop_reference_frame=drop_reference_frame,
+        twist=twist,
+        check_skeleton=check_skeleton,
+        joint_map=joint_map,
+    )
     if not tasks:
         raise FileNotFoundError("no .bvh or .amc file among the inputs")
     out_root.mkdir(parents=True, exist_ok=True)

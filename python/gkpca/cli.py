@@ -231,24 +231,10 @@ def _check_motion_output(out: Path) -> None:
 
 
 def _save_motion(motion: Any, out: Path) -> None:
-    """Write ``motion`` as its suffix says: BVH, or the pose matrix as .npy / .csv."""
-    from ._fsutil import save_atomic, write_atomic
+    """Write ``motion`` as its suffix says (:func:`gkpca.batch.save_motion`)."""
+    from .batch import save_motion
 
-    suffix = out.suffix.lower()
-    if suffix == ".bvh":
-        motion.with_reference_frame().save(out)  # a dropped reference pose goes back
-    elif suffix == ".npy":
-        poses = np.asarray(motion.poses, dtype=np.float64)
-        save_atomic(lambda p: np.save(p, poses, allow_pickle=False), out)
-    else:
-        import csv
-        import io
-
-        buf = io.StringIO()
-        w = csv.writer(buf, lineterminator="\n")
-        w.writerow(motion.pose_columns)
-        w.writerows([repr(float(v)) for v in row] for row in motion.poses)
-        write_atomic(out, buf.getvalue())
+    save_motion(motion, out)
 
 
 def _tune(est: Any, X: NDArray[np.float64], noise: float | None, quiet: bool) -> Any:
@@ -345,47 +331,42 @@ def cmd_denoise(args: argparse.Namespace) -> int:
     (args.input,) = args.input
     out = _check_output(args.output, [args.input, args.model, args.asf])
     _check_motion_output(out)
-    gk = _estimators()
-    est = gk.load(args.model)
-    motion = _load_motion(args.input, args.asf, _drop_option(args.drop_reference_frame))
-    X = motion.poses
-    expected = getattr(est, "n_features_in_", X.shape[1])
-    if expected != X.shape[1]:
-        raise CommandError(
-            f"model {args.model} was trained on {expected}-value poses, "
-            f"{args.input} gives {X.shape[1]} (a different skeleton?)"
-        )
-    order = None
-    if not args.ignore_skeleton:
-        from ._skeleton_check import match_skeleton, parse_joint_map
+    from . import batch
+    from ._skeleton_check import parse_joint_map
 
-        order, notes = match_skeleton(
-            getattr(est, "motion_info_", None),
-            motion,
-            args.model,
-            args.input,
-            parse_joint_map(args.map_joints),
-        )
-        for note in notes if not args.quiet else []:
-            print(f"gkpca: warning: {note}", file=sys.stderr)
-        if order is not None:
-            X = X[:, order]
-    if type(est).__name__ == "MotionDenoiser":  # the whole motion: noise, temporal stage
-        Z = est.denoise(X)
-        print(f"gkpca: {est.denoise_info_.summary()}", file=sys.stderr)
+    est = _estimators().load(args.model)
+    drop = _drop_option(args.drop_reference_frame)
+    if args.input.startswith(PROCEDURAL_PREFIX):
+        motion = _load_motion(args.input, args.asf, drop)
+        Z = _denoise_chunked(est, motion.poses, "de-noising", args.quiet)
+        _save_motion(motion.with_poses(Z, twist=args.twist), out)
     else:
-        Z = _denoise_chunked(est, X, "de-noising", args.quiet)
-    if order is not None:
-        Z = Z[:, np.argsort(order)]
-    _save_motion(motion.with_poses(Z, twist=args.twist), out)
+        lines: list[str] = []
+        with Progress(1, "de-noising", enabled=not args.quiet) as bar:
+            batch.denoise_file(
+                est,
+                args.input,
+                out,
+                asf=args.asf,
+                drop_reference_frame=drop,
+                twist=args.twist,
+                model_name=f"model {args.model}",
+                check_skeleton=not args.ignore_skeleton,
+                joint_map=parse_joint_map(args.map_joints),
+                report=lines.append,
+            )
+            bar.advance()
+        for line in lines:
+            if not args.quiet or line.startswith("warning"):
+                print(f"gkpca: {line}", file=sys.stderr)
     if not args.quiet:
-        print(f"reference frame: {motion.reference_frame_summary()}", file=sys.stderr)
         print(f"wrote {out}", file=sys.stderr)
     return 0
 
 
 def _denoise_batch(args: argparse.Namespace) -> int:
     from . import batch
+    from ._skeleton_check import parse_joint_map
 
     client = batch.connect(args.scheduler) if args.scheduler is not None else None
     try:
@@ -399,6 +380,8 @@ def _denoise_batch(args: argparse.Namespace) -> int:
             asf=args.asf,
             drop_reference_frame=_drop_option(args.drop_reference_frame),
             twist=args.twist,
+            check_skeleton=not args.ignore_skeleton,
+            joint_map=parse_joint_map(args.map_joints),
             summary=args.summary,
             progress=not args.quiet,
         )
@@ -847,7 +830,7 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         metavar="ADDRESS",
         help="batch: run on this Dask scheduler (tcp://host:8786 or a scheduler .json file; "
-        "needs gkpca[dask])",
+        "needs gkpca[dask]; default: none, on this machine)",
     )
     p.add_argument(
         "--summary",
@@ -858,7 +841,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--map-joints",
         metavar="OLD=NEW,...",
-        help="rename the input's joints to the model's before comparing skeletons",
+        help="rename the input's joints to the model's before comparing skeletons (default: none)",
     )
     p.add_argument(
         "--ignore-skeleton",

@@ -219,7 +219,7 @@ def _estimator(blob):
 DAMAGE = {
     "truncated": (_truncated, "truncated"),
     "tampered": (_tampered, "checksum mismatch"),
-    "future_version": (_future, "format version 2 is newer than this gkpca supports"),
+    "future_version": (_future, "format version 3 is newer than this gkpca supports"),
     "magic": (_magic, "wrong magic bytes"),
     "json": (_json, "not valid JSON"),
     "non_finite": (_nonfinite, "non-finite"),

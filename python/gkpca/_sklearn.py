@@ -88,9 +88,7 @@ def check_not_sparse(X: Any, name: str = "X") -> None:
 
 
 def _check_enough_samples(est: Any, X: Any) -> None:
-    """Kernel PCA of one sample has no axis: refuse it by name before the engine would."""
-    if not hasattr(est, "kernel"):
-        return
+    """(Kernel) PCA of one sample has no axis: refuse it by name before the engine would."""
     shape = getattr(X, "shape", None)
     window = getattr(est, "window", 1)
     if shape is None or len(shape) != 2 or not isinstance(window, int) or window < 1:
@@ -99,8 +97,8 @@ def _check_enough_samples(est: Any, X: Any) -> None:
     if n == 1:
         what = "1 pose" if window == 1 else f"1 window of {window} frames from {shape[0]} frames"
         raise InputError(
-            f"X gives {what}: n_samples = 1 (shape {tuple(shape)}), but kernel PCA needs at "
-            "least 2 samples"
+            f"X gives {what}: n_samples = 1 (shape {tuple(shape)}), but "
+            f"{'kernel PCA' if hasattr(est, 'kernel') else 'PCA'} needs at least 2 samples"
         )
 
 

@@ -356,8 +356,8 @@ def cmd_denoise(args: argparse.Namespace) -> int:
                 report=lines.append,
             )
             bar.advance()
-        for line in lines:
-            if not args.quiet or line.startswith("warning"):
+        for line in lines:  # what was done is said even with -q; only the frame note is not
+            if not (args.quiet and line.startswith("reference frame")):
                 print(f"gkpca: {line}", file=sys.stderr)
     if not args.quiet:
         print(f"wrote {out}", file=sys.stderr)

@@ -107,9 +107,8 @@ def _settled_tasks(timeout: float = 10.0) -> int:
     return last
 
 
-@pytest.mark.skipif(not Path("/proc/self/task").is_dir(), reason="needs Linux /proc")
-def test_n_jobs_is_bounded_by_the_cores():
-    est = KernelPCADenoiser(n_jobs=10**6, **SLOW).fit(X_TRAIN)
+def _peak_threads(est):
+    """Threads of this process before and at most during one large ``denoise`` call."""
     Y = big_input()
     go = threading.Event()
 
@@ -125,6 +124,13 @@ def test_n_jobs_is_bounded_by_the_cores():
     while t.is_alive():
         peak = max(peak, _tasks())
     t.join()
+    return base, peak
+
+
+@pytest.mark.skipif(not Path("/proc/self/task").is_dir(), reason="needs Linux /proc")
+def test_n_jobs_is_bounded_by_the_cores():
+    est = KernelPCADenoiser(n_jobs=10**6, **SLOW).fit(X_TRAIN)
+    base, peak = _peak_threads(est)
     cores = os.cpu_count() or 1
     assert peak <= base + cores + 1, f"{peak - base} threads for n_jobs=10**6 on {cores} cores"
 
@@ -134,31 +140,18 @@ def test_n_jobs_is_a_pool_for_the_call_only():
     # the engine bounds a pool by the cores (test_n_jobs_is_bounded_by_the_cores)
     want = min(3, len(os.sched_getaffinity(0)))
     est = KernelPCADenoiser(n_jobs=want, **SLOW).fit(X_TRAIN)
-    Y = big_input()
-    go = threading.Event()
-
-    def work():
-        go.wait()
-        est.denoise(Y)
-
-    t = threading.Thread(target=work)
-    t.start()
-    base = _settled_tasks()
-    go.set()
-    peak = base
-    while t.is_alive():
-        peak = max(peak, _tasks())
-    t.join()
+    base, peak = _peak_threads(est)
     assert peak >= base + want, f"{peak} threads at most, {base} before: no pool of {want}"
     deadline = time.monotonic() + 10
     while _tasks() > base and time.monotonic() < deadline:
         time.sleep(0.05)
     assert _tasks() <= base, "the call's pool outlived it"
     # The results do not depend on the thread count.
-    ref = est.denoise(Y[:300])
+    Y = big_input()[:300]
+    ref = est.denoise(Y)
     for n_jobs in (1, 2, None):
         est.set_params(n_jobs=n_jobs)
-        np.testing.assert_array_equal(est.denoise(Y[:300]), ref)
+        np.testing.assert_array_equal(est.denoise(Y), ref)
 
 
 def _denoise_pickled(args):

@@ -15,8 +15,8 @@ use pyo3::types::PyDict;
 
 mod greedy;
 mod preimages;
-mod temporal;
 mod shard;
+mod temporal;
 
 pyo3::create_exception!(
     _core,

@@ -224,7 +224,7 @@ fn campaign_one(name: &str, seeds: &[Vec<u8>], check: fn(&[u8]) -> Outcome, seco
     let start = Instant::now();
     while start.elapsed().as_secs_f64() < seconds {
         let mut blob = seeds[rng.next() as usize % seeds.len()].clone();
-        if rng.next() % 16 == 0 {
+        if rng.next().is_multiple_of(16) {
             blob = (0..rng.next() % 1024).map(|_| rng.next() as u8).collect();
         }
         for _ in 0..1 + rng.next() % 5 {

@@ -142,6 +142,7 @@ def test_demo_prints_table_and_picture(tmp_path, capsys):
     pca_mse = float(rows["PCA"][-2])
     kpca_mse = float(rows["KPCA"][-2])
     assert pca_mse < noisy_mse and kpca_mse < noisy_mse
+    assert float(rows["default"][-2]) < noisy_mse  # the default, told nothing about the noise
     assert f"picture: {pic}" in out and pic.exists()
 
 

@@ -546,6 +546,11 @@ def cmd_demo(args: argparse.Namespace) -> int:
                 (label, str(getattr(est, "n_components_", k)), str(n_train), _mse(Z, X), dt)
             )
             bar.advance()
+    # The default, told nothing about the noise (the seed's methods above are given k, sigma).
+    t0 = time.perf_counter()
+    auto = _estimators().MotionDenoiser(fps=train.fps).fit(X_train)
+    Z = auto.denoise(noisy)
+    rows.append(("default", "auto", str(len(X_train)), _mse(Z, X), time.perf_counter() - t0))
     if args.input:
         source = f"{args.input}: trained on frames 1-{train.n_frames}, tested on the rest"
     else:

@@ -28,6 +28,7 @@ __all__ = [
     "raw_noise",
     "SelectShard",
     "combine_stats",
+    "select_count_limit",
     "SHARD_CHUNK",
     "RANK_RTOL",
 ]
@@ -396,3 +397,6 @@ class SelectShard:
 def combine_stats(
     max: _F64, argmax: _I64, sum: _F64, wsum: _F64
 ) -> tuple[float, int, float, float]: ...
+def select_count_limit(
+    n: int, n_basis: int | None = None, fraction: float | None = None
+) -> int: ...

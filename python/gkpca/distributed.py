@@ -192,18 +192,6 @@ def _bounds(n: int, k: int, chunk: int) -> list[int]:
     return b
 
 
-def _count_limit(n: int, n_basis: int | None, fraction: float | None) -> int:
-    """The engine's ``SelectOptions::count_limit``: ``round(fraction · n)`` (halves away from
-    zero), clamped to ``1..=n``."""
-    if n_basis is not None:
-        return int(n_basis)
-    if fraction is None:
-        return n
-    x = fraction * n
-    r = int(x) + (1 if x - int(x) >= 0.5 else 0)
-    return min(max(r, 1), n)
-
-
 # --------------------------------------------------------------------------- selection
 def greedy_select_distributed(
     X: Any,
@@ -259,7 +247,7 @@ def greedy_select_distributed(
         lookahead=10,
         random_state=0,
     )
-    m_cap = _count_limit(n, skw["n_basis"], skw["fraction"])
+    m_cap = _core.select_count_limit(n, skw["n_basis"], skw["fraction"])
     if sigma is None:
         idx = np.arange(n)
         if n > MEDIAN_SAMPLE:

@@ -30,6 +30,16 @@ fn select_options(
     })
 }
 
+/// The engine's cap on the basis size for `n` frames (`SelectOptions::count_limit`): `n_basis`,
+/// else `round(fraction · n)` clamped to `1..=n`. Python's distributed selection asks here
+/// instead of re-deriving the rule.
+#[pyfunction]
+#[pyo3(signature = (n, n_basis=None, fraction=None))]
+pub fn select_count_limit(n: usize, n_basis: Option<usize>, fraction: Option<f64>) -> PyRes<usize> {
+    let o = select_options("greedy", 10, n_basis, fraction, None, None, 0)?;
+    Ok(o.count_limit(n)?)
+}
+
 /// Reduced-set selection; returns a dict with `indices` (selection order), `residual_mean`,
 /// `residual_max` (per step), `residuals` (final, per frame), `stop` and, if asked, `factor`.
 /// `blocked=False` runs greedy step by step (the reference; bit-identical, slower).
@@ -263,5 +273,6 @@ kernel_model_pymethods!(PyGreedyKpca, {
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyGreedyKpca>()?;
     m.add_function(wrap_pyfunction!(greedy_select, m)?)?;
+    m.add_function(wrap_pyfunction!(select_count_limit, m)?)?;
     Ok(())
 }

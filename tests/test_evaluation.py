@@ -127,3 +127,29 @@ def test_filter_target_is_tighter_from_a_tenth_of_the_sd() -> None:
         (0.5, 0.9): ("ok", "MISS", "MISS"),
         (1.0, 0.7): ("ok", "ok", ""),
     }
+
+
+def test_skeleton_noise_keeps_bone_lengths_and_leaves_noise() -> None:
+    """The "skeleton" noise model: the noisy poses are those of a rigid skeleton (every bone
+    keeps its clean length in every frame), their noise is smaller than the pose-space noise
+    it came from, and not zero."""
+    from gkpca.evaluation.protocol import noisy, procedural_cases, with_noise_models
+
+    cfg = replace(CFG, noise_models=("pose", "skeleton"))
+    cases = with_noise_models(procedural_cases(cfg), cfg)
+    assert [c.noise for c in cases] == ["pose", "pose", "skeleton", "skeleton"]
+    pose, skel = cases[0], cases[2]
+    Xp, std, _ = noisy(pose, 0, 1, cfg)
+    Xs, _, _ = noisy(skel, 0, 1, cfg)  # the same seed as the pose case's
+    n, d = Xs.shape
+
+    def lengths(A):
+        return np.linalg.norm(A.reshape(n, d // 3, 3), axis=2)
+
+    np.testing.assert_allclose(lengths(Xs), lengths(skel.test), rtol=1e-7, atol=1e-9)
+    assert not np.allclose(lengths(Xp), lengths(pose.test), rtol=1e-3)
+    e_pose = np.mean((Xp - pose.test) ** 2)
+    e_skel = np.mean((Xs - skel.test) ** 2)
+    assert 0.2 * e_pose < e_skel < 0.9 * e_pose
+    with pytest.raises(Exception, match="noise_models"):
+        replace(CFG, noise_models=("radial",))

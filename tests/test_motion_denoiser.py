@@ -5,6 +5,8 @@ subject are normalised and restored; model files round-trip."""
 
 from __future__ import annotations
 
+import copy
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -163,6 +165,30 @@ def test_model_file_round_trip_denoises_identically(walk, tmp_path):
     np.testing.assert_array_equal(est2.denoise(noisy), est.denoise(noisy))
     assert est2.denoise_info_.setting == est.denoise_info_.setting
     np.testing.assert_array_equal(est2.denoise_info_.fallback, est.denoise_info_.fallback)
+    np.testing.assert_array_equal(est2.noise_floor_, est.noise_floor_)
+
+
+def test_model_file_without_a_noise_floor_uses_the_plain_estimate(walk, tmp_path):
+    """A model file from before the noise floor (no ``noise_floor`` array) still loads, and
+    its noise estimate is the plain one."""
+    est, clean = walk["est"], walk["test"]
+    noisy = clean + np.random.default_rng(9).normal(0.0, 0.05 * walk["sd"], clean.shape)
+    old = copy.deepcopy(est)
+    old.noise_floor_ = None
+    path = tmp_path / "old.gkpca"
+    old.save(str(path))
+    back = gkpca.load(path)
+    assert back.noise_floor_ is None
+    back.denoise(noisy)
+    np.testing.assert_allclose(
+        back.denoise_info_.noise_std, gkpca.estimate_noise(noisy, fps=120.0), rtol=0, atol=0
+    )
+    est.denoise(noisy)
+    np.testing.assert_allclose(
+        est.denoise_info_.noise_std,
+        gkpca.estimate_noise(noisy, fps=120.0, clean=walk["train"]),
+        rtol=1e-12,
+    )
 
 
 def test_bad_input_is_named():

@@ -23,7 +23,7 @@ from ._estimators import KernelPCADenoiser, PCADenoiser
 from ._greedy import GreedyKernelPCADenoiser, GreedySelection, greedy_select
 from ._io import load, save
 from ._motion_denoiser import MotionDenoiseInfo, MotionDenoiser
-from ._noise import estimate_noise
+from ._noise import estimate_noise, noise_floor_ratio
 from ._sklearn import make_denoise_scorer
 from .batch import denoise_files
 from .exceptions import InputError, NotFittedError, NumericalError
@@ -45,6 +45,7 @@ __all__ = [
     "check_array",
     "denoise_files",
     "estimate_noise",
+    "noise_floor_ratio",
     "greedy_select",
     "load",
     "make_denoise_scorer",

@@ -26,6 +26,8 @@ __all__ = [
     "rts_smooth",
     "estimate_noise",
     "raw_noise",
+    "noise_floor_ratio",
+    "estimate_excess_noise",
     "SelectShard",
     "combine_stats",
     "select_count_limit",
@@ -358,6 +360,12 @@ def rts_smooth(
 ) -> _F64: ...
 def estimate_noise(x: _F64, fps: float, n_jobs: int | None = None) -> NDArray[np.float64]: ...
 def raw_noise(x: _F64, n_jobs: int | None = None) -> NDArray[np.float64]: ...
+def noise_floor_ratio(
+    clean: _F64, fps: float, n_jobs: int | None = None
+) -> NDArray[np.float64]: ...
+def estimate_excess_noise(
+    x: _F64, fps: float, ratio: NDArray[np.float64], n_jobs: int | None = None
+) -> NDArray[np.float64]: ...
 
 # ---- distributed selection (gkpca.distributed) ------------------------------------------------
 

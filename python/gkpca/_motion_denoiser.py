@@ -12,8 +12,10 @@ samples) on all the training motion.
 
 At ``denoise`` it
 
-1. estimates the input's per-coordinate noise std (:func:`gkpca.estimate_noise`) and takes the
-   rung nearest to its RMS (log scale);
+1. estimates the input's per-coordinate noise std (:func:`gkpca.estimate_noise` with the
+   noise floor of the training motion stored at ``fit``, :func:`gkpca.noise_floor_ratio`: the
+   high frequencies that clean motion like the input's carries are motion, not noise) and
+   takes the rung nearest to its RMS (log scale);
 2. normalises bone lengths: every 3-block of the pose vector is a bone vector; the input's
    blocks are scaled to the training skeleton's median lengths, and the input's own lengths
    are restored on output (the scale undone, optionally every output bone projected back onto
@@ -59,7 +61,7 @@ from . import temporal
 from ._base import check_array, check_float, check_int, check_n_jobs, median_distance
 from ._estimators import _Persistent
 from ._greedy import GreedyKernelPCADenoiser
-from ._noise import estimate_noise
+from ._noise import estimate_noise, excess_noise, noise_floor_ratio
 from ._windows import stack_windows, window_counts
 from .exceptions import InputError
 
@@ -173,7 +175,9 @@ class MotionDenoiseInfo:
     Attributes
     ----------
     noise_std : ndarray of shape (n_values,)
-        The estimated per-coordinate noise std of the input.
+        The estimated per-coordinate noise std of the input: its high frequencies beyond
+        those the clean training motion carries for motion like the input's
+        (:func:`gkpca.estimate_noise` with ``clean=``).
     noise_level : float
         Its RMS over coordinates (what picks the rung).
     setting : dict
@@ -195,6 +199,9 @@ class MotionDenoiseInfo:
         Estimated mean squared error per frame of the output (SURE).
     risk_noisy : float
         The noisy input's expected error per frame, ``sum_j noise_std_j^2``.
+    high_frequency_std : ndarray of shape (n_values,) or None
+        The input's high-frequency content read as noise with nothing taken out
+        (:func:`gkpca.estimate_noise` without ``clean``): motion and noise together.
 
     Examples
     --------
@@ -213,6 +220,7 @@ class MotionDenoiseInfo:
     bone_scale: NDArray[np.float64] | None = None
     risk: float = float("nan")
     risk_noisy: float = float("nan")
+    high_frequency_std: NDArray[np.float64] | None = None
     extra: dict[str, Any] = field(default_factory=dict)
 
     def __repr__(self) -> str:
@@ -356,6 +364,8 @@ class MotionDenoiser(_Persistent):
             )
         self.fps_ = p["fps"]
         self.bone_lengths_ = bone_lengths(A) if (self.normalize_bones and d % 3 == 0) else None
+        # the clean motion's own high frequencies are motion, not noise (gkpca::noise)
+        self.noise_floor_ = noise_floor_ratio(A, self.fps_, n_jobs=p["n_jobs"])
         sd = float(np.mean(np.std(A, axis=0)))
         self.train_sd_ = sd if sd > 0 else 1.0
         from ._tune_motion import tune_rungs
@@ -388,7 +398,11 @@ class MotionDenoiser(_Persistent):
             )
         p = self._check_params()
         fps = self.fps_
-        sig = np.asarray(estimate_noise(A, fps=fps), dtype=np.float64).reshape(d)
+        sig_raw = np.asarray(estimate_noise(A, fps=fps), dtype=np.float64).reshape(d)
+        if self.noise_floor_ is None:  # a model file from before the noise floor
+            sig = sig_raw
+        else:
+            sig = excess_noise(A, fps, self.noise_floor_, p["n_jobs"])
         sig = np.maximum(sig, 0.0)
         level = float(np.sqrt(np.mean(sig**2)))
         rung = self._rung(level)
@@ -546,6 +560,7 @@ class MotionDenoiser(_Persistent):
             bone_scale=bone_scale,
             risk=float(risk) / n,
             risk_noisy=float(S) / n,
+            high_frequency_std=sig_raw,
         )
         self.denoise_info_ = info
         return (Z, info) if return_info else Z
@@ -555,6 +570,8 @@ class MotionDenoiser(_Persistent):
         out: dict[str, NDArray[Any]] = {}
         if self.bone_lengths_ is not None:
             out["bone_lengths"] = self.bone_lengths_
+        if self.noise_floor_ is not None:
+            out["noise_floor"] = self.noise_floor_
         for i, m in enumerate(self.models_):
             for key, a in m._state_arrays().items():
                 out[f"m{i}.{key}"] = a
@@ -579,6 +596,7 @@ class MotionDenoiser(_Persistent):
         self.train_sd_ = float(scalars["train_sd"])
         self.fit_time_ = float(scalars.get("fit_time", float("nan")))
         self.bone_lengths_ = arrays.get("bone_lengths")
+        self.noise_floor_ = arrays.get("noise_floor")
         models = []
         for i, m in enumerate(scalars["models"]):
             est = GreedyKernelPCADenoiser(**m["params"])
@@ -599,6 +617,13 @@ class MotionDenoiser(_Persistent):
             self.n_features_in_ // 3,
         ):
             raise InputError("bone_lengths has the wrong shape for the model's pose size")
+        if self.noise_floor_ is not None and (
+            self.noise_floor_.shape != (self.n_features_in_,)
+            or not np.all((self.noise_floor_ >= 0) & (self.noise_floor_ <= 1))
+        ):
+            raise InputError(
+                "noise_floor must hold one value in [0, 1] per coordinate of the model's poses"
+            )
 
 
 def _shrink_factor(sq_norm: NDArray[np.float64], radius: float) -> NDArray[np.float64]:

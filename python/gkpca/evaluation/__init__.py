@@ -28,7 +28,15 @@ from ..exceptions import InputError
 from ..experiments import _Log
 from .methods import ModelBank, temporal_outputs
 from .plots import plot
-from .protocol import QUICK, Case, Config, cases_from_data, noisy, procedural_cases
+from .protocol import (
+    QUICK,
+    Case,
+    Config,
+    cases_from_data,
+    noisy,
+    procedural_cases,
+    with_noise_models,
+)
 from .report import csv_bytes, markdown, measure, targets
 
 __all__ = ["Config", "QUICK", "Evaluation", "run"]
@@ -102,6 +110,7 @@ def run(
     else:
         cases, notes = cases_from_data(data_dir, config)
         source = f"{Path(data_dir)} (CMU and Bandai-Namco clips)"
+    cases = with_noise_models(cases, config)
     notes.append(
         "Information each method gets: the seed's models and scikit-learn's are tuned with "
         "noise at the tested level (told the true level); the test-tuned filters see the clean "

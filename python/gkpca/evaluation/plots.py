@@ -39,7 +39,7 @@ def plot(rows: list[dict[str, Any]], cases: list[str], path: Path) -> Path:
     from matplotlib.ticker import FormatStrFormatter, NullFormatter
 
     n = max(1, len(cases))
-    fig, axes = plt.subplots(3, n, figsize=(4.2 * n, 10.6), squeeze=False)
+    fig, axes = plt.subplots(3, n, figsize=((4.2 if n <= 4 else 3.3) * n, 10.6), squeeze=False)
     for j, case in enumerate(cases):
         sub = [r for r in rows if r["case"] == case]
         best = {}

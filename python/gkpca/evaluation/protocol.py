@@ -19,7 +19,11 @@ on one seed and tested on the next (an "other trial").
 
 Noise: i.i.d. Gaussian in pose space, standard deviation ``level × sd`` with ``sd`` the mean
 per-coordinate standard deviation of the training poses; one seed per (case, level), derived
-from ``Config.seed`` and recorded in every row.
+from ``Config.seed`` and recorded in every row. With ``"skeleton"`` in ``Config.noise_models``
+every case is run a second time with that noise projected onto the rigid skeleton
+(``Motion.with_poses``: joint rotations fitted to the noisy poses, bone lengths kept), which is
+what a take written as BVH by ``gkpca noise`` holds, so what a user de-noising a file sees:
+the noise along each bone is gone and the rest reaches the joints through the rotations.
 """
 
 from __future__ import annotations
@@ -35,7 +39,21 @@ from numpy.typing import NDArray
 from ..exceptions import InputError
 from ..experiments import _derive, _stride
 
-__all__ = ["Config", "QUICK", "TrainSet", "Case", "cases_from_data", "procedural_cases", "noisy"]
+__all__ = [
+    "Config",
+    "QUICK",
+    "NOISE_MODELS",
+    "TrainSet",
+    "Case",
+    "cases_from_data",
+    "procedural_cases",
+    "noisy",
+    "with_noise_models",
+]
+
+#: How the noise reaches the poses (module docs): added in pose space, or then projected onto
+#: the rigid skeleton as a BVH file holds it.
+NOISE_MODELS: tuple[str, ...] = ("pose", "skeleton")
 
 #: The noise levels of issue 17 (multiples of the training poses' mean coordinate sd).
 LEVELS: tuple[float, ...] = (0.02, 0.05, 0.1, 0.25, 0.5, 1.0)
@@ -110,6 +128,15 @@ class Config:
         24.0,
     )
     default_params: tuple[tuple[str, Any], ...] = ()
+    noise_models: tuple[str, ...] = ("pose", "skeleton")
+
+    def __post_init__(self) -> None:
+        bad = [m for m in self.noise_models if m not in NOISE_MODELS]
+        if bad or not self.noise_models:
+            raise InputError(
+                f"noise_models must be a non-empty subset of {NOISE_MODELS}, got "
+                f"{self.noise_models!r}"
+            )
 
 
 #: A small configuration for tests and smoke runs (seconds).
@@ -128,6 +155,7 @@ QUICK = Config(
     savgol_windows=(7, 15, 31),
     gaussian_sigmas=(1.0, 3.0, 9.0),
     default_params=(("n_splits", 2), ("max_eval_frames", 16)),
+    noise_models=("pose",),
 )
 
 
@@ -174,7 +202,10 @@ class Case:
     fps : float
         Frame rate of the test poses.
     layout : gkpca.mocap.Motion
-        The test motion (its pose layout turns pose vectors into joint positions).
+        The test motion (its pose layout turns pose vectors into joint positions; one frame
+        per test pose).
+    noise : str
+        ``"pose"`` or ``"skeleton"`` (:data:`NOISE_MODELS`).
     """
 
     name: str
@@ -185,6 +216,7 @@ class Case:
     test_label: str
     fps: float
     layout: Any
+    noise: str = "pose"
 
     @property
     def mm_per_unit(self) -> float | None:
@@ -209,7 +241,37 @@ def noisy(case: Case, ci: int, li: int, config: Config) -> tuple[NDArray[np.floa
     std = float(config.levels[li]) * case.train.sd
     seed = _derive(config.seed, 17, ci, li)
     X = case.test + np.random.default_rng(seed).normal(0.0, std, case.test.shape)
+    if case.noise == "skeleton":
+        X = np.ascontiguousarray(case.layout.with_poses(X).poses)
     return X, std, seed
+
+
+def with_noise_models(cases: list[Case], config: Config) -> list[Case]:
+    """Every case once per noise model of ``config`` (module docs), pose-space noise first;
+    the copies' names end in ``", noise on the skeleton"``.
+
+    Examples
+    --------
+    >>> from dataclasses import replace
+    >>> both = replace(QUICK, noise_models=("pose", "skeleton"))
+    >>> cs = with_noise_models(procedural_cases(QUICK), both)
+    >>> [c.name for c in cs][1:3]
+    ['procedural boxing, other trial', 'procedural walking, other trial, noise on the skeleton']
+    """
+    from dataclasses import replace
+
+    out = [c for c in cases] if "pose" in config.noise_models else []
+    if "skeleton" in config.noise_models:
+        out += [
+            replace(
+                c,
+                name=f"{c.name}, noise on the skeleton",
+                protocol=f"{c.protocol}, noise on the skeleton",
+                noise="skeleton",
+            )
+            for c in cases
+        ]
+    return out
 
 
 # ------------------------------------------------------------------------------ data
@@ -324,7 +386,7 @@ def _cmu_cases(d: Path, config: Config) -> list[Case]:
             f"CMU 13_17.amc frames {half + 1}-{box.n_frames} (every {s}: {len(test_box)} "
             "frames), the disjoint second half of the only boxing trial",
             fps,
-            box,
+            box[half::s],
         ),
     ]
 

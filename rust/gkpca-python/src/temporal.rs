@@ -2,7 +2,7 @@
 //! (`gkpca::noise`): conversion, GIL release through `compute`, errors only.
 
 use gkpca::temporal::{self, RtsOptions, WinterOptions, winter::winter_analysis as analysis};
-use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray2};
+use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
@@ -150,6 +150,40 @@ fn raw_noise<'py>(
     Ok(s.into_pyarray(py))
 }
 
+/// Per coordinate, clean motion's high-frequency content over its content at two frame
+/// steps (`gkpca::noise::floor_ratio`).
+#[pyfunction]
+#[pyo3(signature = (clean, fps, n_jobs=None))]
+fn noise_floor_ratio<'py>(
+    py: Python<'py>,
+    clean: PyReadonlyArray2<'py, f64>,
+    fps: f64,
+    n_jobs: Option<usize>,
+) -> PyRes<Bound<'py, PyArray1<f64>>> {
+    let x = owned2(&clean);
+    let s = compute(py, n_jobs, || gkpca::noise::floor_ratio(x.view(), fps))?;
+    Ok(s.into_pyarray(py))
+}
+
+/// Per-coordinate noise std beyond the high frequencies of clean motion of the same kind
+/// (`gkpca::noise::estimate_excess_noise`).
+#[pyfunction]
+#[pyo3(signature = (x, fps, ratio, n_jobs=None))]
+fn estimate_excess_noise<'py>(
+    py: Python<'py>,
+    x: PyReadonlyArray2<'py, f64>,
+    fps: f64,
+    ratio: PyReadonlyArray1<'py, f64>,
+    n_jobs: Option<usize>,
+) -> PyRes<Bound<'py, PyArray1<f64>>> {
+    let x = owned2(&x);
+    let ratio = ratio.as_array().to_owned();
+    let s = compute(py, n_jobs, || {
+        gkpca::noise::estimate_excess_noise(x.view(), fps, ratio.view())
+    })?;
+    Ok(s.into_pyarray(py))
+}
+
 pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(butterworth, m)?)?;
     m.add_function(wrap_pyfunction!(butter_sos, m)?)?;
@@ -159,5 +193,7 @@ pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(rts_smooth, m)?)?;
     m.add_function(wrap_pyfunction!(estimate_noise, m)?)?;
     m.add_function(wrap_pyfunction!(raw_noise, m)?)?;
+    m.add_function(wrap_pyfunction!(noise_floor_ratio, m)?)?;
+    m.add_function(wrap_pyfunction!(estimate_excess_noise, m)?)?;
     Ok(())
 }

@@ -21,9 +21,21 @@
 //! Coordinates with a raw estimate of 0 (constant or polynomial of degree ≤ 3) stay 0 and do
 //! not take part; with fewer than 5 other coordinates the raw estimates are returned.
 //!
+//! **The motion's own high frequencies** ([`floor_ratio`], [`estimate_excess_noise`]).
+//! Clean capture is not free of high frequencies: the shared CMU clips carry 0.3–0.6 % of
+//! their std, and a walk at 30 fps leaks real motion into `Δ⁴x`. When the added noise is
+//! that small, the raw estimate counts this content as noise and a smoother then removes
+//! real motion. Clean motion of the same kind (the training motion) tells how much of it to
+//! expect: per coordinate, the ratio `ρⱼ` of its estimate at one frame step to its estimate
+//! at two frame steps ([`coarse_noise`]), where white noise reads the same and motion reads
+//! far more. For a new take with estimates `s` (one step) and `c` (two steps), its own
+//! motion at two steps is `√max(c² − s², 0)`, the high frequencies that such motion carries
+//! `ρ · √max(c² − s², 0)`, and the noise the rest: `√max(s² − (ρ · √max(c² − s², 0))², 0)`.
+//! A take as clean as the training motion reads about 0: nothing to remove.
+//!
 //! Measured accuracy on the shared CMU and Bandai-Namco clips: `docs/temporal.md`.
 
-use ndarray::{Array1, ArrayView2};
+use ndarray::{Array1, ArrayView1, ArrayView2, Zip};
 use rayon::prelude::*;
 
 use crate::error::{Result, invalid};
@@ -163,6 +175,119 @@ pub fn estimate_noise(x: ArrayView2<'_, f64>, fps: f64) -> Result<Array1<f64>> {
     }))
 }
 
+/// The noise std of every coordinate at two frame steps: [`estimate_noise`] of the even
+/// frames and of the odd frames, combined by root mean square (at least 16 frames). White
+/// noise reads the same as [`estimate_noise`]; smooth motion reads up to 16 times more.
+///
+/// # Example
+/// ```
+/// use ndarray::Array2;
+/// // uniform pseudo-random noise (a linear congruential generator): the same at both steps
+/// let mut state = 99u64;
+/// let x = Array2::from_shape_fn((4000, 2), |_| {
+///     state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+///     (state >> 11) as f64 / (1u64 << 53) as f64
+/// });
+/// let one = gkpca::noise::estimate_noise(x.view(), 120.0)?;
+/// let two = gkpca::noise::coarse_noise(x.view(), 120.0)?;
+/// assert!((two[0] / one[0] - 1.0).abs() < 0.1, "{one} {two}");
+/// # Ok::<(), gkpca::GkpcaError>(())
+/// ```
+pub fn coarse_noise(x: ArrayView2<'_, f64>, fps: f64) -> Result<Array1<f64>> {
+    let min_frames = 2 * (DIFF_ORDER + 4);
+    if x.nrows() < min_frames {
+        return Err(invalid(
+            "X",
+            format!(
+                "estimating the noise at two frame steps needs at least {min_frames} frames, \
+                 got {}",
+                x.nrows()
+            ),
+        ));
+    }
+    let even = estimate_noise(x.slice(ndarray::s![0..;2, ..]), fps)?;
+    let odd = estimate_noise(x.slice(ndarray::s![1..;2, ..]), fps)?;
+    Ok(Zip::from(&even)
+        .and(&odd)
+        .map_collect(|a, b| (0.5 * (a * a + b * b)).sqrt()))
+}
+
+/// Per coordinate, how much high-frequency content clean motion of this kind carries for
+/// its content at two frame steps: [`estimate_noise`] over [`coarse_noise`] of the clean
+/// motion `clean` (0 where the coarse estimate is 0). Pass it to
+/// [`estimate_excess_noise`]; module docs.
+///
+/// # Example
+/// ```
+/// use ndarray::Array2;
+/// let clean = Array2::from_shape_fn((200, 2), |(i, j)| (i as f64 * 0.05 * (1 + j) as f64).sin());
+/// let rho = gkpca::noise::floor_ratio(clean.view(), 120.0)?;
+/// assert!(rho.iter().all(|r| (0.0..=1.0).contains(r)));
+/// # Ok::<(), gkpca::GkpcaError>(())
+/// ```
+pub fn floor_ratio(clean: ArrayView2<'_, f64>, fps: f64) -> Result<Array1<f64>> {
+    let one = estimate_noise(clean, fps)?;
+    let two = coarse_noise(clean, fps)?;
+    Ok(Zip::from(&one)
+        .and(&two)
+        .map_collect(|s, c| if *c > 0.0 { (s / c).min(1.0) } else { 0.0 }))
+}
+
+/// The noise std of every coordinate of `x` beyond the high-frequency content that clean
+/// motion of the same kind carries: `ratio` from [`floor_ratio`] of clean motion (one value
+/// per coordinate, finite, in [0, 1]); module docs. A zero `ratio` gives [`estimate_noise`].
+///
+/// # Example
+/// ```
+/// use ndarray::{Array1, Array2};
+/// let clean = Array2::from_shape_fn((300, 3), |(i, j)| (i as f64 * 0.4).sin() * (1 + j) as f64);
+/// let rho = gkpca::noise::floor_ratio(clean.view(), 120.0)?;
+/// let plain = gkpca::noise::estimate_noise(clean.view(), 120.0)?;
+/// // the clean motion itself holds little noise beyond its own kind's
+/// let s = gkpca::noise::estimate_excess_noise(clean.view(), 120.0, rho.view())?;
+/// assert!(s.iter().zip(plain.iter()).all(|(e, p)| *e < 0.2 * p), "{s} {plain}");
+/// // a zero ratio: the plain estimate
+/// let zero = Array1::zeros(3);
+/// let same = gkpca::noise::estimate_excess_noise(clean.view(), 120.0, zero.view())?;
+/// assert_eq!(same, plain);
+/// # Ok::<(), gkpca::GkpcaError>(())
+/// ```
+pub fn estimate_excess_noise(
+    x: ArrayView2<'_, f64>,
+    fps: f64,
+    ratio: ArrayView1<'_, f64>,
+) -> Result<Array1<f64>> {
+    if ratio.len() != x.ncols() {
+        return Err(invalid(
+            "ratio",
+            format!(
+                "has {} values for a motion of {} coordinates",
+                ratio.len(),
+                x.ncols()
+            ),
+        ));
+    }
+    if let Some(j) = ratio.iter().position(|r| !(0.0..=1.0).contains(r)) {
+        return Err(invalid(
+            "ratio",
+            format!("value {j} is {}, expected a number in [0, 1]", ratio[j]),
+        ));
+    }
+    let one = estimate_noise(x, fps)?;
+    if ratio.iter().all(|r| *r == 0.0) {
+        return Ok(one);
+    }
+    let two = coarse_noise(x, fps)?;
+    Ok(Zip::from(&one)
+        .and(&two)
+        .and(&ratio)
+        .map_collect(|s, c, r| {
+            let motion = (c * c - s * s).max(0.0).sqrt();
+            let floor = r * motion;
+            (s * s - floor * floor).max(0.0).sqrt()
+        }))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -187,5 +312,85 @@ mod tests {
         let x = Array2::<f64>::zeros((8, 3));
         assert!(estimate_noise(x.view(), 120.0).is_ok());
         assert!(estimate_noise(x.view(), 0.0).is_err());
+    }
+
+    /// White noise plus a smooth motion, deterministic (a linear congruential generator).
+    fn noisy(n: usize, d: usize, std: f64, seed: u64) -> Array2<f64> {
+        let mut state = seed;
+        let mut gauss = move || {
+            // sum of 12 uniforms minus 6: mean 0, variance 1
+            (0..12)
+                .map(|_| {
+                    state = state
+                        .wrapping_mul(6364136223846793005)
+                        .wrapping_add(1442695040888963407);
+                    (state >> 11) as f64 / (1u64 << 53) as f64
+                })
+                .sum::<f64>()
+                - 6.0
+        };
+        Array2::from_shape_fn((n, d), |(i, j)| {
+            (i as f64 * 0.02 * (1 + j) as f64).sin() + std * gauss()
+        })
+    }
+
+    #[test]
+    fn coarse_estimate_of_white_noise_matches_the_fine_one() {
+        let x = noisy(2000, 8, 0.1, 7);
+        let one = estimate_noise(x.view(), 120.0).unwrap();
+        let two = coarse_noise(x.view(), 120.0).unwrap();
+        for (a, b) in one.iter().zip(two.iter()) {
+            assert!((b / a - 1.0).abs() < 0.1, "{one} {two}");
+        }
+        assert!(coarse_noise(x.slice(ndarray::s![..15, ..]), 120.0).is_err());
+    }
+
+    /// Fast motion (7–11 Hz at 120 fps) that leaks into the 4th difference: a sum of six
+    /// sines of incommensurate frequencies (close to Gaussian), amplitude `amp` each.
+    fn fast_motion(n: usize, d: usize, amp: f64, phase: f64) -> Array2<f64> {
+        Array2::from_shape_fn((n, d), |(i, j)| {
+            (0..6)
+                .map(|k| {
+                    let w = 0.4 + 0.037 * k as f64 * std::f64::consts::SQRT_2;
+                    amp * (w * i as f64 + phase * (k + 1) as f64 + j as f64).sin()
+                })
+                .sum()
+        })
+    }
+
+    #[test]
+    fn excess_noise_takes_out_the_clean_motions_own_high_frequencies() {
+        // clean motion whose fast part reads about 0.02 as noise; a take of the same kind
+        // moving 1.5 times as fast, plus white noise of std 0.03: the plain estimate reads
+        // the motion too, the excess estimate the 0.03 only
+        let clean = noisy(4000, 6, 0.0, 1) + fast_motion(4000, 6, 1.6, 0.0);
+        let rho = floor_ratio(clean.view(), 120.0).unwrap();
+        let take = noisy(4000, 6, 0.03, 2) + fast_motion(4000, 6, 2.4, 1.0);
+        let plain = estimate_noise(take.view(), 120.0).unwrap();
+        let excess = estimate_excess_noise(take.view(), 120.0, rho.view()).unwrap();
+        for (p, e) in plain.iter().zip(excess.iter()) {
+            assert!(*p > 0.036, "plain {plain}");
+            assert!(
+                (e / 0.03 - 1.0).abs() < 0.2,
+                "excess {excess} plain {plain} rho {rho}"
+            );
+        }
+        // the clean motion itself reads a small fraction of its plain estimate (sampling)
+        let own = estimate_excess_noise(clean.view(), 120.0, rho.view()).unwrap();
+        let own_plain = estimate_noise(clean.view(), 120.0).unwrap();
+        for (o, p) in own.iter().zip(own_plain.iter()) {
+            assert!(*o < 0.2 * p, "{own} {own_plain}");
+        }
+    }
+
+    #[test]
+    fn excess_noise_checks_its_ratio() {
+        let x = noisy(100, 3, 0.1, 4);
+        let short = Array1::zeros(2);
+        assert!(estimate_excess_noise(x.view(), 120.0, short.view()).is_err());
+        let bad = Array1::from(vec![0.1, f64::NAN, 0.2]);
+        assert!(estimate_excess_noise(x.view(), 120.0, bad.view()).is_err());
+        let big = Array1::from(vec![0.1, 1.5, 0.2]);
+        assert!(estimate_excess_noise(x.view(), 120.0, big.view()).is_err());
     }
 }

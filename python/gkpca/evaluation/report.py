@@ -236,9 +236,17 @@ def markdown(
         "",
         "Models are fitted on clean training motion and de-noise a clean test motion with "
         "i.i.d. Gaussian noise added in pose space (std = level × sd, sd = the mean "
-        "per-coordinate std of the training poses; one seed per case and level). Temporal "
-        "filters see only the noisy test clip. 'Test-tuned' filters pick, per clip and level, "
-        "the grid value closest to the clean clip (a best case no user has): Butterworth order 2 "
+        "per-coordinate std of the training poses; one seed per case and level)."
+        + (
+            " Cases named '..., noise on the skeleton' get that noise projected onto the rigid "
+            "skeleton (joint rotations fitted to the noisy poses, bone lengths kept: what a "
+            "take written as BVH by `gkpca noise` holds, so what de-noising a file meets; the "
+            "noise along each bone is gone, about half the pose-space noise's MSE is left)."
+            if "skeleton" in config.noise_models
+            else ""
+        )
+        + " Temporal filters see only the noisy test clip. 'Test-tuned' filters pick, per clip "
+        "and level, the grid value closest to the clean clip (a best case no user has): Butterworth order 2 "
         f"cutoffs {list(config.butterworth_cutoffs)} Hz below 0.45 × fps plus Winter's cutoff; "
         f"Savitzky–Golay polyorder {config.savgol_polyorder}, windows "
         f"{list(config.savgol_windows)} frames; Gaussian sigma {list(config.gaussian_sigmas)} "

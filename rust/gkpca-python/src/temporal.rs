@@ -6,7 +6,7 @@ use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2}
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
-use crate::{PyRes, compute, owned2};
+use crate::{PyRes, compute, owned1, owned2};
 
 /// Zero-lag Butterworth low-pass along the frames (scipy's butter + sosfiltfilt).
 #[pyfunction]
@@ -123,6 +123,17 @@ fn rts_smooth<'py>(
     Ok(y.into_pyarray(py))
 }
 
+/// One value per coordinate of the motion `x`, computed by the engine's `f` without the GIL.
+fn per_coordinate<'py>(
+    py: Python<'py>,
+    x: &PyReadonlyArray2<'py, f64>,
+    n_jobs: Option<usize>,
+    f: impl FnOnce(ndarray::ArrayView2<'_, f64>) -> gkpca::Result<ndarray::Array1<f64>> + Send,
+) -> PyRes<Bound<'py, PyArray1<f64>>> {
+    let x = owned2(x);
+    Ok(compute(py, n_jobs, || f(x.view()))?.into_pyarray(py))
+}
+
 /// Per-coordinate noise std of a motion (pooled high-frequency estimate).
 #[pyfunction]
 #[pyo3(signature = (x, fps, n_jobs=None))]
@@ -132,9 +143,7 @@ fn estimate_noise<'py>(
     fps: f64,
     n_jobs: Option<usize>,
 ) -> PyRes<Bound<'py, PyArray1<f64>>> {
-    let x = owned2(&x);
-    let s = compute(py, n_jobs, || gkpca::noise::estimate_noise(x.view(), fps))?;
-    Ok(s.into_pyarray(py))
+    per_coordinate(py, &x, n_jobs, |x| gkpca::noise::estimate_noise(x, fps))
 }
 
 /// Per-coordinate raw (unpooled) noise std: MAD of the 4th difference over √70.
@@ -145,9 +154,7 @@ fn raw_noise<'py>(
     x: PyReadonlyArray2<'py, f64>,
     n_jobs: Option<usize>,
 ) -> PyRes<Bound<'py, PyArray1<f64>>> {
-    let x = owned2(&x);
-    let s = compute(py, n_jobs, || gkpca::noise::raw_noise(x.view()))?;
-    Ok(s.into_pyarray(py))
+    per_coordinate(py, &x, n_jobs, gkpca::noise::raw_noise)
 }
 
 /// Per coordinate, clean motion's high-frequency content over its content at two frame
@@ -160,9 +167,7 @@ fn noise_floor_ratio<'py>(
     fps: f64,
     n_jobs: Option<usize>,
 ) -> PyRes<Bound<'py, PyArray1<f64>>> {
-    let x = owned2(&clean);
-    let s = compute(py, n_jobs, || gkpca::noise::floor_ratio(x.view(), fps))?;
-    Ok(s.into_pyarray(py))
+    per_coordinate(py, &clean, n_jobs, |x| gkpca::noise::floor_ratio(x, fps))
 }
 
 /// Per-coordinate noise std beyond the high frequencies of clean motion of the same kind
@@ -176,12 +181,10 @@ fn estimate_excess_noise<'py>(
     ratio: PyReadonlyArray1<'py, f64>,
     n_jobs: Option<usize>,
 ) -> PyRes<Bound<'py, PyArray1<f64>>> {
-    let x = owned2(&x);
-    let ratio = ratio.as_array().to_owned();
-    let s = compute(py, n_jobs, || {
-        gkpca::noise::estimate_excess_noise(x.view(), fps, ratio.view())
-    })?;
-    Ok(s.into_pyarray(py))
+    let ratio = owned1(&ratio);
+    per_coordinate(py, &x, n_jobs, |x| {
+        gkpca::noise::estimate_excess_noise(x, fps, ratio.view())
+    })
 }
 
 pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {

@@ -246,7 +246,8 @@ def markdown(
             else ""
         )
         + " Temporal filters see only the noisy test clip. 'Test-tuned' filters pick, per clip "
-        "and level, the grid value closest to the clean clip (a best case no user has): Butterworth order 2 "
+        "and level, the grid value closest to the clean clip (a best case no user has): "
+        "Butterworth order 2 "
         f"cutoffs {list(config.butterworth_cutoffs)} Hz below 0.45 × fps plus Winter's cutoff; "
         f"Savitzky–Golay polyorder {config.savgol_polyorder}, windows "
         f"{list(config.savgol_windows)} frames; Gaussian sigma {list(config.gaussian_sigmas)} "

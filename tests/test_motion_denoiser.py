@@ -240,3 +240,54 @@ def test_thirty_fps_motion_is_denoised_and_not_made_worse():
     Z = est.denoise(noisy)
     assert Z.shape == noisy.shape and np.all(np.isfinite(Z))
     assert _mse(test, Z) <= _mse(test, noisy)
+
+
+@settings(derandomize=True, max_examples=40, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), m=st.integers(2, 3))
+def test_simplex_combination_is_the_exact_optimum(seed, m):
+    """``_simplex_faces`` against a brute-force grid over ``{a >= 0, sum a <= 1}``: the best
+    face point is feasible and no grid point has a lower ``a' g a + 2 a' v``."""
+    from itertools import product
+
+    from gkpca._motion_denoiser import _simplex_faces
+
+    rng = np.random.default_rng(seed)
+    B = rng.normal(size=(m + 2, m))
+    g = B.T @ B + 1e-3 * np.eye(m)
+    v = rng.normal(size=m) * rng.uniform(0.1, 3.0)
+
+    def f(a):
+        return float(a @ g @ a + 2.0 * a @ v)
+
+    grid = np.linspace(0.0, 1.0, 41)
+    pts = [np.array(p) for p in product(grid, repeat=m) if sum(p) <= 1.0 + 1e-12]
+    brute = min(f(a) for a in pts)
+    # the exact optimum: the best over every face (subsets of coordinates), as _sure_mix does
+    from itertools import combinations
+
+    best = 0.0  # a = 0
+    for k in range(1, m + 1):
+        for idx in combinations(range(m), k):
+            ix = list(idx)
+            for a in _simplex_faces(g[np.ix_(ix, ix)], v[ix]):
+                assert np.all(a > 0) and a.sum() <= 1.0 + 1e-12
+                full = np.zeros(m)
+                full[ix] = a
+                best = min(best, f(full))
+    assert best <= brute + 1e-9
+    assert best >= brute - 0.05 * (abs(brute) + 1.0)  # the grid is within 1/40 of it
+
+
+def test_combination_can_be_turned_off_and_is_never_above_the_single_setting(walk):
+    est, clean = walk["est"], walk["test"]
+    noisy = clean + np.random.default_rng(5).normal(0.0, 0.25 * walk["sd"], clean.shape)
+    single = copy.deepcopy(est).set_params(combine=False)
+    Zs = single.denoise(noisy)
+    assert single.denoise_info_.setting["mix"] is None
+    Zc = est.denoise(noisy)
+    assert est.denoise_info_.risk <= single.denoise_info_.risk
+    if est.denoise_info_.setting["mix"] is not None:
+        w = [t["weight"] for t in est.denoise_info_.setting["mix"]]
+        assert min(w) > 0 and sum(w) <= 1 + 1e-12
+        assert not np.array_equal(Zs, Zc)
+        assert "combined with SURE weights" in est.denoise_info_.summary()

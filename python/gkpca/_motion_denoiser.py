@@ -29,12 +29,16 @@ At ``denoise`` it
    stage (Butterworth at the rung's tuned cutoff);
 4. guards every frame: the correction is shrunk to ``tau`` times the radius the estimated noise
    explains, ``sqrt(sum_j sigma_j^2)`` (a discrepancy-principle guard, ``tau`` in :data:`TAUS`);
-5. blends toward the input: ``x + alpha (g(x) - x)``. ``alpha`` and the choice among the
-   candidates (and ``tau`` and the bone projection) minimise Stein's unbiased risk estimate of
-   the error, ``SURE = |g - x|^2 - S + 2 sum sigma_j^2 dg_j/dx_j`` (``S`` = the noisy input's
-   expected error), with the divergence by one Monte-Carlo probe (Ramani et al. 2008). The
-   identity (``alpha = 0``) has SURE = S, so the chosen setting's estimated error is never
-   above the noisy input's: the estimate is unbiased for Gaussian noise of the estimated std.
+5. blends toward the input: ``x + alpha (g(x) - x)``, or (``combine=True``) combines up to
+   three of the best candidates' guarded corrections, ``x + sum_i a_i h_i`` with ``a_i >= 0``
+   and ``sum a_i <= 1`` (so each frame stays inside its guard radius; SURE is quadratic in
+   ``a`` and the optimum over the simplex is found exactly). ``alpha``, the weights and the
+   choice among the candidates (and ``tau`` and the bone projection) minimise Stein's unbiased
+   risk estimate of the error, ``SURE = |g - x|^2 - S + 2 sum sigma_j^2 dg_j/dx_j`` (``S`` =
+   the noisy input's expected error), with the divergence by one Monte-Carlo probe (Ramani et
+   al. 2008). The identity (``alpha = 0``) has SURE = S, so the chosen setting's estimated
+   error is never above the noisy input's: the estimate is unbiased for Gaussian noise of the
+   estimated std.
 
 Examples
 --------
@@ -99,6 +103,10 @@ GAUSSIAN_SIGMAS: tuple[float, ...] = (1.0, 1.5, 2.0, 3.0, 4.0, 6.0)
 SAVGOL_WINDOWS: tuple[int, ...] = (9, 13, 17, 25, 33, 45)
 #: Candidates (best first) that are also tried with the bone-length projection.
 PROJECTED_CANDIDATES = 3
+#: The SURE combination (``combine=True``): of the best settings this many (distinct
+#: candidates), at most this many terms.
+MIX_CANDIDATES = 6
+MIX_TERMS = 3
 #: Rademacher probes of the smoothers' traces.
 HUTCHINSON_PROBES = 32
 #: Guard radii searched, in units of the radius the estimated noise explains.
@@ -188,7 +196,10 @@ class MotionDenoiseInfo:
         ``"savgol"``, ``"mean"`` or ``"per-coordinate"``, then ``per_coordinate`` maps each
         column to its smoother), ``smoother_param`` and ``cutoff_hz``; ``after_cutoff_hz``
         after the kernel; ``fallback_cutoff_hz``; the guard's ``tau``; ``bone_projection``;
-        the blend ``alpha`` toward the de-noised motion (0: the input).
+        the blend ``alpha`` toward the de-noised motion (0: the input); ``mix``: None, or
+        when a combination of candidates won (``combine=True``) one dict per term (``stage``,
+        ``spec``, ``bone_projection``, ``tau``, ``weight``; the fields above describe the
+        term of largest weight and ``alpha`` is its weight).
     fallback : ndarray of bool, shape (n_frames,)
         Frames unlike the training motion (feature-space distance above the calibrated
         threshold): de-noised by the temporal stage instead of the kernel.
@@ -253,6 +264,13 @@ class MotionDenoiseInfo:
             parts.append(f"Savitzky-Golay {s.get('smoother_param', 0):.0f} frames")
         parts.append(f"guard tau {s.get('tau')}")
         parts.append(f"blend alpha {s.get('alpha', 0):.3f}")
+        if s.get("mix"):
+            terms = ", ".join(
+                f"{t['weight']:.2f} {t['stage']}"
+                + (f" {t['spec'][0]}" if t.get("spec") and t["stage"] == "temporal" else "")
+                for t in s["mix"]
+            )
+            parts.append(f"combined with SURE weights: {terms}")
         if s.get("bone_projection"):
             parts.append("bone lengths projected")
         return (
@@ -286,6 +304,10 @@ class MotionDenoiser(_Persistent):
         Shrink each frame's correction to what the estimated noise explains.
     fallback : bool, default=True
         Frames far from the training motion in feature space take the temporal stage.
+    combine : bool, default=True
+        Also consider weighted combinations of up to three of the best candidates' guarded
+        corrections (weights >= 0 summing to at most 1, chosen by SURE); ``False``: the
+        single best candidate, blended toward the input.
     random_state : int, default=0
         Seed of the synthetic tuning noise, of the selections and of the SURE probe.
     n_jobs : int or None, default=None
@@ -321,6 +343,7 @@ class MotionDenoiser(_Persistent):
         normalize_bones: bool = True,
         guard: bool = True,
         fallback: bool = True,
+        combine: bool = True,
         random_state: int = 0,
         n_jobs: int | None = None,
     ) -> None:
@@ -331,13 +354,14 @@ class MotionDenoiser(_Persistent):
         self.normalize_bones = normalize_bones
         self.guard = guard
         self.fallback = fallback
+        self.combine = combine
         self.random_state = random_state
         self.n_jobs = n_jobs
 
     # -- parameters ------------------------------------------------------------------------
     def _check_params(self) -> dict[str, Any]:
         fps = 120.0 if self.fps is None else check_float(self.fps, "fps", positive=True)
-        for name in ("normalize_bones", "guard", "fallback"):
+        for name in ("normalize_bones", "guard", "fallback", "combine"):
             if not isinstance(getattr(self, name), (bool, np.bool_)):
                 raise InputError(f"{name} must be True or False, got {getattr(self, name)!r}")
         return {
@@ -514,7 +538,7 @@ class MotionDenoiser(_Persistent):
                 W = S + float(np.sum(f1 * p1 - f0 * p0)) / eps
                 alpha = 0.0 if D <= 0 else min(1.0, max(0.0, (S - W) / D))
                 risk = alpha * alpha * D + S - 2.0 * alpha * (S - W)
-                out.append((risk, (cand, proj, tau, alpha, (f0, c0))))
+                out.append((risk, (cand, proj, tau, alpha, (f0, c0), W - S)))
             return out
 
         results = [r for cand in base for r in scored(cand, False)]
@@ -525,8 +549,29 @@ class MotionDenoiser(_Persistent):
                     top.append(st[0])
             results += [r for cand in top[:PROJECTED_CANDIDATES] for r in scored(cand, True)]
         best = min(results, key=lambda r: r[0])
-        risk, ((stage, spec), proj, tau, alpha, (f0, c0)) = best
+        risk, ((stage, spec), proj, tau, alpha, (f0, c0), _) = best
         Z = A + alpha * (f0[:, None] * c0)
+        mix = _sure_mix(results, S) if self.combine else None
+        if mix is not None and mix[0] < risk:
+            risk, weights, picked = mix
+            Z = A + sum(
+                w * (st[4][0][:, None] * st[4][1]) for w, st in zip(weights, picked, strict=True)
+            )
+            first = int(np.argmax(weights))
+            (stage, spec), proj, tau = picked[first][0], picked[first][1], picked[first][2]
+            alpha = float(weights[first])
+            mixed = [
+                {
+                    "stage": st[0][0],
+                    "spec": list(st[0][1]) if st[0][1] is not None else None,
+                    "bone_projection": bool(st[1]),
+                    "tau": float(st[2]),
+                    "weight": float(w),
+                }
+                for w, st in zip(weights, picked, strict=True)
+            ]
+        else:
+            mixed = None
         if alpha == 0.0:
             stage = "input"
         setting = {
@@ -549,6 +594,7 @@ class MotionDenoiser(_Persistent):
             "tau": float(tau),
             "bone_projection": bool(proj),
             "alpha": float(alpha),
+            "mix": mixed,
         }
         fell = mask
         info = MotionDenoiseInfo(
@@ -624,6 +670,70 @@ class MotionDenoiser(_Persistent):
             raise InputError(
                 "noise_floor must hold one value in [0, 1] per coordinate of the model's poses"
             )
+
+
+def _sure_mix(
+    results: list[tuple[float, Any]], S: float
+) -> tuple[float, NDArray[np.float64], list[Any]] | None:
+    """The SURE-best combination ``x + sum_i a_i h_i`` of the guarded corrections ``h_i`` of
+    the :data:`MIX_CANDIDATES` best settings (distinct candidates), at most
+    :data:`MIX_TERMS` of them, with ``a_i >= 0`` and ``sum a_i <= 1`` (so every frame's
+    correction stays inside the guard radius of its terms): ``(SURE, weights, settings)``.
+
+    ``SURE(a) = a' G a + 2 a' V + S`` with ``G`` the corrections' inner products and ``V_i``
+    each correction's noise-weighted divergence (the probe's estimate), so the optimum over
+    the simplex is exact: every face (subset, with or without ``sum a = 1``) is solved in
+    closed form and the best feasible point kept.
+    """
+    seen: set[Any] = set()
+    top: list[tuple[float, Any]] = []
+    for r in sorted(results, key=lambda r: r[0]):
+        key = (r[1][0], r[1][1])
+        if key not in seen and r[1][3] > 0:
+            seen.add(key)
+            top.append(r)
+        if len(top) == MIX_CANDIDATES:
+            break
+    if len(top) < 2:
+        return None
+    H = [st[4][0][:, None] * st[4][1] for _, st in top]
+    G = np.array([[float(np.sum(a * b)) for b in H] for a in H])
+    V = np.array([float(st[5]) for _, st in top])
+    best: tuple[float, Any] | None = None
+    from itertools import combinations
+
+    for m in range(2, MIX_TERMS + 1):
+        for idx in combinations(range(len(top)), m):
+            ix = list(idx)
+            g, v = G[np.ix_(ix, ix)], V[ix]
+            for a in _simplex_faces(g, v):
+                val = float(a @ g @ a + 2.0 * a @ v) + S
+                if best is None or val < best[0]:
+                    best = (val, (a, ix))
+    if best is None:
+        return None
+    a, ix = best[1]
+    return best[0], a, [top[i][1] for i in ix]
+
+
+def _simplex_faces(g: NDArray[np.float64], v: NDArray[np.float64]) -> list[NDArray[np.float64]]:
+    """Stationary points of ``a' g a + 2 a' v`` with every ``a_i > 0``: free, and on
+    ``sum a = 1``; those with ``sum a <= 1``."""
+    out = []
+    m = len(v)
+    try:
+        a = np.linalg.solve(g, -v)
+        if np.all(a > 0) and a.sum() <= 1.0:
+            out.append(a)
+        # on sum a = 1: [g 1; 1' 0] [a; mu] = [-v; 1]
+        K = np.zeros((m + 1, m + 1))
+        K[:m, :m], K[:m, m], K[m, :m] = g, 1.0, 1.0
+        b = np.linalg.solve(K, np.r_[-v, 1.0])[:m]
+        if np.all(b > 0):
+            out.append(b)
+    except np.linalg.LinAlgError:
+        pass
+    return out
 
 
 def _shrink_factor(sq_norm: NDArray[np.float64], radius: float) -> NDArray[np.float64]:

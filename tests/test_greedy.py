@@ -368,7 +368,7 @@ def test_nystrom_is_kpca_of_the_nystrom_kernel(n, seed, sigma, fraction):
         n_components=1,
         sigma=sigma,
         fraction=fraction,
-        tol=1e-6,
+        selection_tol=1e-6,
         basis="nystrom",
         eigen_solver="dense",
     ).fit(X)

@@ -148,6 +148,121 @@ def check_n_jobs(n_jobs: Any) -> int | None:
     return min(check_int(n_jobs, "n_jobs", 1), 1 << 16)
 
 
+# -- parameter constraints ------------------------------------------------------------------
+# Each estimator declares ``_parameter_constraints``: parameter name -> a list of what it may
+# be (``None`` when None is allowed, and one constraint object), as scikit-learn's estimators
+# do. ``fit`` checks the table once (``validate_params``); ``denoise``/``transform`` reuse the
+# checked values and check again only the parameters changed by ``set_params`` since.
+
+
+@dataclass(frozen=True)
+class Integer:
+    """An integer ``>= low`` (and ``<= high``: a number, or the name of a bound known at fit
+    such as ``"n_samples"``; unknown bounds are not checked)."""
+
+    low: int
+    high: int | str | None = None
+
+    def check(self, value: Any, name: str, bounds: dict[str, int]) -> int:
+        high = bounds.get(self.high) if isinstance(self.high, str) else self.high
+        return check_int(value, name, self.low, high)
+
+
+@dataclass(frozen=True)
+class Real:
+    """A finite real number, ``> 0`` when ``positive`` (else ``>= 0``), ``<= high`` if given."""
+
+    positive: bool = False
+    high: float | None = None
+
+    def check(self, value: Any, name: str, bounds: dict[str, int]) -> float:
+        v = check_float(value, name, positive=self.positive)
+        if self.high is not None and v > self.high:
+            low = "(0" if self.positive else "[0"
+            raise InputError(f"{name} must be in {low}, {self.high:g}], got {v}")
+        return v
+
+
+@dataclass(frozen=True)
+class Options:
+    """One of ``choices``."""
+
+    choices: tuple[str, ...]
+
+    def check(self, value: Any, name: str, bounds: dict[str, int]) -> str:
+        return check_choice(value, name, self.choices)
+
+
+class Threads:
+    """``n_jobs``: ``None`` or -1 (every core), or an integer ``>= 1`` (see ``check_n_jobs``)."""
+
+    def check(self, value: Any, name: str, bounds: dict[str, int]) -> int | None:
+        return check_n_jobs(value)
+
+
+class Seed:
+    """``random_state``: ``None``, an integer in ``[0, 2**64)`` or a NumPy generator (kept as
+    given; the seed is drawn from it at fit)."""
+
+    def check(self, value: Any, name: str, bounds: dict[str, int]) -> Any:
+        if value is None or isinstance(value, (np.random.Generator, np.random.RandomState)):
+            return value
+        v = check_int(value, name, 0)
+        if v >= 2**64:
+            raise InputError(f"{name} must be below 2**64, got {v}")
+        return v
+
+
+def validate_params(
+    est: Any,
+    names: Any = None,
+    **bounds: int,
+) -> dict[str, Any]:
+    """Check ``est``'s parameters against its ``_parameter_constraints`` table and return
+    the checked values (integers as ``int``, reals as ``float``; ``None`` where allowed).
+
+    ``names`` restricts the check to those parameters; ``bounds`` give the limits known at
+    fit (``n_samples=...``). The first bad parameter raises ``InputError`` naming it.
+
+    Examples
+    --------
+    >>> class Est:
+    ...     _parameter_constraints = {"k": [None, Integer(1, "n_samples")], "tol": [Real()]}
+    ...     k, tol = 3, 0
+    >>> validate_params(Est(), n_samples=5)
+    {'k': 3, 'tol': 0.0}
+    >>> validate_params(Est(), n_samples=2)
+    Traceback (most recent call last):
+    ...
+    gkpca.exceptions.InputError: k must be in [1, 2], got 3
+    """
+    table: dict[str, list[Any]] = type(est)._parameter_constraints
+    return check_params(table, {n: getattr(est, n) for n in table}, names, **bounds)
+
+
+def check_params(
+    table: dict[str, list[Any]], values: dict[str, Any], names: Any = None, **bounds: int
+) -> dict[str, Any]:
+    """:func:`validate_params` for plain values (a function's arguments) instead of an
+    estimator's attributes.
+
+    Examples
+    --------
+    >>> check_params({"sigma": [None, Real(positive=True)]}, {"sigma": 2})
+    {'sigma': 2.0}
+    """
+    out: dict[str, Any] = {}
+    for name in table if names is None else names:
+        allowed = table[name]
+        value = values[name]
+        if value is None and None in allowed:
+            out[name] = None
+            continue
+        (rule,) = [a for a in allowed if a is not None]
+        out[name] = rule.check(value, name, bounds)
+    return out
+
+
 def median_distance(X: ArrayLike) -> float:
     """The median Euclidean distance between distinct rows of ``X``: the default ``sigma``.
 
@@ -253,8 +368,37 @@ class BaseDenoiser(SklearnMixin):
     """scikit-learn style base: ``get_params``/``set_params`` from the ``__init__`` signature,
     a readable ``repr``, fitted-state checks and the shared ``score``.
 
-    ``__init__`` of a subclass only stores its arguments; ``fit`` validates them.
+    ``__init__`` of a subclass only stores its arguments; ``fit`` validates them against
+    the class's ``_parameter_constraints`` table (:func:`validate_params`).
     """
+
+    _parameter_constraints: dict[str, list[Any]] = {}
+
+    def _validate_params(self, **bounds: int) -> dict[str, Any]:
+        """Check every parameter of the table (at fit) and remember the checked values."""
+        checked = validate_params(self, **bounds)
+        self._checked_params = (self._raw_params(), checked)
+        return dict(checked)
+
+    def _params(self, *names: str) -> dict[str, Any]:
+        """The checked values of ``names`` (for ``denoise``/``transform``): those checked at
+        fit, or checked again once when ``set_params`` changed any of them since."""
+        raw = self._raw_params()
+        seen: tuple[dict[str, Any], dict[str, Any]] | None = getattr(self, "_checked_params", None)
+        if seen is None or any(
+            n not in seen[0] or not _unchanged(raw[n], seen[0][n]) for n in names
+        ):
+            fresh = validate_params(self, names)
+            merged = dict(seen[1]) if seen is not None else {}
+            merged.update(fresh)
+            old = dict(seen[0]) if seen is not None else {}
+            old.update({n: raw[n] for n in names})
+            self._checked_params = (old, merged)
+            return {n: fresh[n] for n in names}
+        return {n: seen[1][n] for n in names}
+
+    def _raw_params(self) -> dict[str, Any]:
+        return {name: getattr(self, name) for name in type(self)._parameter_constraints}
 
     @classmethod
     def _param_names(cls) -> list[str]:
@@ -373,6 +517,16 @@ def mean_squared_error(X: ArrayLike, Y: ArrayLike) -> float:
     if A.shape != B.shape:
         raise InputError(f"shapes differ: {A.shape} and {B.shape}")
     return float(np.mean(np.sum((A - B) ** 2, axis=1)))
+
+
+def _unchanged(a: Any, b: Any) -> bool:
+    """Whether a parameter still holds the value it was checked with."""
+    if a is b:
+        return True
+    try:
+        return type(a) is type(b) and bool(a == b)
+    except Exception:  # arrays and other exotic values
+        return False
 
 
 def _same(a: Any, b: Any) -> bool:

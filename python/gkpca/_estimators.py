@@ -12,11 +12,13 @@ from . import _core
 from ._base import (
     BaseDenoiser,
     DenoiseInfo,
+    Integer,
+    Options,
+    Real,
+    Threads,
     check_array,
-    check_choice,
-    check_float,
     check_int,
-    check_n_jobs,
+    check_params,
     median_distance,
 )
 from ._windows import check_length, check_window, denoise_windowed, stack_windows
@@ -29,6 +31,75 @@ KERNELS = ("gaussian", "rbf", "linear", "polynomial", "poly")
 INITS = ("input", "nearest", "kwok-tsang")
 PREIMAGES = ("fixed-point", "learned", "kwok-tsang")
 EIGEN_SOLVERS = ("auto", "dense", "block", "lanczos", "arpack")
+
+#: The kernel's parameters (shared by the kernel estimators and :func:`gkpca.greedy_select`).
+KERNEL_CONSTRAINTS: dict[str, list[Any]] = {
+    "kernel": [Options(KERNELS)],
+    "sigma": [None, Real(positive=True)],
+    "degree": [Integer(1)],
+    "gamma": [Real(positive=True)],
+    "coef0": [Real()],
+}
+
+#: The pre-image's parameters (``tol``: the fixed point's step tolerance).
+PREIMAGE_CONSTRAINTS: dict[str, list[Any]] = {
+    "max_iter": [Integer(1)],
+    "tol": [Real()],
+    "init": [Options(INITS)],
+    "n_jobs": [Threads()],
+    "preimage": [Options(PREIMAGES)],
+    "preimage_lambda": [Real()],
+    "n_neighbors": [Integer(1)],
+    "preimage_sigma": [None, Real(positive=True)],
+    "preimage_alpha": [Real(positive=True)],
+}
+
+
+def kernel_params(checked: dict[str, Any], X: NDArray[np.float64] | None) -> dict[str, Any]:
+    """The kernel's arguments for the engine from checked values (see
+    ``KERNEL_CONSTRAINTS``); ``sigma=None`` becomes the median distance between the rows of
+    ``X``.
+
+    Examples
+    --------
+    >>> kw = check_params(KERNEL_CONSTRAINTS, dict(kernel="rbf", sigma=2, degree=3,
+    ...                                            gamma=1, coef0=1))
+    >>> kernel_params(kw, None)["sigma"]
+    2.0
+    """
+    sigma = checked["sigma"]
+    if sigma is None:
+        if X is None:
+            raise InputError("sigma=None needs the training poses to take their median distance")
+        sigma = median_distance(X)
+    return {
+        "kernel": checked["kernel"],
+        "sigma": sigma,
+        "degree": checked["degree"],
+        "gamma": checked["gamma"],
+        "coef0": checked["coef0"],
+    }
+
+
+def check_kernel(
+    X: NDArray[np.float64] | None,
+    *,
+    sigma: Any,
+    kernel: Any,
+    degree: Any,
+    gamma: Any,
+    coef0: Any,
+) -> dict[str, Any]:
+    """Check the kernel's arguments and return them as the engine takes them (``sigma=None``:
+    the median distance between the rows of ``X``).
+
+    Examples
+    --------
+    >>> check_kernel(None, sigma=1, kernel="gaussian", degree=3, gamma=1.0, coef0=1.0)["sigma"]
+    1.0
+    """
+    values = {"kernel": kernel, "sigma": sigma, "degree": degree, "gamma": gamma, "coef0": coef0}
+    return kernel_params(check_params(KERNEL_CONSTRAINTS, values), X)
 
 
 def check_finite_output(Z: NDArray[np.float64]) -> None:
@@ -133,13 +204,12 @@ class _Persistent(BaseDenoiser):
     def _check_saved_params(self) -> None:
         """Validate the stored parameters a loaded model uses (``gkpca.load`` calls this, so
         that a malformed file fails at load, naming the parameter)."""
+        if type(self)._parameter_constraints:
+            self._validate_params()
+            return
         if getattr(self, "n_components", None) is not None:
             check_int(self.n_components, "n_components", 1)
         check_window(getattr(self, "window", 1))
-        for name in ("_preimage_kwargs", "_method_kwargs", "_learned_key", "_kernel_kwargs"):
-            f = getattr(self, name, None)
-            if f is not None:
-                f(None) if name == "_kernel_kwargs" else f()
 
     def save(self, path: str) -> None:
         """Write the fitted model to ``path`` (gkpca model format, written atomically).
@@ -203,6 +273,11 @@ class PCADenoiser(_Persistent):
     ((4, 30), 6, (100, 6))
     """
 
+    _parameter_constraints: dict[str, list[Any]] = {
+        "n_components": [None, Integer(1, "n_samples")],
+        "window": [Integer(1)],
+    }
+
     def __init__(self, n_components: int | None = None, window: int = 1) -> None:
         self.n_components = n_components
         self.window = window
@@ -212,11 +287,8 @@ class PCADenoiser(_Persistent):
         their windows."""
         A, w = self._fit_rows(X)
         kmax = min(A.shape)
-        k = (
-            min(DEFAULT_COMPONENTS, kmax)
-            if self.n_components is None
-            else check_int(self.n_components, "n_components", 1, kmax)
-        )
+        k = self._validate_params(n_samples=kmax)["n_components"]
+        k = min(DEFAULT_COMPONENTS, kmax) if k is None else k
         model = _core.PcaModel.fit(A, k)
         self._set_window(w, A.shape[1])
         self._set_model(model)
@@ -381,6 +453,17 @@ class KernelPCADenoiser(_Persistent):
     ((198, 6), (200, 2))
     """
 
+    _parameter_constraints: dict[str, list[Any]] = {
+        "n_components": [None, Integer(1, "n_samples")],
+        **KERNEL_CONSTRAINTS,
+        **PREIMAGE_CONSTRAINTS,
+        "eigen_solver": [Options(EIGEN_SOLVERS)],
+        "window": [Integer(1)],
+    }
+
+    #: The name of the fixed point's step tolerance.
+    _preimage_tol = "tol"
+
     def __init__(
         self,
         n_components: int | None = None,
@@ -421,42 +504,34 @@ class KernelPCADenoiser(_Persistent):
 
     # -- parameters ---------------------------------------------------------------------
     def _kernel_kwargs(self, X: NDArray[np.float64] | None) -> dict[str, Any]:
-        kernel = check_choice(self.kernel, "kernel", KERNELS)
-        if self.sigma is None:
-            sigma = median_distance(X) if X is not None else self.sigma_
-        else:
-            sigma = check_float(self.sigma, "sigma", positive=True)
-        return {
-            "kernel": kernel,
-            "sigma": sigma,
-            "degree": check_int(self.degree, "degree", 1),
-            "gamma": check_float(self.gamma, "gamma", positive=True),
-            "coef0": check_float(self.coef0, "coef0"),
-        }
+        """The kernel's arguments for the engine (``X``: the training samples, for
+        ``sigma=None``; None: the fitted ``sigma_``)."""
+        checked = self._params("kernel", "sigma", "degree", "gamma", "coef0")
+        if checked["sigma"] is None and X is None:
+            checked["sigma"] = self.sigma_
+        return kernel_params(checked, X)
 
     def _preimage_kwargs(self) -> dict[str, Any]:
-        return {
-            "max_iter": check_int(self.max_iter, "max_iter", 1),
-            "tol": check_float(self.tol, "tol"),
-            "init": check_choice(self.init, "init", INITS),
-            "n_jobs": check_n_jobs(self.n_jobs),
-        }
+        """The fixed point's arguments (checked at fit; again only after ``set_params``)."""
+        tol = self._preimage_tol
+        p = self._params("max_iter", tol, "init", "n_jobs")
+        return {"max_iter": p["max_iter"], "tol": p[tol], "init": p["init"], "n_jobs": p["n_jobs"]}
 
     def _method_kwargs(self) -> dict[str, Any]:
-        """The validated pre-image choice and its parameters."""
+        """The checked pre-image choice and its parameters."""
+        p = self._params("preimage", "preimage_lambda", "n_neighbors")
         return {
-            "preimage": check_choice(self.preimage, "preimage", PREIMAGES),
-            "lam": check_float(self.preimage_lambda, "preimage_lambda"),
-            "n_neighbors": check_int(self.n_neighbors, "n_neighbors", 1),
+            "preimage": p["preimage"],
+            "lam": p["preimage_lambda"],
+            "n_neighbors": p["n_neighbors"],
         }
 
     def _learned_key(self) -> tuple[float | None, float]:
-        sigma = (
-            None
-            if self.preimage_sigma is None
-            else check_float(self.preimage_sigma, "preimage_sigma", positive=True)
-        )
-        return sigma, check_float(self.preimage_alpha, "preimage_alpha", positive=True)
+        p = self._params("preimage_sigma", "preimage_alpha")
+        return p["preimage_sigma"], p["preimage_alpha"]
+
+    def _n_jobs(self) -> int | None:
+        return self._params("n_jobs")["n_jobs"]  # type: ignore[no-any-return]
 
     def _preimage_cache(self) -> dict[str, Any]:
         """Pre-image state derived from the current model (reset when the model changes)."""
@@ -472,7 +547,7 @@ class KernelPCADenoiser(_Persistent):
         cache = self._preimage_cache()
         key = ("coords", k)
         if key not in cache:
-            cache[key] = self._model.basis_coordinates(k, n_jobs=check_n_jobs(self.n_jobs))
+            cache[key] = self._model.basis_coordinates(k, n_jobs=self._n_jobs())
         return cache[key]
 
     def _learned(self, k: int | None = None) -> Any:
@@ -490,7 +565,7 @@ class KernelPCADenoiser(_Persistent):
                 alpha=alpha,
                 n_components=k,
                 coords=self._coordinates(k),
-                n_jobs=check_n_jobs(self.n_jobs),
+                n_jobs=self._n_jobs(),
             )
         learned = cache[key]
         if k is None:
@@ -561,24 +636,16 @@ class KernelPCADenoiser(_Persistent):
         self._preimage_cache()[("learned", None, self._learned_key())] = learned
         self.preimage_sigma_ = float(learned.sigma)
 
-    def _n_components(self, n: int) -> int:
-        if self.n_components is None:
-            return min(DEFAULT_COMPONENTS, n)
-        return check_int(self.n_components, "n_components", 1, n)
-
     # -- fit ------------------------------------------------------------------------------
     def fit(self, X: ArrayLike, y: object = None) -> KernelPCADenoiser:
         """Fit kernel PCA on the training poses ``X`` (n_frames × n_values), or on their
         windows; learn the pre-image when ``preimage="learned"``."""
         A, w = self._fit_rows(X)
-        k = self._n_components(A.shape[0])
-        kw = self._kernel_kwargs(A)
-        self._preimage_kwargs()  # validate before the expensive part
-        self._method_kwargs()
-        self._learned_key()
-        solver = check_choice(self.eigen_solver, "eigen_solver", EIGEN_SOLVERS)
+        p = self._validate_params(n_samples=A.shape[0])  # before the expensive part
+        k = min(DEFAULT_COMPONENTS, A.shape[0]) if p["n_components"] is None else p["n_components"]
+        kw = kernel_params(p, A)
         model = _core.KernelPcaModel.fit(
-            A, k, eigen_solver=solver, n_jobs=check_n_jobs(self.n_jobs), **kw
+            A, k, eigen_solver=p["eigen_solver"], n_jobs=p["n_jobs"], **kw
         )
         self._set_window(w, A.shape[1])
         self._set_model(model, kw)
@@ -600,21 +667,21 @@ class KernelPCADenoiser(_Persistent):
         """Coordinates ``beta`` of the poses on the feature-space axes (the seed's eq. 4);
         one row per window when ``window_ > 1``."""
         A = self._rows(X)
-        return self._model.transform(A, n_jobs=check_n_jobs(self.n_jobs))
+        return self._model.transform(A, n_jobs=self._n_jobs())
 
     def expansion(self, X: ArrayLike) -> NDArray[np.float64]:
         """Coefficients ``gamma`` (n_poses × n_samples) of the projections over the training
         images: ``P Phi(x) = sum_i gamma_i Phi(x_i)``, centring term included (one row per
         window when ``window_ > 1``)."""
         A = self._rows(X)
-        return self._model.gamma(A, n_jobs=check_n_jobs(self.n_jobs))
+        return self._model.gamma(A, n_jobs=self._n_jobs())
 
     def feature_space_error(self, X: ArrayLike, n_components: int | None = None) -> NDArray[Any]:
         """``|Phi(x) - P Phi(x)|^2`` per pose (per window when ``window_ > 1``), with the
         first ``n_components`` axes."""
         A = self._rows(X)
         k = None if n_components is None else check_int(n_components, "n_components", 0)
-        return self._model.feature_space_error(A, k, n_jobs=check_n_jobs(self.n_jobs))
+        return self._model.feature_space_error(A, k, n_jobs=self._n_jobs())
 
     def denoise(self, X: ArrayLike, return_info: bool = False) -> Any:
         """De-noise poses: project in feature space, then the pre-image ``preimage``.

@@ -4,6 +4,7 @@ kernel evaluations instead of N."""
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 from typing import Any
 
@@ -11,12 +12,31 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import _core
-from ._base import check_array, check_choice, check_float, check_int, check_n_jobs
-from ._estimators import DEFAULT_COMPONENTS, EIGEN_SOLVERS, INITS, KernelPCADenoiser
+from ._base import Integer, Options, Real, Seed, check_array, check_n_jobs, check_params
+from ._estimators import (
+    DEFAULT_COMPONENTS,
+    EIGEN_SOLVERS,
+    KERNEL_CONSTRAINTS,
+    PREIMAGE_CONSTRAINTS,
+    KernelPCADenoiser,
+    check_kernel,
+    kernel_params,
+)
 from .exceptions import InputError
 
 SELECTIONS = ("greedy", "lookahead", "rpcholesky", "uniform")
 BASES = ("subset", "nystrom")
+
+#: The selection's parameters (``tol``: the largest residual that stops it).
+SELECTION_CONSTRAINTS: dict[str, list[Any]] = {
+    "selection": [Options(SELECTIONS)],
+    "lookahead": [Integer(2)],
+    "n_basis": [None, Integer(1, "n_samples")],
+    "fraction": [None, Real(positive=True, high=1.0)],
+    "tol": [None, Real()],
+    "tol_mean": [None, Real()],
+    "random_state": [Seed()],
+}
 
 
 @dataclass(frozen=True)
@@ -71,24 +91,30 @@ def _selection_kwargs(
     lookahead: Any,
     random_state: Any,
 ) -> dict[str, Any]:
-    """Validate the selection parameters (InputError naming the bad one)."""
-    sel = check_choice(selection, "selection", SELECTIONS)
-    depth = check_int(lookahead, "lookahead", 2)
-    nb = None if n_basis is None else check_int(n_basis, "n_basis", 1, n)
-    if fraction is None:
-        frac = None
-    else:
-        frac = check_float(fraction, "fraction", positive=True)
-        if frac > 1.0:
-            raise InputError(f"fraction must be in (0, 1], got {frac}")
+    """Check the selection parameters (InputError naming the bad one) and draw the seed."""
+    values = {
+        "selection": selection,
+        "lookahead": lookahead,
+        "n_basis": n_basis,
+        "fraction": fraction,
+        "tol": tol,
+        "tol_mean": tol_mean,
+        "random_state": random_state,
+    }
+    return _selection_args(check_params(SELECTION_CONSTRAINTS, values, n_samples=n))
+
+
+def _selection_args(checked: dict[str, Any]) -> dict[str, Any]:
+    """The engine's selection arguments from checked values (``SELECTION_CONSTRAINTS``)."""
+    nb = checked["n_basis"]
     return {
-        "selection": sel,
-        "lookahead": depth,
+        "selection": checked["selection"],
+        "lookahead": checked["lookahead"],
         "n_basis": nb,
-        "fraction": None if nb is not None else frac,
-        "tol": None if tol is None else check_float(tol, "tol"),
-        "tol_mean": None if tol_mean is None else check_float(tol_mean, "tol_mean"),
-        "seed": _seed(random_state),
+        "fraction": None if nb is not None else checked["fraction"],
+        "tol": checked["tol"],
+        "tol_mean": checked["tol_mean"],
+        "seed": _seed(checked["random_state"]),
     }
 
 
@@ -101,10 +127,7 @@ def _seed(random_state: Any) -> int:
         return int(random_state.integers(0, 2**63 - 1))
     if isinstance(random_state, np.random.RandomState):
         return int(random_state.randint(0, 2**63 - 1, dtype=np.int64))
-    v = check_int(random_state, "random_state", 0)
-    if v >= 2**64:
-        raise InputError(f"random_state must be below 2**64, got {v}")
-    return v
+    return int(Seed().check(random_state, "random_state", {}))
 
 
 def greedy_select(
@@ -174,9 +197,7 @@ def greedy_select(
     (True, 'tol_mean')
     """
     A = check_array(X)
-    kw = KernelPCADenoiser(
-        sigma=sigma, kernel=kernel, degree=degree, gamma=gamma, coef0=coef0
-    )._kernel_kwargs(A)
+    kw = check_kernel(A, sigma=sigma, kernel=kernel, degree=degree, gamma=gamma, coef0=coef0)
     skw = _selection_kwargs(
         A.shape[0],
         n_basis=n_basis,
@@ -219,7 +240,9 @@ class GreedyKernelPCADenoiser(KernelPCADenoiser):
     n_basis : int or None, default=None
         Keep at most this many frames.
     tol : float or None, default=None
-        Stop selecting once the largest feature-space residual is at most ``tol``.
+        Deprecated: the old name of ``selection_tol`` (it warns with a ``FutureWarning`` at
+        fit). In :class:`KernelPCADenoiser` ``tol`` is the pre-image's step tolerance, here
+        ``preimage_tol``.
     tol_mean : float or None, default=None
         Stop selecting once the mean residual ``eps_MS`` is at most ``tol_mean``.
     selection : {"greedy", "lookahead", "rpcholesky", "uniform"}, default="greedy"
@@ -241,6 +264,9 @@ class GreedyKernelPCADenoiser(KernelPCADenoiser):
         the M basis frames, and Kwok–Tsang's neighbours are basis frames.
     window : int, default=1
         Temporal window, as in :class:`KernelPCADenoiser` (the basis frames are then windows).
+    selection_tol : float or None, default=None
+        Stop selecting once the largest feature-space residual is at most ``selection_tol``
+        (``tol`` of :func:`greedy_select`).
 
     Attributes
     ----------
@@ -302,12 +328,13 @@ class GreedyKernelPCADenoiser(KernelPCADenoiser):
         preimage_sigma: float | None = None,
         preimage_alpha: float = 1e-4,
         window: int = 1,
+        selection_tol: float | None = None,
     ) -> None:
         self.n_components = n_components
         self.sigma = sigma
         self.fraction = fraction
         self.n_basis = n_basis
-        self.tol = tol  # type: ignore[assignment]  # selection tolerance here, may be None
+        self.tol = tol  # type: ignore[assignment]  # deprecated: selection_tol
         self.tol_mean = tol_mean
         self.selection = selection
         self.basis = basis
@@ -328,14 +355,43 @@ class GreedyKernelPCADenoiser(KernelPCADenoiser):
         self.preimage_sigma = preimage_sigma
         self.preimage_alpha = preimage_alpha
         self.window = window
+        self.selection_tol = selection_tol
 
-    def _preimage_kwargs(self) -> dict[str, Any]:
-        return {
-            "max_iter": check_int(self.max_iter, "max_iter", 1),
-            "tol": check_float(self.preimage_tol, "preimage_tol"),
-            "init": check_choice(self.init, "init", INITS),
-            "n_jobs": check_n_jobs(self.n_jobs),
-        }
+    _parameter_constraints: dict[str, list[Any]] = {
+        "n_components": [None, Integer(1, "n_samples")],
+        "basis": [Options(BASES)],
+        **KERNEL_CONSTRAINTS,
+        **{k: v for k, v in PREIMAGE_CONSTRAINTS.items() if k != "tol"},
+        "preimage_tol": PREIMAGE_CONSTRAINTS["tol"],
+        "eigen_solver": [Options(EIGEN_SOLVERS)],
+        **{k: v for k, v in SELECTION_CONSTRAINTS.items() if k != "tol"},
+        "selection_tol": SELECTION_CONSTRAINTS["tol"],
+        "tol": SELECTION_CONSTRAINTS["tol"],
+        "window": [Integer(1)],
+    }
+
+    #: The name of the fixed point's step tolerance (``tol`` is the selection's, deprecated).
+    _preimage_tol = "preimage_tol"
+
+    def _selection_tol(self, checked: dict[str, Any] | None = None) -> float | None:
+        """The checked ``selection_tol``, or the deprecated ``tol`` (with a
+        ``FutureWarning``)."""
+        p = checked if checked is not None else self._params("selection_tol", "tol")
+        if p["tol"] is None:
+            return p["selection_tol"]  # type: ignore[no-any-return]
+        if p["selection_tol"] is not None and p["selection_tol"] != p["tol"]:
+            raise InputError(
+                f"{type(self).__name__} got selection_tol={self.selection_tol!r} and its old "
+                f"name tol={self.tol!r}; pass selection_tol only"
+            )
+        warnings.warn(
+            f"{type(self).__name__}(tol=...) is deprecated: the selection tolerance is "
+            "selection_tol (tol is the pre-image's step tolerance in KernelPCADenoiser, "
+            "preimage_tol here); tol will be removed",
+            FutureWarning,
+            stacklevel=4,  # the caller of fit (through the scikit-learn wrapper)
+        )
+        return p["tol"]  # type: ignore[no-any-return]
 
     def fit(self, X: ArrayLike, y: object = None) -> GreedyKernelPCADenoiser:
         """Select the basis frames among ``X`` (n_frames × n_values), or among its windows,
@@ -350,34 +406,17 @@ class GreedyKernelPCADenoiser(KernelPCADenoiser):
             return distributed.fit_greedy(self, X)  # type: ignore[no-any-return]
         A, w = self._fit_rows(X)
         n = A.shape[0]
-        k = (
-            None
-            if self.n_components is None
-            else check_int(self.n_components, "n_components", 1, n)
-        )
-        basis = check_choice(self.basis, "basis", BASES)
-        kw = self._kernel_kwargs(A)
-        self._preimage_kwargs()
-        self._method_kwargs()
-        self._learned_key()
-        solver = check_choice(self.eigen_solver, "eigen_solver", EIGEN_SOLVERS)
-        skw = _selection_kwargs(
-            n,
-            n_basis=self.n_basis,
-            fraction=self.fraction,
-            tol=self.tol,
-            tol_mean=self.tol_mean,
-            selection=self.selection,
-            lookahead=self.lookahead,
-            random_state=self.random_state,
-        )
+        p = self._validate_params(n_samples=n)  # before the expensive part
+        kw = kernel_params(p, A)
+        p["tol"] = self._selection_tol(p)
+        skw = _selection_args(p)
         model = _core.GreedyKpcaModel.fit(
             A,
-            k,
+            p["n_components"],
             default_components=DEFAULT_COMPONENTS,
-            basis=basis,
-            eigen_solver=solver,
-            n_jobs=check_n_jobs(self.n_jobs),
+            basis=p["basis"],
+            eigen_solver=p["eigen_solver"],
+            n_jobs=p["n_jobs"],
             **kw,
             **skw,
         )

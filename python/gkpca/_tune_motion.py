@@ -29,8 +29,8 @@ from ._motion_denoiser import (
     _lowpass,
     _median_window_distance,
 )
+from ._tune_common import _blocks, _denoised_levels, _eval_rows, _fit_fold, _runs, _unit_noise
 from ._windows import window_counts
-from .tuning import _blocks, _eval_rows, _fit_fold, _runs
 
 
 def _per_frame(fse: NDArray[np.float64], n: int, w: int) -> NDArray[np.float64]:
@@ -57,15 +57,8 @@ def _denoise_levels(
 ) -> NDArray[np.float64]:
     """Every level de-noised with ``k`` axes, the levels side by side (rows x L*d); one
     engine call for all levels per frame, one per level for windows."""
-    n = clean.shape[0]
-    if w == 1:
-        Z = model._denoise_prefix(np.concatenate([clean + lv * z for lv in levels]), k)
-        return np.hstack([Z[i * n : (i + 1) * n] for i in range(len(levels))])
-    return np.hstack([model._denoise_prefix(clean + lv * z, k) for lv in levels])
-
-
-def _mse_rows(A: NDArray[np.float64], B: NDArray[np.float64]) -> float:
-    return float(np.mean(np.sum((A - B) ** 2, axis=1)))
+    fn = lambda B: model._denoise_prefix(B, k)  # noqa: E731
+    return np.hstack(_denoised_levels(fn, clean, levels, z, w > 1))
 
 
 def tune_rungs(
@@ -78,7 +71,7 @@ def tune_rungs(
     folds = _blocks(n, p["n_splits"], 0)
     rng = np.random.default_rng(p["seed"])
     evals = [_eval_rows(block, p["max_eval_frames"], True) for _, block in folds]
-    unit = [rng.standard_normal((rows.size, d)) for rows in evals]
+    unit = _unit_noise(rng, evals, d)
     block = min(r.size for r in evals)
     nyq = 0.45 * fps
     cutoffs = [f * fps for f in CUTOFF_FRACTIONS if f * fps < nyq]

@@ -309,10 +309,9 @@ def greedy_select_distributed(
 
 def _kernel_kwargs(sigma: Any, kernel: Any, degree: Any, gamma: Any, coef0: Any) -> dict[str, Any]:
     """The validated kernel parameters, as the estimators pass them to the engine."""
-    from ._estimators import KernelPCADenoiser
+    from ._estimators import check_kernel
 
-    est = KernelPCADenoiser(sigma=sigma, kernel=kernel, degree=degree, gamma=gamma, coef0=coef0)
-    return dict(est._kernel_kwargs(None))
+    return check_kernel(None, sigma=sigma, kernel=kernel, degree=degree, gamma=gamma, coef0=coef0)
 
 
 def _combine(reports: Sequence[Any]) -> tuple[float, int, float, float]:
@@ -363,7 +362,7 @@ def fit_greedy(est: Any, X: Any, client: Any = None) -> Any:
         est.sigma,
         n_basis=est.n_basis,
         fraction=est.fraction,
-        tol=est.tol,
+        tol=est._selection_tol(),
         tol_mean=est.tol_mean,
         kernel=est.kernel,
         degree=est.degree,
@@ -392,7 +391,7 @@ def fit_greedy(est: Any, X: Any, client: Any = None) -> Any:
         int(sel.residuals.shape[0]),
         n_basis=est.n_basis,
         fraction=est.fraction,
-        tol=est.tol,
+        tol=est._selection_tol(),
         tol_mean=est.tol_mean,
         selection="greedy",
         lookahead=est.lookahead,

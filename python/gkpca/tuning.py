@@ -33,8 +33,19 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ._base import BaseDenoiser, check_array, check_float, check_int, median_distance
-from ._estimators import DEFAULT_COMPONENTS, KernelPCADenoiser, PCADenoiser
-from ._greedy import GreedyKernelPCADenoiser, greedy_select
+from ._estimators import KernelPCADenoiser, PCADenoiser
+from ._greedy import GreedyKernelPCADenoiser
+from ._tune_common import (
+    _blocks,
+    _clone,
+    _denoised_levels,
+    _eval_rows,
+    _fit_fold,
+    _mse,
+    _resolve_k,
+    _runs,
+    _unit_noise,
+)
 from ._windows import stack_windows
 from .exceptions import InputError
 
@@ -58,17 +69,9 @@ SIGMA_FACTORS: tuple[float, ...] = tuple(float(2.0**e) for e in np.arange(-2.0, 
 #: Default ``n_components`` values (those above the training-set bound are dropped).
 K_LADDER: tuple[int, ...] = (1, 2, 3, 4, 6, 8, 12, 16, 24, 32, 48, 64, 96, 128, 192, 256, 384, 512)
 
-# Parameters whose meaning the fast path knows. An estimator with any other parameter (for
-# instance a future ``window`` or ``preimage``) is tuned by plain refitting per candidate,
-# unless it provides ``_denoise_prefix(X, n_components)``: de-noising with the first
-# ``n_components`` axes of the fitted model (the hook the fast path uses).
-_KPCA_PARAMS = frozenset(
-    "n_components sigma kernel degree gamma coef0 max_iter tol init eigen_solver n_jobs".split()
-)
-_GKPCA_PARAMS = frozenset(
-    "n_components sigma fraction n_basis tol tol_mean selection basis random_state lookahead "
-    "kernel degree gamma coef0 max_iter preimage_tol init eigen_solver n_jobs".split()
-)
+# The fast path: an estimator that provides ``_denoise_prefix(X, n_components)`` (de-noising
+# with the first ``n_components`` axes of the fitted model) shares one fit per held-out block
+# among candidates that differ only in ``n_components``; any other is refitted per candidate.
 
 #: Default temporal windows (those longer than a quarter of a held-out block are dropped).
 WINDOWS: tuple[int, ...] = (1, 3, 5, 7, 9)
@@ -327,106 +330,13 @@ def _seed_grid(estimator: BaseDenoiser, A: NDArray[np.float64], n_train: int) ->
 
 
 # ------------------------------------------------------------------------------- folds
-def _blocks(n: int, n_splits: int, gap: int) -> list[tuple[NDArray[np.int64], NDArray[np.int64]]]:
-    """Contiguous held-out blocks and the training frames of each (``gap`` frames each side
-    of the block are left out of its training set)."""
-    out = []
-    for block in np.array_split(np.arange(n, dtype=np.int64), n_splits):
-        lo, hi = int(block[0]), int(block[-1]) + 1
-        keep = np.ones(n, dtype=bool)
-        keep[max(0, lo - gap) : min(n, hi + gap)] = False
-        out.append((np.flatnonzero(keep).astype(np.int64), block))
-    return out
-
-
-def _eval_rows(
-    block: NDArray[np.int64], max_eval_frames: int | None, contiguous: bool = False
-) -> NDArray[np.int64]:
-    """The frames of a block that are de-noised: all, or ``max_eval_frames`` evenly spaced
-    ones (a centred contiguous run for estimators that de-noise windows of frames)."""
-    if max_eval_frames is None or block.size <= max_eval_frames:
-        return block
-    if contiguous:
-        lo = (block.size - max_eval_frames) // 2
-        return block[lo : lo + max_eval_frames]
-    pick = np.linspace(0, block.size - 1, max_eval_frames).round().astype(np.int64)
-    return block[np.unique(pick)]
-
-
 # ------------------------------------------------------------------------------- models
-def _clone(est: BaseDenoiser, **params: Any) -> Any:
-    new = type(est)(**est.get_params())
-    new.set_params(**params)
-    seg = getattr(est, "_fit_segments", None)
-    if seg is not None:  # a tuning split's training runs (see _search)
-        new._fit_segments = seg
-    return new
-
-
 def _prefix_denoiser(est: BaseDenoiser) -> Callable[[Any, NDArray[np.float64], int], Any] | None:
-    """A function ``(fitted, X, k) -> de-noised X`` using the first k axes of ``fitted``, or
-    None when this estimator has no fast path."""
-    hook = getattr(type(est), "_denoise_prefix", None)
-    if hook is not None:
-        return lambda m, A, k: m._denoise_prefix(A, k)
-    names = set(est.get_params())
-    if type(est) is PCADenoiser and names <= {"n_components"}:
-
-        def pca(m: Any, A: NDArray[np.float64], k: int) -> NDArray[np.float64]:
-            C = m.components_[:k]
-            return m.mean_ + ((A - m.mean_) @ C.T) @ C
-
-        return pca
-    if isinstance(est, GreedyKernelPCADenoiser) and names <= _GKPCA_PARAMS:
-        pass
-    elif type(est) is KernelPCADenoiser and names <= _KPCA_PARAMS:
-        pass
-    else:
+    """A function ``(fitted, X, k) -> de-noised X`` using the first k axes of ``fitted``
+    (the estimator's ``_denoise_prefix``), or None when this estimator has no fast path."""
+    if getattr(type(est), "_denoise_prefix", None) is None:
         return None
-
-    def kernel(m: Any, A: NDArray[np.float64], k: int) -> NDArray[np.float64]:
-        Z, _ = m._model.denoise(A, n_components=k, **m._preimage_kwargs())
-        return Z
-
-    return kernel
-
-
-def _resolve_k(k: Any, cap: int) -> int:
-    """A candidate's ``n_components`` (None: the estimator default) clipped to ``cap``."""
-    if k is None:
-        return min(DEFAULT_COMPONENTS, cap)
-    return min(check_int(k, "n_components", 1), cap)
-
-
-def _fit_fold(est: BaseDenoiser, params: dict[str, Any], A: NDArray[np.float64], k: int) -> Any:
-    """Fit ``est`` with ``params`` and ``n_components=k`` on ``A``; for GKPCA, when the
-    selection stops before k frames (tolerances, exhausted span), refit with k = M."""
-    model = _clone(est, **params, n_components=k)
-    try:
-        return model.fit(A)
-    except InputError:
-        if not isinstance(model, GreedyKernelPCADenoiser):
-            raise
-        kw = model.get_params()
-        sel = greedy_select(
-            model._fit_rows(A)[0],
-            kw["sigma"],
-            n_basis=kw["n_basis"],
-            fraction=kw["fraction"],
-            tol=kw["tol"],
-            tol_mean=kw["tol_mean"],
-            selection=kw["selection"],
-            lookahead=kw["lookahead"],
-            random_state=kw["random_state"],
-            kernel=kw["kernel"],
-            degree=kw["degree"],
-            gamma=kw["gamma"],
-            coef0=kw["coef0"],
-        )
-        if sel.indices.size >= k:
-            raise
-        model.set_params(n_components=int(sel.indices.size))
-        return model.fit(A)
+    return lambda m, A, k: m._denoise_prefix(A, k)
 
 
 def _same_value(a: Any, b: Any) -> bool:
@@ -481,31 +391,20 @@ def _noise_levels(noise_std: Any) -> list[float]:
     return [check_float(s, "noise_std") for s in levels]
 
 
-def _runs(train: NDArray[np.int64]) -> list[int]:
-    """Lengths of the contiguous runs of the (sorted) frame indices ``train``."""
-    cuts = np.flatnonzero(np.diff(train) != 1) + 1
-    return [int(len(r)) for r in np.split(train, cuts)]
-
-
 def _fit_seg(estimator: BaseDenoiser, params: dict[str, Any], A: NDArray[np.float64]) -> Any:
     """``estimator`` with ``params`` fitted on ``A`` (on its runs, when it carries them)."""
     return _clone(estimator, **params).fit(A)
 
 
-def _denoise_levels(
+def _level_scores(
     fn: Callable[[NDArray[np.float64]], NDArray[np.float64]],
     clean: NDArray[np.float64],
     levels: list[float],
     z: NDArray[np.float64],
     windowed: bool,
 ) -> list[float]:
-    """MSE at every noise level: one de-noising call for all levels, or one per level for a
-    windowed model (the levels joined end to end would make windows across them)."""
-    m = clean.shape[0]
-    if windowed:
-        return [_mse(clean, fn(clean + std * z)) for std in levels]
-    Z = fn(np.concatenate([clean + std * z for std in levels]))
-    return [_mse(clean, Z[li * m : (li + 1) * m]) for li in range(len(levels))]
+    """MSE at every noise level (see ``_denoised_levels``)."""
+    return [_mse(clean, Z) for Z in _denoised_levels(fn, clean, levels, z, windowed)]
 
 
 def _split_params(
@@ -543,9 +442,7 @@ def _search(
     if contiguous and mef is not None:
         mef = max(mef, wmax)
     evals = [_eval_rows(block, mef, contiguous) for _, block in folds]
-    # one standard normal draw per split, scaled per level: every candidate and level sees
-    # the same noise (common random numbers make the comparison sharper)
-    unit = [rng.standard_normal((rows.size, A.shape[1])) for rows in evals]
+    unit = _unit_noise(rng, evals, A.shape[1])
     mse = np.full((len(levels), len(candidates), n_splits), np.nan)
     fast = _prefix_denoiser(estimator)
     pre_names = sorted({k for c in candidates for k in _split_params(estimator, c)[1]})
@@ -575,7 +472,7 @@ def _search(
                 if k is not None and "n_components" in base:
                     params["n_components"] = _resolve_k(k, cap)
                 model = _fit_seg(seg, params, A_train)
-                mse[:, i, s] = _denoise_levels(model.denoise, clean, levels, z, windowed)
+                mse[:, i, s] = _level_scores(model.denoise, clean, levels, z, windowed)
             else:
                 ks = [
                     _resolve_k(candidates[i].get("n_components", default_k), cap) for i in members
@@ -590,7 +487,7 @@ def _search(
                     if key not in cache:
                         if pre:
                             model.set_params(**pre)
-                        cache[key] = _denoise_levels(
+                        cache[key] = _level_scores(
                             lambda B, m=model, ke=ke: fast(m, B, ke), clean, levels, z, windowed
                         )
                     mse[:, i, s] = cache[key]
@@ -598,10 +495,6 @@ def _search(
             if progress is not None:
                 progress(done, total)
     return mse
-
-
-def _mse(A: NDArray[np.float64], B: NDArray[np.float64]) -> float:
-    return float(np.mean(np.sum((A - B) ** 2, axis=1)))
 
 
 def _results(

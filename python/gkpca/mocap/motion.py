@@ -9,6 +9,7 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ._bvh_write import write_bvh
 from .rotations import best_rotation, matrix_to_euler, swing_rotation
 from .skeleton import POSITION_CHANNELS, Skeleton
 
@@ -524,6 +525,4 @@ class Motion:
         ...     load(pathlib.Path(d) / "walk.bvh").n_frames
         10
         """
-        from .bvh import write_bvh
-
         write_bvh(self, path)

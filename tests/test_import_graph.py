@@ -1,0 +1,193 @@
+"""The package's module-level imports form no circle.
+
+The graph is built from the source with ``ast``: every ``import``/``from ... import`` that
+runs when a module is imported (module body, ``if``/``try`` blocks at module level; not
+function bodies, not ``if TYPE_CHECKING:``) is an edge from the importing module to the gkpca
+module it names (``from . import x`` names ``gkpca.x`` when that is a module). A module that
+imports its own package's ``__init__`` is not counted (a package runs its ``__init__`` first).
+"""
+
+from __future__ import annotations
+
+import ast
+from collections.abc import Callable
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1] / "python" / "gkpca"
+
+
+def _module_name(path: Path, root: Path) -> str:
+    rel = path.relative_to(root.parent).with_suffix("")
+    parts = list(rel.parts)
+    if parts[-1] == "__init__":
+        parts.pop()
+    return ".".join(parts)
+
+
+def _is_type_checking(test: ast.expr) -> bool:
+    return (isinstance(test, ast.Name) and test.id == "TYPE_CHECKING") or (
+        isinstance(test, ast.Attribute) and test.attr == "TYPE_CHECKING"
+    )
+
+
+def _top_level_imports(body: list[ast.stmt]) -> list[ast.Import | ast.ImportFrom]:
+    """Import statements run at import time (not inside functions, classes' methods or
+    ``if TYPE_CHECKING:``)."""
+    out: list[ast.Import | ast.ImportFrom] = []
+    for node in body:
+        if isinstance(node, (ast.Import, ast.ImportFrom)):
+            out.append(node)
+        elif isinstance(node, ast.If):
+            if not _is_type_checking(node.test):
+                out += _top_level_imports(node.body)
+            out += _top_level_imports(node.orelse)
+        elif isinstance(node, ast.Try):
+            for block in (node.body, node.orelse, node.finalbody):
+                out += _top_level_imports(block)
+            for handler in node.handlers:
+                out += _top_level_imports(handler.body)
+        elif isinstance(node, (ast.With, ast.ClassDef)):
+            out += _top_level_imports(node.body)
+    return out
+
+
+def import_graph(
+    root: Path,
+    collect: Callable[[list[ast.stmt]], list[ast.Import | ast.ImportFrom]] | None = None,
+) -> dict[str, set[str]]:
+    """Module name -> the package's modules it imports (at module level, or what ``collect``
+    returns)."""
+    collect = collect or _top_level_imports
+    files = {_module_name(p, root): p for p in root.rglob("*.py")}
+    packages = {name for name, p in files.items() if p.name == "__init__.py"}
+    graph: dict[str, set[str]] = {}
+    for name, path in files.items():
+        package = name if name in packages else name.rpartition(".")[0]
+        edges: set[str] = set()
+        for node in collect(ast.parse(path.read_text(encoding="utf-8")).body):
+            if isinstance(node, ast.Import):
+                targets = [a.name for a in node.names]
+            else:
+                if node.level:
+                    base = package.split(".")
+                    base = base[: len(base) - (node.level - 1)]
+                    mod = ".".join(base + ([node.module] if node.module else []))
+                else:
+                    mod = node.module or ""
+                targets = [mod] + [f"{mod}.{a.name}" for a in node.names]
+            for t in targets:
+                # the deepest gkpca module the name refers to
+                while t and t not in files:
+                    t = t.rpartition(".")[0]
+                if t and t != name and not (t in packages and name.startswith(t + ".")):
+                    edges.add(t)
+        graph[name] = edges
+    return graph
+
+
+def find_cycle(graph: dict[str, set[str]]) -> list[str] | None:
+    """One cycle of ``graph`` as a list of modules (first == last), or None."""
+    state: dict[str, int] = {}
+    stack: list[str] = []
+
+    def visit(u: str) -> list[str] | None:
+        state[u] = 1
+        stack.append(u)
+        for v in sorted(graph.get(u, ())):
+            if state.get(v) == 1:
+                return stack[stack.index(v) :] + [v]
+            if v not in state:
+                found = visit(v)
+                if found:
+                    return found
+        stack.pop()
+        state[u] = 2
+        return None
+
+    for u in sorted(graph):
+        if u not in state:
+            found = visit(u)
+            if found:
+                return found
+    return None
+
+
+def test_package_has_no_import_cycle() -> None:
+    graph = import_graph(ROOT)
+    assert "gkpca._estimators" in graph and "gkpca.mocap.bvh" in graph  # the walk found them
+    cycle = find_cycle(graph)
+    assert cycle is None, "module-level import cycle: " + " -> ".join(cycle or [])
+
+
+@pytest.mark.parametrize(
+    ("sources", "cyclic"),
+    [
+        ({"a": "from . import b\n", "b": "from .a import f\n"}, True),
+        ({"a": "from . import b\n", "b": "def f():\n    from . import a\n"}, False),
+        (
+            {
+                "a": "import gkpca_t.b\n",
+                "b": "if True:\n    from .c import x\n",
+                "c": "from .a import y\n",
+            },
+            True,
+        ),
+        (
+            {
+                "a": "from typing import TYPE_CHECKING\nif TYPE_CHECKING:\n    from .b import B\n",
+                "b": "from . import a\n",
+            },
+            False,
+        ),
+        (
+            {
+                "a": "try:\n    from .b import x\nexcept ImportError:\n    pass\n",
+                "b": "from . import a\n",
+            },
+            True,
+        ),
+    ],
+)
+def test_cycle_finder_sees_module_level_imports_only(
+    tmp_path: Path, sources: dict[str, str], cyclic: bool
+) -> None:
+    pkg = tmp_path / "gkpca_t"
+    pkg.mkdir()
+    (pkg / "__init__.py").write_text("")
+    for name, src in sources.items():
+        (pkg / f"{name}.py").write_text(src)
+    assert (find_cycle(import_graph(pkg)) is not None) is cyclic
+
+
+def _all_imports(body: list[ast.stmt]) -> list[ast.Import | ast.ImportFrom]:
+    """Every import statement run at some point, also inside functions (lazy imports); not
+    ``if TYPE_CHECKING:`` blocks (never run)."""
+    out: list[ast.Import | ast.ImportFrom] = []
+    todo: list[ast.AST] = list(body)
+    while todo:
+        node = todo.pop()
+        if isinstance(node, (ast.Import, ast.ImportFrom)):
+            out.append(node)
+        elif isinstance(node, ast.If) and _is_type_checking(node.test):
+            todo += node.orelse
+        else:
+            todo += ast.iter_child_nodes(node)
+    return out
+
+
+def test_mocap_io_and_motion_do_not_import_each_other_even_lazily() -> None:
+    """The readers build ``Motion`` objects and ``Motion.save`` writes BVH: the writer lives
+    in its own module, so that no import inside a function hides a circle either."""
+    graph = import_graph(ROOT, _all_imports)
+    mocap = {
+        u: {v for v in vs if v.startswith("gkpca.mocap.")}
+        for u, vs in graph.items()
+        if u.startswith("gkpca.mocap.")
+    }
+    assert "gkpca.mocap.bvh" in mocap["gkpca.mocap.asf"]  # lazy imports are seen
+    cycle = find_cycle(mocap)
+    assert cycle is None, "import cycle (function-level imports included): " + " -> ".join(
+        cycle or []
+    )

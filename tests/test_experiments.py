@@ -168,10 +168,10 @@ def test_real_walking_kernel_methods_beat_pca(cmu_dir: Path):
     assert err["GKPCA"] < 1.10 * err["KPCA"]  # the seed: GKPCA (30%) close to KPCA
 
 
-def test_issue8_table_rows_and_section(smoke):
+def test_method_comparison_rows_and_section(smoke):
     out, _, rows = smoke
-    r8 = [r for r in rows if r["experiment"] == "issue8"]
-    methods = {r["method"] for r in r8}
+    r_cmp = [r for r in rows if r["experiment"] == "methods"]
+    methods = {r["method"] for r in r_cmp}
     need = {
         "noisy",
         "PCA",
@@ -185,10 +185,10 @@ def test_issue8_table_rows_and_section(smoke):
         "gkpca tuned",
     }
     assert need <= methods
-    cells = {(r["motion"], r["noise_level"]) for r in r8}
-    assert len(cells) == 2 * len(ex.QUICK.issue8_levels)
+    cells = {(r["motion"], r["noise_level"]) for r in r_cmp}
+    assert len(cells) == 2 * len(ex.QUICK.compare_levels)
     for motion, level in cells:
-        cell = {r["method"]: r for r in r8 if (r["motion"], r["noise_level"]) == (motion, level)}
+        cell = {r["method"]: r for r in r_cmp if (r["motion"], r["noise_level"]) == (motion, level)}
         # the tuner's pick is the variant with the best cross-validated error
         cv = {m: _num(r, "cv_mse") for m, r in cell.items() if m not in ("noisy", "gkpca tuned")}
         cv.pop("scikit-learn KernelPCA", None)
@@ -198,7 +198,7 @@ def test_issue8_table_rows_and_section(smoke):
         )
         assert _num(cell["gkpca tuned"], "mse") < _num(cell["noisy"], "mse")
     md = (out / "results.md").read_text()
-    assert "## Issue 8" in md and "gkpca tuned" in md
+    assert "## Pre-images, temporal windows and scikit-learn" in md and "gkpca tuned" in md
     try:
         import sklearn  # noqa: F401
     except ImportError:

@@ -1,4 +1,4 @@
-"""The further pre-images (issue 8): learned (kernel ridge regression), Kwok–Tsang, and the
+"""The further pre-images: learned (kernel ridge regression), Kwok–Tsang, and the
 input-space regularised fixed point, against NumPy oracles and constructed cases; their
 parameters on both kernel estimators, model files, and the learned pre-image on real boxing.
 """

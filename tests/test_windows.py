@@ -1,4 +1,4 @@
-"""Temporal windows (issue 8): ``window=w`` on PCA, KPCA and GKPCA — samples of w consecutive
+"""Temporal windows: ``window=w`` on PCA, KPCA and GKPCA — samples of w consecutive
 frames, de-noised windows averaged where they overlap, exactly the input's frames out.
 
 The averaging is checked against an independent NumPy implementation wrapped around a plain

@@ -234,7 +234,7 @@ def validate_params(
     >>> validate_params(Est(), n_samples=2)
     Traceback (most recent call last):
     ...
-    gkpca.exceptions.InputError: k must be in [1, 2], got 3
+    _core.InputError: k must be in [1, 2], got 3
     """
     table: dict[str, list[Any]] = type(est)._parameter_constraints
     return check_params(table, {n: getattr(est, n) for n in table}, names, **bounds)

@@ -1,4 +1,4 @@
-"""gkpca fit --window / --preimage / --preimage-lambda (issue 8): saved, used, checked."""
+"""gkpca fit --window / --preimage / --preimage-lambda: saved, used, checked."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""gkpca.tune and issue 8: the default grid searches pre-images and windows; windowed models
+"""gkpca.tune: the default grid searches pre-images and windows; windowed models
 never see fake windows across a held-out block; explicit grids search only what they name."""
 
 from __future__ import annotations

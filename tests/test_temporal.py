@@ -226,7 +226,15 @@ def test_savgol_preserves_polynomials_up_to_its_order(coefs, w):
 
 @pytest.mark.parametrize(
     ("w", "p", "n", "match"),
-    [(4, 2, 20, "odd"), (5, 5, 20, "polyorder"), (11, 3, 10, "number of frames"), (0, 0, 5, ">=")],
+    [
+        (4, 2, 20, "odd"),
+        (5, 5, 20, "polyorder"),
+        (11, 3, 10, "number of frames"),
+        (0, 0, 5, "window_length`: must be a positive odd integer"),
+        (-3, 0, 5, "window_length must be a non-negative integer"),
+        (5.0, 2, 20, "window_length must be an integer"),
+        (5, True, 20, "polyorder must be an integer"),
+    ],
 )
 def test_savgol_bad_parameters_are_input_errors(w, p, n, match):
     with pytest.raises(InputError, match=match):
@@ -378,5 +386,24 @@ def test_rts_zero_noise_std_passes_unchanged_and_bad_lengths_are_errors():
         temporal.rts_smooth(X, 120.0, noise_std=[0.1, 0.2])
     with pytest.raises(InputError, match="noise_std"):
         temporal.rts_smooth(X, 120.0, noise_std=-1.0)
-    with pytest.raises(InputError, match="Nyquist"):
+    with pytest.raises(InputError, match=r"cutoff`: must be in \(0, fps/2 = 60\) Hz, got 60"):
         temporal.rts_smooth(X, 120.0, cutoff=60.0)
+    with pytest.raises(InputError, match="process_std must be a number or a 1-D array"):
+        temporal.rts_smooth(X, 120.0, process_std="fast")
+
+
+@pytest.mark.parametrize(
+    ("f", "match"),
+    [
+        (lambda X: temporal.rts_smooth(X[:5], 120.0), "X`: estimating the noise needs at least 8"),
+        (lambda X: temporal.winter_cutoff(X[:5], 120.0), "X`: Winter's .* more than 9 frames"),
+        (lambda X: temporal.winter_analysis(X, 120.0, n_grid=2), "n_grid`: must be at least 4"),
+        (lambda X: temporal.winter_analysis(X, 120.0, fit_from=0.95), "fit_from`: must be in"),
+        (lambda X: temporal.butterworth(X, float("nan"), 6.0), "fps`: must be finite and > 0"),
+        (lambda X: temporal.butterworth(X, 120.0, 6.0, order=-1), "order must be a non-negative"),
+        (lambda X: temporal.gaussian(X, "2"), "sigma must be a real number"),
+    ],
+)
+def test_the_engines_range_checks_arrive_as_input_errors_naming_the_parameter(f, match):
+    with pytest.raises(InputError, match=match):
+        f(_signal(50, 2, 0))

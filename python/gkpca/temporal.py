@@ -30,45 +30,35 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import _core
-from ._base import check_array, check_float, check_int, check_n_jobs
+from ._base import check_array, check_n_jobs
 from .exceptions import InputError
 
 __all__ = ["butterworth", "gaussian", "rts_smooth", "savgol", "winter_analysis", "winter_cutoff"]
 
-#: Highest Butterworth order accepted.
+#: Highest Butterworth order accepted (the engine checks it).
 MAX_ORDER = 16
 
-
-def _fps(fps: Any) -> float:
-    return check_float(fps, "fps", positive=True)
-
-
-def _order(order: Any) -> int:
-    return check_int(order, "order", 1, MAX_ORDER)
+# Only conversions here: Python values to what the engine's functions take (a matrix of
+# float64, real numbers, unsigned counts). The engine (``gkpca::temporal``) checks every range
+# (frequencies below Nyquist, orders, odd windows, enough frames for the padding) and its
+# errors arrive as ``InputError`` naming the parameter.
 
 
-def _padlen(order: int) -> int:
-    # scipy's sosfiltfilt padlen for a Butterworth low-pass: 3 (2 n_sections + 1 - odd).
-    n_sections = (order + 1) // 2
-    return 3 * (2 * n_sections + 1 - (order % 2))
+def _real(value: Any, name: str) -> float:
+    """``value`` as a float (finiteness and sign: the engine's check)."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise InputError(f"{name} must be a real number, got {value!r}")
+    return float(value)
 
 
-def _check_frames(A: NDArray[np.float64], order: int, what: str) -> None:
-    edge = _padlen(order)
-    if A.shape[0] <= edge:
-        raise InputError(
-            f"X has {A.shape[0]} frames (shape {A.shape}); {what} of order {order} pads"
-            f" {edge} frames at each end (scipy's padlen) and needs more than {edge}"
-        )
-
-
-def _cutoff(cutoff: Any, fps: float) -> float:
-    c = check_float(cutoff, "cutoff", positive=True)
-    if c >= fps / 2:
-        raise InputError(
-            f"cutoff must be below the Nyquist frequency fps/2 = {fps / 2:g} Hz, got {c:g} Hz"
-        )
-    return c
+def _count(value: Any, name: str) -> int:
+    """``value`` as a non-negative int (the engine takes an unsigned count; its range is the
+    engine's check)."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+        raise InputError(f"{name} must be an integer, got {value!r}")
+    if int(value) < 0:
+        raise InputError(f"{name} must be a non-negative integer, got {int(value)}")
+    return int(value)
 
 
 def winter_analysis(
@@ -124,12 +114,14 @@ def winter_analysis(
     (True, ['grid', 'intercept', 'residual', 'slope'])
     """
     A = check_array(X)
-    fps = _fps(fps)
-    order = _order(order)
-    _check_frames(A, order, "Winter's residual analysis with a Butterworth filter")
-    n_grid = check_int(n_grid, "n_grid", 4)
-    fit_from = check_float(fit_from, "fit_from", positive=True)
-    return _core.winter_analysis(A, fps, order, n_grid, fit_from, n_jobs=check_n_jobs(n_jobs))
+    return _core.winter_analysis(
+        A,
+        _real(fps, "fps"),
+        _count(order, "order"),
+        _count(n_grid, "n_grid"),
+        _real(fit_from, "fit_from"),
+        n_jobs=check_n_jobs(n_jobs),
+    )
 
 
 def winter_cutoff(X: ArrayLike, fps: float, order: int = 2, *, n_jobs: Any = None) -> float:
@@ -217,16 +209,15 @@ def butterworth(
     True
     """
     A = check_array(X)
-    fps = _fps(fps)
-    order = _order(order)
-    _check_frames(A, order, "zero-lag Butterworth filtering")
+    fps = _real(fps, "fps")
+    order = _count(order, "order")
     jobs = check_n_jobs(n_jobs)
     if isinstance(cutoff, str):
         if cutoff != "auto":
             raise InputError(f'cutoff must be a frequency in Hz or "auto", got {cutoff!r}')
         fc = _core.winter_analysis(A, fps, order, n_jobs=jobs)[0]
     else:
-        fc = _cutoff(cutoff, fps)
+        fc = _real(cutoff, "cutoff")
     return _core.butterworth(A, fps, fc, order, n_jobs=jobs)
 
 
@@ -265,16 +256,8 @@ def savgol(
     True
     """
     A = check_array(X)
-    w = check_int(window_length, "window_length", 1)
-    if w % 2 == 0:
-        raise InputError(f"window_length must be odd, got {w}")
-    p = check_int(polyorder, "polyorder", 0)
-    if p >= w:
-        raise InputError(f"polyorder must be less than window_length ({w}), got {p}")
-    if w > A.shape[0]:
-        raise InputError(
-            f"window_length ({w}) must not exceed the number of frames of X (shape {A.shape})"
-        )
+    w = _count(window_length, "window_length")
+    p = _count(polyorder, "polyorder")
     return _core.savgol(A, w, p, n_jobs=check_n_jobs(n_jobs))
 
 
@@ -308,30 +291,19 @@ def gaussian(X: ArrayLike, sigma: float, *, n_jobs: Any = None) -> NDArray[np.fl
     (1.0, 10)
     """
     A = check_array(X)
-    s = check_float(sigma, "sigma", positive=True)
-    return _core.gaussian(A, s, n_jobs=check_n_jobs(n_jobs))
+    return _core.gaussian(A, _real(sigma, "sigma"), n_jobs=check_n_jobs(n_jobs))
 
 
-def _per_coordinate(value: Any, name: str, n_dims: int) -> list[float] | None:
+def _per_coordinate(value: Any, name: str) -> list[float] | None:
+    """A number or a 1-D array of numbers as a list of floats (its length and values: the
+    engine's check)."""
     if value is None:
         return None
     if isinstance(value, numbers.Real) and not isinstance(value, bool):
-        arr = np.array([float(value)])
-    else:
-        arr = np.asarray(value)
-        if arr.dtype.kind not in "iuf" or arr.ndim != 1:
-            raise InputError(
-                f"{name} must be a number or a 1-D array of {n_dims} numbers, got {value!r}"
-            )
-        arr = arr.astype(np.float64)
-    if arr.shape[0] not in (1, n_dims):
-        raise InputError(
-            f"{name} must hold 1 value or one per coordinate ({n_dims}), got {arr.shape[0]}"
-        )
-    bad = ~(np.isfinite(arr) & (arr >= 0))
-    if bad.any():
-        i = int(np.argmax(bad))
-        raise InputError(f"{name} must be finite and >= 0, got {arr[i]} at index {i}")
+        return [float(value)]
+    arr = np.asarray(value)
+    if arr.dtype.kind not in "iuf" or arr.ndim != 1:
+        raise InputError(f"{name} must be a number or a 1-D array of numbers, got {value!r}")
     return [float(v) for v in arr]
 
 
@@ -388,16 +360,7 @@ def rts_smooth(
     True
     """
     A = check_array(X)
-    fps = _fps(fps)
-    d = A.shape[1]
-    r = _per_coordinate(noise_std, "noise_std", d)
-    q = _per_coordinate(process_std, "process_std", d)
-    fc = None if cutoff is None else _cutoff(cutoff, fps)
-    if r is None and A.shape[0] < 8:
-        raise InputError(
-            f"X has {A.shape[0]} frames (shape {A.shape}); estimating its noise needs at least 8"
-            " (or give noise_std)"
-        )
-    if q is None and fc is None:
-        _check_frames(A, 2, "the default process noise (Winter's cutoff) with a Butterworth")
-    return _core.rts_smooth(A, fps, r, q, fc, n_jobs=check_n_jobs(n_jobs))
+    r = _per_coordinate(noise_std, "noise_std")
+    q = _per_coordinate(process_std, "process_std")
+    fc = None if cutoff is None else _real(cutoff, "cutoff")
+    return _core.rts_smooth(A, _real(fps, "fps"), r, q, fc, n_jobs=check_n_jobs(n_jobs))

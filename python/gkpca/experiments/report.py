@@ -79,6 +79,20 @@ def _markdown(
     elapsed: float,
     extra: dict[str, Any],
 ) -> bytes:
+    """``results.md``: one section per experiment."""
+    L = _md_header(trials, config, source, elapsed)
+    L += _md_figure2(rows)
+    L += _md_claims(checks)
+    L += _md_figure3_feature(rows, extra)
+    L += _md_figure3_cost(rows)
+    L += _md_fraction(rows)
+    L += _comparison_markdown(rows, config, extra)
+    L += ["Files: figure2.png, figure3.png, fraction.png, results.csv, results.md.", ""]
+    return "\n".join(L).encode()
+
+
+def _md_header(trials: list[Trial], config: Config, source: str, elapsed: float) -> list[str]:
+    """The title, the versions and machine, the data and the protocol."""
     from .. import __version__
 
     L: list[str] = ["# gkpca reproduce: the seed's experiments", ""]
@@ -103,6 +117,12 @@ def _markdown(
             f"- {t.motion}: train {t.train_label}; test {t.test_label}"
             + (f"; cost: {t.cost_label}" if t.cost_label else "")
         )
+    return L
+
+
+def _md_figure2(rows: list[dict[str, Any]]) -> list[str]:
+    """Figure 2: the MSE table with the checks per cell, and the tuned settings."""
+    L: list[str] = []
     L += ["", "## Figure 2: pose-space MSE", ""]
     cells: dict[tuple[str, str, float], dict[str, dict[str, Any]]] = {}
     for r in rows:
@@ -179,6 +199,12 @@ def _markdown(
             ]
         )
     L += _md_table(["motion", "level", "PCA k", "KPCA k / sigma", "GKPCA k / sigma"], body)
+    return L
+
+
+def _md_claims(checks: dict[str, Any]) -> list[str]:
+    """The checks of the seed's claims (cells that miss named)."""
+    L: list[str] = []
     L += ["", "## The seed's claims, checked", ""]
     for name, v in checks.items():
         if "misses" in v:
@@ -192,6 +218,12 @@ def _markdown(
                 f"- {name}: slope {v['slope'] * 1e6:.4g} us per pose per training frame, "
                 f"intercept {v['intercept'] * 1e3:.3g} ms, R^2 = {v['r2']:.4f}"
             )
+    return L
+
+
+def _md_figure3_feature(rows: list[dict[str, Any]], extra: dict[str, Any]) -> list[str]:
+    """Figure 3 (top): feature-space noise against pose-space MSE."""
+    L: list[str] = []
     L += ["", "## Figure 3 (top): feature-space noise (walking)", ""]
     fe = [r for r in rows if r["experiment"] == "figure3_feature"]
     levels = sorted({r["noise_level"] for r in fe})
@@ -224,6 +256,12 @@ def _markdown(
         f"gkpca's de-noiser to {extra.get('preimage_check', float('nan')):.2g} (max abs).",
         "",
     ]
+    return L
+
+
+def _md_figure3_cost(rows: list[dict[str, Any]]) -> list[str]:
+    """Figure 3 (bottom): de-noising cost against the training-set size."""
+    L: list[str] = []
     L += ["## Figure 3 (bottom): de-noising cost vs training-set size", ""]
     co = [r for r in rows if r["experiment"] == "figure3_cost"]
     byc = {(r["method"], r["x"]): r for r in co}
@@ -253,6 +291,12 @@ def _markdown(
         ],
         body,
     )
+    return L
+
+
+def _md_fraction(rows: list[dict[str, Any]]) -> list[str]:
+    """The fraction sweep: GKPCA's error and time relative to KPCA's."""
+    L: list[str] = []
     L += ["", "## Fraction sweep (different trial, moderate noise)", ""]
     fr = [r for r in rows if r["experiment"] == "fraction"]
     body = []
@@ -274,9 +318,7 @@ def _markdown(
         ["motion", "method", "fraction", "M", "k", "mse", "mse / KPCA", "time / KPCA"], body
     )
     L += ["", "Sigma and k are KPCA's tuned values (k capped at M) for every fraction.", ""]
-    L += _comparison_markdown(rows, config, extra)
-    L += ["Files: figure2.png, figure3.png, fraction.png, results.csv, results.md.", ""]
-    return "\n".join(L).encode()
+    return L
 
 
 def _comparison_markdown(

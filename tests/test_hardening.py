@@ -66,7 +66,7 @@ def test_square_allocations_are_refused_against_the_memory_limit(monkeypatch):
     with pytest.raises(InputError, match="400 x 400 Gram"):
         PCADenoiser(n_components=2).fit(np.repeat(X, 100, axis=1))
     with pytest.raises(InputError, match="memory|GB"):
-        GreedyKernelPCADenoiser(n_components=3, sigma=0.01, n_basis=400, tol=0.0).fit(X)
+        GreedyKernelPCADenoiser(n_components=3, sigma=0.01, n_basis=400, selection_tol=0.0).fit(X)
     PCADenoiser(n_components=2).fit(X[:40])  # small problems still run
     monkeypatch.delenv("GKPCA_MEMORY_LIMIT")
     KernelPCADenoiser(n_components=4).fit(X)

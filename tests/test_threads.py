@@ -23,6 +23,13 @@ X_TRAIN = RNG.normal(size=(300, 30))
 SLOW = {"n_components": 10, "tol": 0.0, "max_iter": 100}
 
 
+def slow(make):
+    """``SLOW`` for ``make``: the greedy estimator's pre-image tolerance is ``preimage_tol``."""
+    if make is GreedyKernelPCADenoiser:
+        return {**{k: v for k, v in SLOW.items() if k != "tol"}, "preimage_tol": 0.0}
+    return SLOW
+
+
 def big_input(n: int = 2000) -> np.ndarray:
     rng = np.random.default_rng(1)
     return X_TRAIN[rng.integers(0, len(X_TRAIN), n)] + rng.normal(scale=0.3, size=(n, 30))
@@ -58,7 +65,7 @@ def test_another_thread_runs_while_one_denoises():
 
 @pytest.mark.parametrize("make", [KernelPCADenoiser, GreedyKernelPCADenoiser])
 def test_two_threads_denoise_at_once(make):
-    est = make(n_jobs=1, **SLOW).fit(X_TRAIN)
+    est = make(n_jobs=1, **slow(make)).fit(X_TRAIN)
     n = 2000
     while True:  # grow the input until one call is long enough to tell a lag from noise
         Y = big_input(n)

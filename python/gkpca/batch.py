@@ -344,6 +344,16 @@ def _info_values(est: Any) -> tuple[float | None, int | None, int | None]:
     return noise_v, None if fb is None else int(fb), None if filled is None else int(filled)
 
 
+def _masks(info: Any, shape: tuple[int, ...]) -> dict[str, Any]:
+    """The filled and flagged masks of a de-noiser's ``denoise_info_`` (where it has them)."""
+    out: dict[str, Any] = {"mask": np.zeros(shape, dtype=bool)}
+    for key, attr in (("mask", "filled"), ("outliers", "outliers")):
+        m = getattr(info, attr, None)
+        if m is not None and np.shape(m) == tuple(shape):
+            out[key] = np.asarray(m, dtype=bool)
+    return out
+
+
 def save_motion(motion: Any, out: str | os.PathLike[str]) -> None:
     """Write ``motion`` atomically as its suffix says: BVH (with a dropped reference frame put
     back, so the file has the input's frame count), or the pose matrix as ``.npy`` / ``.csv``.
@@ -367,6 +377,21 @@ def save_motion(motion: Any, out: str | os.PathLike[str]) -> None:
     elif suffix == ".npy":
         poses = np.asarray(motion.poses, dtype=np.float64)
         save_atomic(lambda p: np.save(p, poses, allow_pickle=False), out)
+    elif suffix == ".npz":
+        from .mocap.npz import PoseTake, save_npz
+
+        if isinstance(motion, PoseTake):
+            motion.save(out)
+        else:
+            names = motion.skeleton.names
+            save_npz(
+                out,
+                motion.poses,
+                frame_time=motion.frame_time,
+                joint_names=[names[i] for i in motion.pose_nodes],
+                columns=motion.pose_columns,
+                meta={"source": motion.name},
+            )
     elif suffix == ".csv":
         buf = io.StringIO()
         w = csv.writer(buf, lineterminator="\n")
@@ -376,7 +401,7 @@ def save_motion(motion: Any, out: str | os.PathLike[str]) -> None:
     else:
         raise ValueError(
             f"cannot write {out.name!r}: the output suffix must be .bvh (the motion), .npy or "
-            ".csv (the pose matrix, frames x values)"
+            ".csv (the pose matrix, frames x values), or .npz (a take with its mask)"
         )
 
 
@@ -433,6 +458,10 @@ def denoise_file(
     src, dst = Path(input), Path(output)
     if dst.exists() and dst.resolve() == src.resolve():
         raise ValueError(f"refusing to overwrite the input file {src}")
+    if src.suffix.lower() == ".npz":
+        from .mocap.npz import denoise_take
+
+        return denoise_take(est, src, dst, model_name=model_name, report=say, t0=t0)
     motion = mocap.load(src, skeleton=asf, drop_reference_frame=drop_reference_frame)
     X = motion.poses
     expected = getattr(est, "n_features_in_", X.shape[1])
@@ -460,7 +489,12 @@ def denoise_file(
         say(info.summary())
     noise, fb, filled = _info_values(est)
     dst.parent.mkdir(parents=True, exist_ok=True)
-    save_motion(motion.with_poses(Z, twist=twist), dst)
+    if dst.suffix.lower() == ".npz":  # keep the de-noiser's record of what it filled
+        from .mocap.npz import take_of
+
+        save_motion(take_of(motion).with_poses(Z, **_masks(info, Z.shape)), dst)
+    else:
+        save_motion(motion.with_poses(Z, twist=twist), dst)
     say(f"reference frame: {motion.reference_frame_summary()}")
     return FileResult(
         input=str(src),

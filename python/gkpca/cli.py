@@ -131,6 +131,8 @@ def _load_motion(spec: str, asf: str | None = None, drop: Any = "auto") -> Any:
             )
         except ValueError as exc:
             raise CommandError(str(exc)) from None
+    if spec.lower().endswith(".npz"):
+        return mocap.load_npz(spec)
     return mocap.load(spec, skeleton=asf, drop_reference_frame=drop)
 
 
@@ -219,14 +221,14 @@ def _mse(A: NDArray[np.float64], B: NDArray[np.float64]) -> float:
 
 
 #: Suffixes ``denoise`` and ``noise`` write: BVH (the motion), or the pose matrix.
-MOTION_OUTPUTS = (".bvh", ".npy", ".csv")
+MOTION_OUTPUTS = (".bvh", ".npy", ".csv", ".npz")
 
 
 def _check_motion_output(out: Path) -> None:
     if out.suffix.lower() not in MOTION_OUTPUTS:
         raise CommandError(
             f"cannot write {out.name!r}: the output suffix must be .bvh (the motion), .npy or "
-            ".csv (the pose matrix, frames x values)"
+            ".csv (the pose matrix, frames x values), or .npz (a take with gaps and its mask)"
         )
 
 
@@ -394,18 +396,14 @@ def _denoise_batch(args: argparse.Namespace) -> int:
 
 
 def cmd_noise(args: argparse.Namespace) -> int:
+    from . import _noise_cli
+
     out = _check_output(args.output, [args.input, args.asf])
     _check_motion_output(out)
-    if not (np.isfinite(args.std) and args.std >= 0):
-        raise CommandError(f"--std must be a non-negative number, got {args.std}")
+    if args.model == "gaps" and out.suffix.lower() == ".bvh":
+        return _noise_cli.run(args, None, out)  # refused before the input is read
     motion = _load_motion(args.input, args.asf, _drop_option(args.drop_reference_frame))
-    rng = np.random.default_rng(args.seed)
-    noisy = motion.poses + rng.normal(0.0, args.std, motion.poses.shape)
-    _save_motion(motion.with_poses(noisy), out)
-    if not args.quiet:
-        print(f"reference frame: {motion.reference_frame_summary()}", file=sys.stderr)
-        print(f"wrote {out}", file=sys.stderr)
-    return 0
+    return _noise_cli.run(args, motion, out)
 
 
 def cmd_view(args: argparse.Namespace) -> int:
@@ -604,6 +602,10 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
 
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
+    if getattr(args, "section", "main") == "gaps":
+        from .evaluation.gaps import cli_run as gaps_run
+
+        return gaps_run(args)
     from .evaluation import cli_run
 
     return cli_run(args)
@@ -864,17 +866,19 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser(
         "noise",
-        help="add Gaussian noise to a motion's poses",
-        description="Add Gaussian noise in pose space and write the noisy motion as BVH "
-        "(rebuilt on the skeleton, so bone lengths stay).",
+        help="add noise, gaps or spikes to a motion's poses",
+        description="Add noise in pose space (Gaussian, AR(1) jitter, gaps, spikes; see "
+        "gkpca.noise) and write the noisy motion as BVH (rebuilt on the skeleton, so bone "
+        "lengths stay), as the pose matrix (.npy, .csv) or as an .npz take (gaps: only .npz, "
+        ".npy or .csv). Prints what was added and the seed.",
     )
     p.add_argument("input", metavar="INPUT")
     p.add_argument(
         "--std",
         type=float,
-        required=True,
+        default=None,
         metavar="S",
-        help="noise standard deviation, in the file's length units",
+        help="gaussian, ar1: noise standard deviation, in the file's length units",
     )
     p.add_argument("--seed", type=int, default=0, metavar="N", help="random seed (default 0)")
     p.add_argument(
@@ -882,8 +886,12 @@ def build_parser() -> argparse.ArgumentParser:
         "--output",
         required=True,
         metavar="OUTPUT",
-        help="file to write: .bvh (the motion), .npy or .csv (the pose matrix)",
+        help="file to write: .bvh (the motion), .npy or .csv (the pose matrix), .npz (the "
+        "take with its mask)",
     )
+    from ._noise_cli import add_options as _add_noise_options
+
+    _add_noise_options(p)
     _add_input_options(p)
     p.set_defaults(func=cmd_noise)
 
@@ -1013,6 +1021,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="gkpca-evaluate", metavar="DIR", help="output folder (created)")
     p.add_argument("--seed", type=int, default=0, help="base random seed (default 0)")
     p.add_argument("--quick", action="store_true", help="a smoke run (seconds): two levels")
+    p.add_argument(
+        "--section",
+        choices=("main", "gaps"),
+        default="main",
+        help="main: de-noising at six noise levels (results.md); gaps: gap filling and spike "
+        "removal (gaps.md, gaps.csv; issue 14)",
+    )
     p.set_defaults(func=cmd_evaluate)
     return parser
 

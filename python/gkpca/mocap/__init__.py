@@ -11,12 +11,14 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
+from typing import Any
 
 from . import procedural, rig
 from .asf import AsfSkeleton, read_amc, read_asf
 from .bvh import DropReference, read_bvh, write_bvh
 from .errors import MocapFormatError, ParseError
 from .motion import Motion
+from .npz import PoseTake, load_npz, save_npz
 from .rig import joint_side
 from .skeleton import Skeleton
 
@@ -34,6 +36,10 @@ __all__ = [
     "procedural",
     "rig",
     "joint_side",
+    "PoseTake",
+    "load_npz",
+    "save_npz",
+    "load_c3d",
 ]
 
 
@@ -81,6 +87,10 @@ def load(
     """
     p = Path(path)
     suffix = p.suffix.lower()
+    if suffix in (".npz", ".c3d"):
+        raise MocapFormatError(
+            p, None, f"a {suffix} take is a pose matrix, not a Motion: use load_npz or load_c3d"
+        )
     if suffix == ".bvh":
         m = read_bvh(p, drop_reference_frame=drop_reference_frame)
     elif suffix == ".amc":
@@ -104,6 +114,13 @@ def load(
             root_node=m.root_node,
         )
     return m
+
+
+def load_c3d(path: str | os.PathLike[str], root: Any = None, **kwargs: Any) -> PoseTake:
+    """C3D markers as a pose matrix (:func:`gkpca.mocap.c3d.load_c3d`; needs ``gkpca[c3d]``)."""
+    from .c3d import load_c3d as _load_c3d
+
+    return _load_c3d(path, root, **kwargs)
 
 
 def _drop_first(m: Motion) -> Motion:

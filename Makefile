@@ -13,7 +13,7 @@ $(STAMP): pyproject.toml
 	$(PIP) install --quiet --upgrade pip
 	$(PIP) install --quiet "maturin>=1.14,<2" "numpy>=1.22" "pytest>=8" "hypothesis>=6.100" \
 		"matplotlib>=3.6" "scikit-learn>=1.3" "scipy>=1.10" "ruff>=0.6" "mypy>=1.10" \
-		"dask[distributed]>=2023.1"
+		"dask[distributed]>=2023.1" "c3d>=0.5"
 	touch $(STAMP)
 
 # Release-tooling for `make wheel` and `make docs` (and their tests): zig as the linker of a

@@ -36,7 +36,7 @@ def add_options(p: argparse.ArgumentParser) -> None:
         default="gaussian",
         help="noise model (default gaussian): gaussian (--std), ar1 (--std, --rho: temporally "
         "correlated jitter), gaps (--gaps, --gap-length, --joints, --whole-frames: missing "
-        "data, written as NaN, needs an .npz output), spikes (--rate, --magnitude, --swaps)",
+        "data, written as NaN: .npz output only), spikes (--rate, --magnitude, --swaps)",
     )
     p.add_argument(
         "--rho",
@@ -186,10 +186,11 @@ def run(args: argparse.Namespace, motion: Any, out: Path) -> int:
     from .batch import save_motion
 
     suffix = out.suffix.lower()
-    if args.model == "gaps" and suffix == ".bvh":
+    if args.model == "gaps" and suffix != ".npz":
+        what = "BVH cannot hold a gap (missing joints)" if suffix == ".bvh" else "gaps need a mask"
         raise ValueError(
-            f"cannot write {out.name!r}: BVH cannot hold a gap (missing joints); write the take "
-            "as .npz (poses with NaN, the mask, frame time, joint names), or .npy / .csv"
+            f"cannot write {out.name!r}: {what}; write the take as .npz (poses with NaN, the "
+            "mask, frame time, joint names)"
         )
     p = params(args, motion)
     rec = noise.apply(args.model, np.asarray(motion.poses, dtype=float), seed=args.seed, **p)
@@ -231,10 +232,10 @@ def run(args: argparse.Namespace, motion: Any, out: Path) -> int:
                     f"gkpca: gap: {who}, frames {e['start']}-{end} ({e['length']} frames)",
                     file=sys.stderr,
                 )
-        if suffix == ".bvh" and args.model != "gaussian":
+        if suffix != ".npz" and hasattr(motion, "skeleton"):
             print(
-                "gkpca: note: BVH keeps bone lengths, so the noise is projected onto the "
-                "skeleton (use .npz or .npy for the exact pose-space noise)",
+                "gkpca: note: the motion is rebuilt on its skeleton (bone lengths kept), so the "
+                "noise is projected onto it; .npz keeps the exact pose-space noise",
                 file=sys.stderr,
             )
         print(f"reference frame: {motion.reference_frame_summary()}", file=sys.stderr)

@@ -400,7 +400,7 @@ def cmd_noise(args: argparse.Namespace) -> int:
 
     out = _check_output(args.output, [args.input, args.asf])
     _check_motion_output(out)
-    if args.model == "gaps" and out.suffix.lower() == ".bvh":
+    if args.model == "gaps" and out.suffix.lower() != ".npz":
         return _noise_cli.run(args, None, out)  # refused before the input is read
     motion = _load_motion(args.input, args.asf, _drop_option(args.drop_reference_frame))
     return _noise_cli.run(args, motion, out)
@@ -869,8 +869,8 @@ def build_parser() -> argparse.ArgumentParser:
         help="add noise, gaps or spikes to a motion's poses",
         description="Add noise in pose space (Gaussian, AR(1) jitter, gaps, spikes; see "
         "gkpca.noise) and write the noisy motion as BVH (rebuilt on the skeleton, so bone "
-        "lengths stay), as the pose matrix (.npy, .csv) or as an .npz take (gaps: only .npz, "
-        ".npy or .csv). Prints what was added and the seed.",
+        "lengths stay), as the pose matrix (.npy, .csv) or as an .npz take (the exact "
+        "pose-space values and the mask; gaps: .npz only). Prints what was added and the seed.",
     )
     p.add_argument("input", metavar="INPUT")
     p.add_argument(

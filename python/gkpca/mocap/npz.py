@@ -274,6 +274,8 @@ def load_npz(path: str | os.PathLike[str]) -> PoseTake:
     p = Path(path)
     if not p.is_file():
         raise MocapFormatError(p, None, "no such file")
+    if not zipfile.is_zipfile(p):
+        raise MocapFormatError(p, None, "not an .npz archive (not a zip file)")
     try:
         with np.load(p, allow_pickle=False) as z:
             data = {k: z[k] for k in z.files}

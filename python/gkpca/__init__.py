@@ -67,6 +67,7 @@ def __getattr__(name: str) -> Any:
         "temporal",
         "distributed",
         "evaluation",
+        "noise",
     ):
         import importlib
 

@@ -168,14 +168,50 @@ def _try(f: Any, *args: Any) -> tuple[NDArray[np.float64] | None, Any, str, floa
     return np.asarray(out, dtype=float), info, "", time.perf_counter() - t0
 
 
+def _filters(X: NDArray[np.float64], case: Case, config: GapConfig) -> dict[str, Any]:
+    """The main section's temporal filters on ``X``; when one raises (the RTS smoother on a
+    long interpolated gap), the test-tuned Butterworth alone and an error row for the rest."""
+    try:
+        filt, _ = temporal_outputs(X, case.test, case.fps, config.base)
+        return {f: (filt[f].poses, None, "", 0.0) for f in FILTERS}
+    except Exception as exc:  # reported per row
+        err = f"{type(exc).__name__}: {str(exc).splitlines()[0][:160]}"
+    from .. import temporal
+    from .methods import _best
+
+    cuts = sorted({c for c in config.base.butterworth_cutoffs if c < 0.45 * case.fps})
+    out: dict[str, Any] = {f: (None, None, f"the filters raised ({err})", 0.0) for f in FILTERS}
+    bw, _ = _best(
+        X,
+        case.test,
+        lambda c: temporal.butterworth(X, case.fps, cutoff=float(c), order=2),
+        cuts,
+        str,
+    )
+    out["Butterworth (test-tuned)"] = (bw.poses, None, "", 0.0)
+    return out
+
+
 def _with_info(est: Any, X: NDArray[np.float64], **kw: Any) -> Any:
     Z = est.denoise(X, **kw)
     return Z, getattr(est, "denoise_info_", None)
 
 
 def _robust(est: Any, X: NDArray[np.float64]) -> Any:
-    """gkpca's robust path (gaps14): ``denoise(X, robust=True)``."""
-    return _with_info(est, X, robust=True)
+    """gkpca's robust path: ``denoise(X, robust=True)``, or the estimator's ``robust``
+    parameter set for the call."""
+    try:
+        return _with_info(est, X, robust=True)
+    except TypeError:
+        params = est.get_params()
+        if "robust" not in params:
+            raise
+    old = params["robust"]
+    est.set_params(robust=True)
+    try:
+        return _with_info(est, X)
+    finally:
+        est.set_params(robust=old)
 
 
 # --------------------------------------------------------------------------- metrics
@@ -279,9 +315,8 @@ def _run_gaps(
                 SPLINE: (spline, None, "", 0.0),
                 "PCA fill (Gløersen 2016 style)": _try(fill_pca, Xg),
             }
-            filt, _ = temporal_outputs(spline, case.test, case.fps, config.base)
-            for f in FILTERS:
-                outs[f"spline + {f}"] = (filt[f].poses, None, "", 0.0)
+            for f, o in _filters(spline, case, config).items():
+                outs[f"spline + {f}"] = o
             outs["spline + KPCA (per frame)"] = _try(kp.denoise, spline)
             outs["spline + MotionDenoiser"] = _try(m.default.denoise, spline)
             outs[KPCA_FILL] = _try(_with_info, kp, Xg)
@@ -334,9 +369,7 @@ def _run_gaps(
             )
             kp = m.kpca[config.spike_level]
             outs = {"noisy": (Xs, None, "", 0.0)}
-            filt, _ = temporal_outputs(Xs, case.test, case.fps, config.base)
-            for f in FILTERS:
-                outs[f] = (filt[f].poses, None, "", 0.0)
+            outs.update(_filters(Xs, case, config))
             outs["KPCA (per frame)"] = _try(kp.denoise, Xs)
             outs["MotionDenoiser"] = _try(_with_info, m.default, Xs)
             outs[KPCA_ROBUST] = _try(_robust, kp, Xs)
@@ -407,6 +440,9 @@ def gap_targets(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
                 t[f"{name}_ratio"] = v / ref if v is not None and ref > 0 else float("nan")
             t["bound"] = bound
             t["reference"] = ref
+            g = c.get(GK_FILL, {})
+            oc = g.get("observed_change_rms")
+            t["observed_ratio"] = oc / g["noise_std"] if oc is not None else float("nan")
             ok = t["gkpca_ratio"]
             t["status"] = _status(None if not np.isfinite(ok) else bool(ok <= bound))
         else:
@@ -578,7 +614,9 @@ def _markdown(
         "spline; 5 frames: ≤ 1.0 ×. Spikes (2% of frames, 10 × std): whole-take MSE of the "
         "robust path ≤ 0.5 × the test-tuned Butterworth; ≥ 95% of spiked joints flagged, ≤ 1% "
         "of clean joints flagged. 'n/a': the row is missing (gkpca's fill or robust path "
-        "raised: see the error column of gaps.csv)."
+        "raised: see the error column of gaps.csv). 'observed change / noise std': RMS change "
+        "of the observed coordinates by gkpca's fill over the noise std (nothing lost: about "
+        "1 or below)."
     )
     L.append("")
     body = []
@@ -593,6 +631,7 @@ def _markdown(
                 _g(t["gkpca_ratio"]),
                 _g(t["kpca_ratio"]),
                 f"≤ {t['bound']:g}",
+                _g(t["observed_ratio"]),
                 t["status"]
                 + (
                     f" (by {t['gkpca_ratio'] / t['bound'] - 1:+.0%})"
@@ -609,6 +648,7 @@ def _markdown(
             "default fill / spline",
             "KPCA fill / spline",
             "target",
+            "observed change / noise std",
             "status",
         ],
         body,
@@ -689,11 +729,19 @@ def _markdown(
                 body.append(line)
             L += _table(["method", *scells], body)
             L.append("")
-    errs = sorted({f"{r['method']}: {r['error']}" for r in rows if r.get("error")})
+    import re
+
+    first: dict[str, tuple[str, int]] = {}
+    for r in rows:
+        if r.get("error"):
+            msg = re.sub(r" at row \d+, column \d+ \(shape \([\d, ]+\)\)", "", r["error"])
+            m0, k = first.get(r["method"], (msg, 0))
+            first[r["method"]] = (m0, k + 1)
+    errs = [f"{m}: {msg} ({k} cells)" for m, (msg, k) in first.items()]
     if errs or meta["notes"]:
         L += ["## Notes", ""]
         L += [f"- {n}" for n in meta["notes"]]
-        L += [f"- rows that raised (every case alike): {e}" for e in errs]
+        L += [f"- rows that raised: {e}" for e in errs]
     return "\n".join(L) + "\n"
 
 

@@ -608,6 +608,13 @@ def _markdown(
         "KPCA, the default, and gkpca's robust path (`denoise(X, robust=True)`) with the "
         "fraction of spiked joints it flags (`denoise_info_.outliers`) and of clean joints."
     )
+    L.append("")
+    for case in cases:
+        L.append(
+            f"- **{case.name}**: train {case.train.label}; test {case.test_label}; "
+            f"{case.fps:g} fps (a gap of n frames lasts n / {case.fps:g} s), sd = "
+            f"{case.train.sd:.4g}"
+        )
     L += ["", "## Targets", ""]
     L.append(
         "Gaps ≥ 30 frames: filled-coordinate RMSE of gkpca's fill (the default) ≤ 0.5 × cubic "

@@ -30,8 +30,8 @@ Examples
 >>> X = np.arange(12.0).reshape(2, 6); X[1, :3] = np.nan
 >>> save_npz(p, X, frame_time=1 / 120, joint_names=["hip", "knee"])
 >>> t = load_npz(p)
->>> t.mask.sum(), t.fps, t.joint_names
-(np.int64(3), 120.0, ['hip', 'knee'])
+>>> int(t.mask.sum()), t.fps, t.joint_names
+(3, 120.0, ['hip', 'knee'])
 """
 
 from __future__ import annotations

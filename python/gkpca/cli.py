@@ -878,7 +878,8 @@ def build_parser() -> argparse.ArgumentParser:
         type=float,
         default=None,
         metavar="S",
-        help="gaussian, ar1: noise standard deviation, in the file's length units",
+        help="gaussian, ar1: noise standard deviation, in the file's length units (no default: "
+        "those models need it)",
     )
     p.add_argument("--seed", type=int, default=0, metavar="N", help="random seed (default 0)")
     p.add_argument(

@@ -68,6 +68,7 @@ def __getattr__(name: str) -> Any:
         "temporal",
         "distributed",
         "evaluation",
+        "noise",
     ):
         import importlib
 

@@ -154,6 +154,14 @@ class PcaModel:
     @property
     def explained_variance(self) -> _F64: ...
 
+def preimage_methods() -> list[str]:
+    """The pre-image methods' names, as the engine parses them (``preimage``)."""
+    ...
+
+def preimage_starts() -> list[str]:
+    """The fixed point's starts' names, as the engine parses them (``init``)."""
+    ...
+
 # ---- greedy KPCA (rust/gkpca-python/src/greedy.rs) ------------------------------------------
 _I64 = NDArray[np.int64]
 

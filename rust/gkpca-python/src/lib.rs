@@ -4,8 +4,8 @@
 //! owned arrays first), and mapping of engine errors onto Python exceptions. No algorithm here.
 
 use gkpca::{
-    EigenSolver, GkpcaError, KernelPca, KernelSpec, KpcaOptions, Pca, PreimageInit,
-    PreimageOptions, parallel::with_threads,
+    EigenSolver, GkpcaError, KernelPca, KernelSpec, KpcaOptions, Pca, PreimageOptions, Start,
+    parallel::with_threads, preimage::Valid,
 };
 use ndarray::{Array1, Array2};
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2};
@@ -138,18 +138,24 @@ pub(crate) fn denoised_to_py<'py>(
     Ok((d.poses.into_pyarray(py), info))
 }
 
+/// The engine's validated pre-image options from the binding's arguments.
 pub(crate) fn preimage_options(
     max_iter: usize,
     tol: f64,
     init: &str,
+    lambda: f64,
+    n_neighbors: usize,
     n_components: Option<usize>,
-) -> PyRes<PreimageOptions> {
+) -> PyRes<Valid<PreimageOptions>> {
     Ok(PreimageOptions {
         max_iter,
         tol,
-        init: PreimageInit::parse(init)?,
+        init: Start::parse(init)?,
+        lambda,
+        n_neighbors,
         n_components,
-    })
+    }
+    .validate()?)
 }
 
 /// Generates the `#[pymethods]` block of a kernel model class: the class's own items
@@ -220,10 +226,13 @@ macro_rules! kernel_model_pymethods {
             n_components: Option<usize>,
             n_jobs: Option<usize>,
         ) -> PyResult<(Bound<'py, PyArray2<f64>>, Bound<'py, PyDict>)> {
-            let opts = crate::preimage_options(max_iter, tol, init, n_components)?;
+            let d = gkpca::PreimageOptions::default();
+            let opts = crate::preimage_options(
+                max_iter, tol, init, d.lambda, d.n_neighbors, n_components,
+            )?;
             let x = crate::owned2(&x);
             let d = crate::compute(py, n_jobs, || {
-                gkpca::preimage::denoise(&self.inner, x.view(), &opts)
+                gkpca::preimage::fixed_point::denoise(&self.inner, x.view(), &opts, None)
             })?;
             crate::denoised_to_py(py, d)
         }

@@ -1,25 +1,17 @@
-//! Bindings of the further pre-images (`gkpca::preimages`, `gkpca::preimage_learned`): the
-//! classes `BasisCoordinates` and `LearnedPreimageModel`, and the generic bodies of the kernel
-//! model methods `basis_coordinates`, `learn_preimage` and `denoise_with` (generated for every
-//! kernel model class by `kernel_model_pymethods!`). Conversion, GIL release, errors only.
+//! Bindings of the pre-images (`gkpca::preimage`): the classes `BasisCoordinates` and
+//! `LearnedPreimageModel`, the generic bodies of the kernel model methods
+//! `basis_coordinates`, `learn_preimage` and `denoise_with` (generated for every kernel model
+//! class by `kernel_model_pymethods!`), and the names of the methods and starts. Conversion,
+//! GIL release, errors only: the method is parsed by the engine (`Method::parse`).
 
-use gkpca::GkpcaError;
-use gkpca::preimage_learned::{LearnedOptions, LearnedPreimage};
-use gkpca::preimages::{
-    self, BasisCoordinates, Coordinates, FixedPointOptions, KwokTsangOptions, Start,
+use gkpca::preimage::{
+    self, BasisCoordinates, LearnedOptions, LearnedPreimage, Method, Projector, Start,
 };
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
 use crate::{PyRes, compute, denoised_to_py, owned1, owned2};
-
-fn invalid(name: &'static str, reason: impl Into<String>) -> GkpcaError {
-    GkpcaError::InvalidParameter {
-        name,
-        reason: reason.into(),
-    }
-}
 
 /// Coordinates of a model's basis frames on its principal axes and their feature-space
 /// residuals (what the Kwok–Tsang pre-image searches).
@@ -105,7 +97,7 @@ impl PyLearnedPreimage {
     }
 }
 
-pub(crate) fn basis_coordinates<P: Coordinates + Sync>(
+pub(crate) fn basis_coordinates<P: Projector>(
     py: Python<'_>,
     model: &P,
     n_components: Option<usize>,
@@ -117,7 +109,7 @@ pub(crate) fn basis_coordinates<P: Coordinates + Sync>(
     Ok(PyBasisCoordinates { inner })
 }
 
-pub(crate) fn learn_preimage<P: Coordinates + Sync>(
+pub(crate) fn learn_preimage<P: Projector>(
     py: Python<'_>,
     model: &P,
     sigma: Option<f64>,
@@ -130,18 +122,19 @@ pub(crate) fn learn_preimage<P: Coordinates + Sync>(
         sigma,
         alpha,
         n_components,
-    };
-    let inner = compute(py, n_jobs, || match coords {
-        Some(c) if n_components.is_none_or(|k| k == c.inner.n_components()) => {
-            LearnedPreimage::fit_coords(model, &c.inner, &opts)
-        }
-        _ => LearnedPreimage::fit(model, &opts),
+    }
+    .validate()?;
+    let coords = coords
+        .map(|c| &c.inner)
+        .filter(|c| n_components.is_none_or(|k| k == c.n_components()));
+    let inner = compute(py, n_jobs, || {
+        LearnedPreimage::fit_coords(model, coords, &opts)
     })?;
     Ok(PyLearnedPreimage { inner })
 }
 
 #[allow(clippy::too_many_arguments, clippy::type_complexity)]
-pub(crate) fn denoise_with<'py, P: Coordinates + Sync>(
+pub(crate) fn denoise_with<'py, P: Projector>(
     py: Python<'py>,
     model: &P,
     x: PyReadonlyArray2<'py, f64>,
@@ -156,58 +149,33 @@ pub(crate) fn denoise_with<'py, P: Coordinates + Sync>(
     coords: Option<&PyBasisCoordinates>,
     n_jobs: Option<usize>,
 ) -> PyResult<(Bound<'py, PyArray2<f64>>, Bound<'py, PyDict>)> {
+    let method = Method::parse(preimage).map_err(crate::PyGkpcaErr::from)?;
+    let opts = crate::preimage_options(max_iter, tol, init, lam, n_neighbors, n_components)?;
     let x = owned2(&x);
-    let coords = coords.map(|c| &c.inner);
-    let d = match preimage {
-        "fixed-point" => {
-            let opts = FixedPointOptions {
-                max_iter,
-                tol,
-                start: Start::parse(init).map_err(crate::PyGkpcaErr::from)?,
-                lambda: lam,
-                n_neighbors,
-                n_components,
-            };
-            compute(py, n_jobs, || {
-                preimages::fixed_point(model, x.view(), &opts, coords)
-            })?
-        }
-        "kwok-tsang" => {
-            let opts = KwokTsangOptions {
-                n_neighbors,
-                n_components,
-            };
-            compute(py, n_jobs, || {
-                preimages::kwok_tsang(model, x.view(), &opts, coords)
-            })?
-        }
-        "learned" => {
-            let Some(l) = learned else {
-                return Err(crate::PyGkpcaErr::from(invalid(
-                    "learned",
-                    "preimage=\"learned\" needs the learned pre-image (learn_preimage)",
-                ))
-                .into());
-            };
-            compute(py, n_jobs, || l.inner.denoise(model, x.view()))?
-        }
-        other => {
-            return Err(crate::PyGkpcaErr::from(invalid(
-                "preimage",
-                format!(
-                    "unknown pre-image {other:?}; expected \"fixed-point\", \"learned\" or \
-                     \"kwok-tsang\""
-                ),
-            ))
-            .into());
-        }
-    };
+    let (learned, coords) = (learned.map(|l| &l.inner), coords.map(|c| &c.inner));
+    let d = compute(py, n_jobs, || {
+        preimage::denoise(model, x.view(), method, &opts, learned, coords)
+    })?;
     denoised_to_py(py, d)
+}
+
+/// The pre-image methods' names, as the engine parses them (Python's `preimage` choices).
+#[pyfunction]
+fn preimage_methods() -> Vec<&'static str> {
+    Method::ALL.iter().map(|m| m.name()).collect()
+}
+
+/// The fixed point's starts' names, as the engine parses them (Python's `init` choices).
+#[pyfunction]
+fn preimage_starts() -> Vec<&'static str> {
+    Start::ALL.iter().map(|s| s.name()).collect()
 }
 
 /// Adds the pre-image classes to the module.
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyBasisCoordinates>()?;
     m.add_class::<PyLearnedPreimage>()?;
+    m.add_function(wrap_pyfunction!(preimage_methods, m)?)?;
+    m.add_function(wrap_pyfunction!(preimage_starts, m)?)?;
     Ok(())
 }

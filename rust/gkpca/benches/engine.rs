@@ -63,11 +63,14 @@ fn fixed_point(c: &mut Criterion) {
     };
     let model = KernelPca::fit(x.view(), k, opts).unwrap();
     let noisy = motion(64, 90, 5).mapv(|v| v * 0.9 + 0.05);
-    let p = PreimageOptions::default();
+    let p = PreimageOptions::default().validate().unwrap();
     let mut g = c.benchmark_group("preimage");
     g.throughput(Throughput::Elements(64));
     g.bench_function("fixed point, 64 poses, 1500 training", |b| {
-        b.iter(|| gkpca::preimage::denoise(&model, black_box(noisy.view()), &p).unwrap())
+        b.iter(|| {
+            gkpca::preimage::fixed_point::denoise(&model, black_box(noisy.view()), &p, None)
+                .unwrap()
+        })
     });
     g.finish();
 }

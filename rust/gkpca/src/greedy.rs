@@ -25,8 +25,9 @@ use rayon::prelude::*;
 use crate::eigen::{EigenSolver, top_eigenpairs};
 use crate::error::{GkpcaError, Result, invalid};
 use crate::kernel::{self, Kernel, KernelSpec, Rows, TILE};
-use crate::kpca::{EIGEN_RTOL, KernelPca, KpcaOptions, concat};
-use crate::preimage::{Expansion, Projector};
+use crate::kpca::{EIGEN_RTOL, KernelPca, KpcaOptions};
+use crate::parallel::concat;
+use crate::preimage::{Expansion, Projector, feature_residual};
 use crate::select::{SelectOptions, Selected, StopReason, select};
 use crate::validate::{check_features, check_matrix};
 
@@ -139,7 +140,8 @@ impl From<&Selected> for SelectionRecord {
 /// let opts = GreedyOptions { n_components: 4, basis: Basis::Nystrom, ..Default::default() };
 /// let m = GreedyKpca::fit(x.view(), KernelSpec::gaussian(0.8).unwrap(), opts).unwrap();
 /// assert_eq!(m.n_basis(), 18); // 30% of 60 frames
-/// let out = gkpca::preimage::denoise(&m, x.view(), &PreimageOptions::default()).unwrap();
+/// let o = PreimageOptions::default().validate().unwrap();
+/// let out = gkpca::preimage::fixed_point::denoise(&m, x.view(), &o, None).unwrap();
 /// assert_eq!(out.poses.shape(), x.shape());
 /// ```
 #[derive(Debug, Clone)]
@@ -656,7 +658,7 @@ impl GreedyKpca {
                 let kxx = self
                     .kernel
                     .self_eval(xs.row(out.len()).as_slice().expect("contiguous"));
-                out.push((kxx - 2.0 * kr.dot(&g) + psq).max(0.0));
+                out.push(feature_residual(kxx, kr, g, psq));
             }
         }
         Ok(Array1::from(out))
@@ -676,8 +678,13 @@ impl Projector for GreedyKpca {
     fn max_components(&self) -> usize {
         self.n_components()
     }
-    fn expand(&self, x: ArrayView2<'_, f64>, sq: ArrayView1<'_, f64>, k: usize) -> Expansion {
-        self.expand_beta(x, sq, k).0
+    fn expand_coords(
+        &self,
+        x: ArrayView2<'_, f64>,
+        sq: ArrayView1<'_, f64>,
+        k: usize,
+    ) -> (Expansion, Array2<f64>) {
+        self.expand_beta(x, sq, k)
     }
 }
 

@@ -2,12 +2,14 @@
 //! projected point as an expansion over the training images (the input of the pre-image).
 
 use faer::{Accum, MatMut, MatRef, Par, linalg::matmul::matmul};
-use ndarray::{Array1, Array2, ArrayView2, Axis};
+use ndarray::{Array1, Array2, ArrayView1, ArrayView2, Axis};
 use rayon::prelude::*;
 
 use crate::eigen::{EigenSolver, top_eigenpairs};
 use crate::error::{Result, invalid};
 use crate::kernel::{self, Kernel, KernelSpec, Rows};
+use crate::parallel::concat;
+use crate::preimage::{Expansion, Projector};
 use crate::validate::{check_features, check_matrix};
 
 /// Relative threshold below which an eigenvalue of the centred kernel matrix counts as zero.
@@ -491,6 +493,45 @@ impl KernelPca {
     }
 }
 
+/// The pre-images run over the training images: `PΦ(x) = Σ_i γ_i Φ(x_i)`.
+impl Projector for KernelPca {
+    fn kernel(&self) -> &KernelSpec {
+        &self.kernel
+    }
+    fn basis(&self) -> ArrayView2<'_, f64> {
+        self.x.view()
+    }
+    fn basis_sq_norms(&self) -> ArrayView1<'_, f64> {
+        self.sq.view()
+    }
+    fn max_components(&self) -> usize {
+        self.n_components()
+    }
+    fn expand_coords(
+        &self,
+        x: ArrayView2<'_, f64>,
+        sq: ArrayView1<'_, f64>,
+        k: usize,
+    ) -> (Expansion, Array2<f64>) {
+        let rows = kernel::rows(&x, sq.as_slice().expect("contiguous"));
+        let p = self.project_kx(self.kernel_rows(rows), k);
+        let proj_sq_norm = p
+            .beta
+            .rows()
+            .into_iter()
+            .map(|b| self.proj_sq_norm(b))
+            .collect();
+        (
+            Expansion {
+                kx: p.kx,
+                gamma: p.gamma,
+                proj_sq_norm,
+            },
+            p.beta,
+        )
+    }
+}
+
 /// Centres a symmetric kernel matrix in place; returns its column means and overall mean.
 pub(crate) fn center_in_place(k: &mut Array2<f64>) -> (Array1<f64>, f64) {
     let n = k.nrows();
@@ -511,19 +552,6 @@ pub(crate) fn center_in_place(k: &mut Array2<f64>) -> (Array1<f64>, f64) {
             }
         });
     (m, mean)
-}
-
-pub(crate) fn concat<'a>(
-    parts: impl Iterator<Item = ArrayView2<'a, f64>>,
-    ncols: usize,
-) -> Array2<f64> {
-    let mut data = Vec::new();
-    let mut rows = 0;
-    for p in parts {
-        rows += p.nrows();
-        data.extend(p.iter());
-    }
-    Array2::from_shape_vec((rows, ncols), data).expect("consistent parts")
 }
 
 /// The error of a fit that keeps no axis.

@@ -5,9 +5,9 @@
 //!
 //! - [`kernel`]: Gaussian, linear and polynomial kernels; kernel blocks as GEMM work.
 //! - [`kpca`]: kernel PCA fit, projection and the expansion over the training images.
-//! - [`preimage`]: the fixed-point pre-image of Mika et al. (1999), parallel over poses.
-//! - [`preimages`]: the Kwok–Tsang pre-image and the input-space regularised fixed point;
-//!   [`preimage_learned`]: the learned (kernel ridge regression) pre-image.
+//! - [`preimage`]: pre-images, one file per method: the fixed point of Mika et al. (1999)
+//!   with the input-space penalty λ, Kwok–Tsang, the learned (kernel ridge regression) one;
+//!   parallel over poses.
 //! - [`pca`]: linear PCA, the baseline de-noiser.
 //! - [`eigen`]: top-k eigenpairs with faer: dense, block Krylov (GEMM-based) or Lanczos.
 //! - [`error`]: the error type; bad input never panics.
@@ -19,6 +19,7 @@
 //! # Example
 //! ```
 //! use gkpca::{EigenSolver, KernelPca, KernelSpec, KpcaOptions, PreimageOptions};
+//! use gkpca::preimage::{self, Method};
 //! use ndarray::Array2;
 //! let x = Array2::from_shape_fn((40, 2), |(i, j)| {
 //!     let t = i as f64 / 6.0;
@@ -26,7 +27,8 @@
 //! });
 //! let opts = KpcaOptions { n_components: 4, eigen_solver: EigenSolver::Auto };
 //! let model = KernelPca::fit(x.view(), KernelSpec::gaussian(0.8).unwrap(), opts).unwrap();
-//! let out = gkpca::preimage::denoise(&model, x.view(), &PreimageOptions::default()).unwrap();
+//! let o = PreimageOptions::default().validate().unwrap();
+//! let out = preimage::denoise(&model, x.view(), Method::FixedPoint, &o, None, None).unwrap();
 //! assert_eq!(out.poses.shape(), x.shape());
 //! ```
 
@@ -41,8 +43,6 @@ pub mod noise;
 pub mod npy;
 pub mod pca;
 pub mod preimage;
-pub mod preimage_learned;
-pub mod preimages;
 pub mod validate;
 
 pub use eigen::EigenSolver;
@@ -51,7 +51,7 @@ pub use kernel::{Kernel, KernelSpec};
 pub use kpca::{KernelPca, KpcaOptions};
 pub use model::Model;
 pub use pca::Pca;
-pub use preimage::{Denoised, PreimageInit, PreimageOptions, Projector};
+pub use preimage::{Denoised, Method, PreimageOptions, Projector, Start};
 pub mod greedy;
 pub mod parallel;
 pub mod select;

@@ -63,9 +63,9 @@ use crate::kernel::{Kernel, KernelSpec};
 use crate::kpca::KernelPca;
 use crate::parallel::with_threads;
 use crate::pca::Pca;
-use crate::preimage::{self, Denoised, PreimageInit, PreimageOptions};
-use crate::preimage_learned::LearnedPreimage;
-use crate::preimages::{self, BasisCoordinates, FixedPointOptions, KwokTsangOptions, Start};
+use crate::preimage::{
+    self, BasisCoordinates, Denoised, LearnedPreimage, Method, PreimageOptions, Start, Valid,
+};
 use crate::select::{Selection, StopReason};
 use crate::validate::check_matrix;
 
@@ -256,13 +256,6 @@ fn solver_name(s: EigenSolver) -> &'static str {
     }
 }
 
-fn init_name(i: PreimageInit) -> &'static str {
-    match i {
-        PreimageInit::Input => "input",
-        PreimageInit::Nearest => "nearest",
-    }
-}
-
 /// `(name, sigma, degree, gamma, coef0)`; parameters the kernel does not use get Python's
 /// defaults.
 fn kernel_fields(k: &KernelSpec) -> (&'static str, f64, u32, f64, f64) {
@@ -282,6 +275,18 @@ fn kernel_params_json(k: &KernelSpec) -> Value {
     serde_json::json!({
         "kernel": name, "sigma": sigma, "degree": degree, "gamma": gamma, "coef0": coef0,
     })
+}
+
+/// `preimage_lambda` and `n_neighbors` where they differ from Python's defaults (the
+/// parameters files saved before them did not have).
+fn set_method_params(p: &mut Params, o: &PreimageOptions) {
+    let d = PreimageOptions::default();
+    if o.lambda != d.lambda {
+        p.set("preimage_lambda", o.lambda);
+    }
+    if o.n_neighbors != d.n_neighbors {
+        p.set("n_neighbors", o.n_neighbors);
+    }
 }
 
 fn set_kernel_params(p: &mut Params, k: &KernelSpec) {
@@ -338,7 +343,8 @@ impl Model {
         set_kernel_params(&mut params, model.kernel());
         params.set("max_iter", preimage.max_iter);
         params.set("tol", preimage.tol);
-        params.set("init", init_name(preimage.init));
+        params.set("init", preimage.init.name());
+        set_method_params(&mut params, preimage);
         params.set("eigen_solver", solver_name(opts.eigen_solver));
         params.set("n_jobs", Value::Null);
         Model::KernelPca {
@@ -389,7 +395,8 @@ impl Model {
         params.set("random_state", s.seed);
         params.set("max_iter", preimage.max_iter);
         params.set("preimage_tol", preimage.tol);
-        params.set("init", init_name(preimage.init));
+        params.set("init", preimage.init.name());
+        set_method_params(&mut params, preimage);
         params.set("eigen_solver", solver_name(opts.eigen_solver));
         params.set("n_jobs", Value::Null);
         Model::GreedyKpca {
@@ -608,82 +615,45 @@ impl Model {
     /// use ndarray::array;
     /// let p = gkpca::Pca::fit(array![[0.0, 1.0], [1.0, 0.0], [2.0, 2.0]].view(), 1).unwrap();
     /// let mut m = gkpca::Model::pca(p);
-    /// assert!(m.preimage_method().is_ok());
+    /// assert_eq!(m.preimage_method().unwrap().0, gkpca::Method::FixedPoint);
     /// m.params_mut().set("preimage", "magic");
     /// assert!(m.preimage_method().unwrap_err().to_string().contains("preimage"));
     /// ```
-    pub fn preimage_method(&self) -> Result<PreimageMethod> {
-        let p = self.params();
-        let init = match p.get("init") {
-            None | Some(Value::Null) => "input".to_string(),
-            Some(Value::String(s)) => s.clone(),
-            Some(v) => return Err(fmt_err(format!("parameter init must be a string, got {v}"))),
-        };
-        let start = Start::parse(&init).map_err(|_| {
-            fmt_err(format!(
-                "parameter init is {init:?}; expected \"input\", \"nearest\" or \"kwok-tsang\""
-            ))
-        })?;
-        let lambda = nonneg_number(p.get("preimage_lambda"), "parameter preimage_lambda", 0.0)?;
-        let n_neighbors = positive_int(
-            p.get("n_neighbors"),
-            "parameter n_neighbors",
-            KwokTsangOptions::default().n_neighbors,
-        )?;
-        let seed = self.seed_options()?;
-        let method = match p.get("preimage") {
-            None | Some(Value::Null) => "fixed-point",
-            Some(Value::String(s)) => s.as_str(),
+    pub fn preimage_method(&self) -> Result<(Method, Valid<PreimageOptions>)> {
+        let opts = self.preimage_options()?;
+        let method = match self.params().get("preimage") {
+            None | Some(Value::Null) => Method::FixedPoint,
+            Some(Value::String(s)) => {
+                Method::parse(s).map_err(|_| GkpcaError::InvalidParameter {
+                    name: "preimage",
+                    reason: format!(
+                        "the model was saved with preimage={s:?}; gkpca::Model implements \
+                     \"fixed-point\", \"learned\" and \"kwok-tsang\""
+                    ),
+                })?
+            }
             Some(v) => {
                 return Err(fmt_err(format!(
                     "parameter preimage must be a string, got {v}"
                 )));
             }
         };
-        match method {
-            "fixed-point" if lambda == 0.0 && start != Start::KwokTsang => {
-                let init = if start == Start::Nearest {
-                    PreimageInit::Nearest
-                } else {
-                    PreimageInit::Input
-                };
-                Ok(PreimageMethod::Seed(PreimageOptions { init, ..seed }))
-            }
-            "fixed-point" => Ok(PreimageMethod::FixedPoint(FixedPointOptions {
-                max_iter: seed.max_iter,
-                tol: seed.tol,
-                start,
-                lambda,
-                n_neighbors,
-                n_components: None,
-            })),
-            "kwok-tsang" => Ok(PreimageMethod::KwokTsang(KwokTsangOptions {
-                n_neighbors,
-                n_components: None,
-            })),
-            "learned" => {
-                if matches!(self, Model::Pca { .. }) || self.learned_preimage().is_some() {
-                    Ok(PreimageMethod::Learned)
-                } else {
-                    Err(fmt_err(
-                        "parameter preimage is \"learned\" but the file holds no learned \
-                         pre-image (arrays preimage_beta, preimage_coef, preimage_mean)",
-                    ))
-                }
-            }
-            other => Err(GkpcaError::InvalidParameter {
-                name: "preimage",
-                reason: format!(
-                    "the model was saved with preimage={other:?}; gkpca::Model implements \
-                     \"fixed-point\", \"learned\" and \"kwok-tsang\""
-                ),
-            }),
+        if method == Method::Learned
+            && !matches!(self, Model::Pca { .. })
+            && self.learned_preimage().is_none()
+        {
+            return Err(fmt_err(
+                "parameter preimage is \"learned\" but the file holds no learned \
+                 pre-image (arrays preimage_beta, preimage_coef, preimage_mean)",
+            ));
         }
+        Ok((method, opts))
     }
 
     /// The pre-image settings stored in the parameters, with Python's defaults for missing
     /// ones (`max_iter` 500, `tol` — `preimage_tol` for greedy models — 1e-7, `init`
-    /// "input"); `n_components` is `None` (every axis kept), as in Python's `denoise`.
+    /// "input", `preimage_lambda` 0, `n_neighbors` 10); `n_components` is `None` (every axis
+    /// kept), as in Python's `denoise`.
     ///
     /// # Errors
     /// A stored value Python would reject (e.g. `max_iter` 0 or a float, a negative `tol`).
@@ -694,23 +664,37 @@ impl Model {
     /// let p = gkpca::Pca::fit(array![[0.0, 1.0], [1.0, 0.0], [2.0, 2.0]].view(), 1).unwrap();
     /// assert_eq!(gkpca::Model::pca(p).preimage_options().unwrap().max_iter, 500);
     /// ```
-    pub fn preimage_options(&self) -> Result<PreimageOptions> {
-        let seed = self.seed_options()?;
-        let init = match self.params().get("init") {
-            None => seed.init,
-            Some(Value::String(s)) => PreimageInit::parse(s).map_err(|_| {
+    pub fn preimage_options(&self) -> Result<Valid<PreimageOptions>> {
+        let p = self.params();
+        let d = PreimageOptions::default();
+        let (max_iter, tol) = self.iteration_params()?;
+        let init = match p.get("init") {
+            None | Some(Value::Null) => d.init,
+            Some(Value::String(s)) => Start::parse(s).map_err(|_| {
                 fmt_err(format!(
-                    "parameter init is {s:?}; the seed's fixed point starts at the \"input\" \
-                     or the \"nearest\" training pose only (see Model::preimage_method)"
+                    "parameter init is {s:?}; expected \"input\", \"nearest\" or \"kwok-tsang\""
                 ))
             })?,
             Some(v) => return Err(fmt_err(format!("parameter init must be a string, got {v}"))),
         };
-        Ok(PreimageOptions { init, ..seed })
+        PreimageOptions {
+            max_iter,
+            tol,
+            init,
+            lambda: nonneg_number(p.get("preimage_lambda"), "parameter preimage_lambda", 0.0)?,
+            n_neighbors: positive_int(
+                p.get("n_neighbors"),
+                "parameter n_neighbors",
+                d.n_neighbors,
+            )?,
+            n_components: None,
+        }
+        .validate()
     }
 
-    /// `max_iter` and `tol` from the parameters (init: the default).
-    fn seed_options(&self) -> Result<PreimageOptions> {
+    /// The stored `max_iter` and `tol` (`preimage_tol` for greedy models), Python's defaults
+    /// when missing: the settings loading checks (the others are checked when de-noising).
+    fn iteration_params(&self) -> Result<(usize, f64)> {
         let p = self.params();
         let tol_key = match self {
             Model::GreedyKpca { .. } => "preimage_tol",
@@ -719,12 +703,7 @@ impl Model {
         let d = PreimageOptions::default();
         let max_iter = positive_int(p.get("max_iter"), "parameter max_iter", d.max_iter)?;
         let tol = nonneg_number(p.get(tol_key), &format!("parameter {tol_key}"), d.tol)?;
-        Ok(PreimageOptions {
-            max_iter,
-            tol,
-            init: d.init,
-            n_components: None,
-        })
+        Ok((max_iter, tol))
     }
 
     /// Checks that the stored settings are ones [`Model::denoise`] implements: every
@@ -790,14 +769,14 @@ impl Model {
     /// assert_eq!(z.poses.shape(), x.shape());
     /// ```
     pub fn denoise(&self, x: ArrayView2<'_, f64>) -> Result<Denoised> {
-        let method = match self {
-            Model::Pca { .. } => PreimageMethod::Seed(self.preimage_options()?),
+        let (method, opts) = match self {
+            Model::Pca { .. } => (Method::FixedPoint, self.preimage_options()?),
             _ => self.preimage_method()?,
         };
-        self.run(x, &method, self.n_jobs()?)
+        self.run(x, method, &opts, self.n_jobs()?)
     }
 
-    /// [`Model::denoise`] with the seed's fixed point and explicit settings and thread count
+    /// [`Model::denoise`] with the fixed point and explicit settings and thread count
     /// (ignored by PCA, except `n_jobs`).
     ///
     /// # Example
@@ -805,50 +784,50 @@ impl Model {
     /// use ndarray::array;
     /// let x = array![[0.0, 0.0], [1.0, 1.0], [2.0, 2.1], [3.0, 2.9]];
     /// let m = gkpca::Model::pca(gkpca::Pca::fit(x.view(), 1).unwrap());
-    /// let opts = gkpca::PreimageOptions::default();
+    /// let opts = gkpca::PreimageOptions::default().validate().unwrap();
     /// assert!(m.denoise_with(x.view(), &opts, Some(0)).is_err()); // n_jobs must be >= 1
     /// ```
     pub fn denoise_with(
         &self,
         x: ArrayView2<'_, f64>,
-        opts: &PreimageOptions,
+        opts: &Valid<PreimageOptions>,
         n_jobs: Option<usize>,
     ) -> Result<Denoised> {
-        self.run(x, &PreimageMethod::Seed(*opts), n_jobs)
+        self.run(x, Method::FixedPoint, opts, n_jobs)
     }
 
-    /// [`Model::denoise`] with an explicit plan and thread count.
+    /// [`Model::denoise`] with an explicit method, settings and thread count.
     ///
     /// # Example
     /// ```
-    /// use gkpca::model::PreimageMethod;
-    /// use gkpca::preimages::KwokTsangOptions;
-    /// use gkpca::{EigenSolver, KernelPca, KernelSpec, KpcaOptions, Model, PreimageOptions};
+    /// use gkpca::{EigenSolver, KernelPca, KernelSpec, KpcaOptions, Method, Model, PreimageOptions};
     /// use ndarray::array;
     /// let x = array![[0.0, 0.0], [1.0, 0.3], [2.0, 0.1], [3.0, 0.4], [4.0, 0.0]];
     /// let opts = KpcaOptions { n_components: 3, eigen_solver: EigenSolver::Dense };
     /// let k = KernelPca::fit(x.view(), KernelSpec::gaussian(1.5).unwrap(), opts).unwrap();
     /// let m = Model::kernel_pca(k, &opts, &PreimageOptions::default());
-    /// let plan = PreimageMethod::KwokTsang(KwokTsangOptions { n_neighbors: 3, n_components: None });
-    /// assert_eq!(m.denoise_method(x.view(), &plan, None).unwrap().poses.shape(), x.shape());
+    /// let o = PreimageOptions { n_neighbors: 3, ..Default::default() }.validate().unwrap();
+    /// let z = m.denoise_method(x.view(), Method::KwokTsang, &o, None).unwrap();
+    /// assert_eq!(z.poses.shape(), x.shape());
     /// ```
     ///
     /// # Errors
-    /// As [`Model::denoise`]; [`PreimageMethod::Learned`] on a model without a learned
-    /// pre-image.
+    /// As [`Model::denoise`]; [`Method::Learned`] on a model without a learned pre-image.
     pub fn denoise_method(
         &self,
         x: ArrayView2<'_, f64>,
-        method: &PreimageMethod,
+        method: Method,
+        opts: &Valid<PreimageOptions>,
         n_jobs: Option<usize>,
     ) -> Result<Denoised> {
-        self.run(x, method, n_jobs)
+        self.run(x, method, opts, n_jobs)
     }
 
     fn run(
         &self,
         x: ArrayView2<'_, f64>,
-        method: &PreimageMethod,
+        method: Method,
+        opts: &Valid<PreimageOptions>,
         n_jobs: Option<usize>,
     ) -> Result<Denoised> {
         check_matrix("x", x)?;
@@ -861,9 +840,9 @@ impl Model {
             });
         }
         let out = with_threads(n_jobs, || {
-            let coords = self.coordinates_for(method)?;
+            let coords = self.coordinates_for(method, opts)?;
             denoise_windowed(x, w, WINDOW_CHUNK, |rows| {
-                self.denoise_samples(rows, method, coords.as_ref())
+                self.denoise_samples(rows, method, opts, coords.as_ref())
             })
         })??;
         if let Some(i) = out.poses.iter().position(|v| !v.is_finite()) {
@@ -882,18 +861,18 @@ impl Model {
     }
 
     /// The basis coordinates the Kwok–Tsang pre-image or start needs (once per call).
-    fn coordinates_for(&self, method: &PreimageMethod) -> Result<Option<BasisCoordinates>> {
-        let needed = match method {
-            PreimageMethod::KwokTsang(_) => true,
-            PreimageMethod::FixedPoint(o) => o.start == Start::KwokTsang,
-            _ => false,
-        };
-        Ok(match (self, needed) {
-            (Model::KernelPca { model, .. }, true) => Some(BasisCoordinates::compute(model, None)?),
-            (Model::GreedyKpca { model, .. }, true) => {
-                Some(BasisCoordinates::compute(model, None)?)
-            }
-            _ => None,
+    fn coordinates_for(
+        &self,
+        method: Method,
+        opts: &PreimageOptions,
+    ) -> Result<Option<BasisCoordinates>> {
+        if !preimage::needs_coordinates(method, opts) {
+            return Ok(None);
+        }
+        Ok(match self {
+            Model::KernelPca { model, .. } => Some(BasisCoordinates::compute(model, None)?),
+            Model::GreedyKpca { model, .. } => Some(BasisCoordinates::compute(model, None)?),
+            Model::Pca { .. } => None,
         })
     }
 
@@ -901,48 +880,17 @@ impl Model {
     fn denoise_samples(
         &self,
         x: ArrayView2<'_, f64>,
-        method: &PreimageMethod,
+        method: Method,
+        opts: &Valid<PreimageOptions>,
         coords: Option<&BasisCoordinates>,
     ) -> Result<Denoised> {
-        fn kernel<P: preimages::Coordinates + Sync>(
-            model: &P,
-            learned: Option<&LearnedPreimage>,
-            x: ArrayView2<'_, f64>,
-            method: &PreimageMethod,
-            coords: Option<&BasisCoordinates>,
-        ) -> Result<Denoised> {
-            match method {
-                PreimageMethod::Seed(o) => preimage::denoise(model, x, o),
-                PreimageMethod::FixedPoint(o) => preimages::fixed_point(model, x, o, coords),
-                PreimageMethod::KwokTsang(o) => preimages::kwok_tsang(model, x, o, coords),
-                PreimageMethod::Learned => match learned {
-                    Some(l) => l.denoise(model, x),
-                    None => Err(GkpcaError::InvalidParameter {
-                        name: "preimage",
-                        reason: "\"learned\" needs a learned pre-image, and this model has none"
-                            .into(),
-                    }),
-                },
-            }
-        }
         match self {
-            Model::Pca { model, .. } => {
-                let poses = model.denoise(x)?;
-                let n = poses.nrows();
-                Ok(Denoised {
-                    poses,
-                    n_iter: vec![0; n],
-                    converged: vec![true; n],
-                    restarted: vec![false; n],
-                    flagged: vec![false; n],
-                    feature_distance: vec![0.0; n],
-                })
-            }
+            Model::Pca { model, .. } => Ok(Denoised::exact(model.denoise(x)?)),
             Model::KernelPca { model, learned, .. } => {
-                kernel(model, learned.as_ref(), x, method, coords)
+                preimage::denoise(model, x, method, opts, learned.as_ref(), coords)
             }
             Model::GreedyKpca { model, learned, .. } => {
-                kernel(model, learned.as_ref(), x, method, coords)
+                preimage::denoise(model, x, method, opts, learned.as_ref(), coords)
             }
         }
     }
@@ -1246,7 +1194,7 @@ impl Model {
             model.n_jobs()?;
             // Settings this crate does not know (another pre-image) are reported when
             // de-noising, not here: the model itself is valid.
-            model.seed_options()?;
+            model.iteration_params()?;
         }
         tiling?;
         Ok(model)
@@ -1631,20 +1579,6 @@ impl<'a> RawFile<'a> {
     }
 }
 
-/// How [`Model::denoise`] maps samples back to poses (Python's `preimage` and its settings).
-#[derive(Debug, Clone, Copy)]
-#[non_exhaustive]
-pub enum PreimageMethod {
-    /// The seed's fixed point ([`preimage::denoise`]; also PCA's exact reconstruction).
-    Seed(PreimageOptions),
-    /// The regularised fixed point or the Kwok–Tsang start ([`preimages::fixed_point`]).
-    FixedPoint(FixedPointOptions),
-    /// The Kwok–Tsang pre-image ([`preimages::kwok_tsang`]).
-    KwokTsang(KwokTsangOptions),
-    /// The learned pre-image stored with the model ([`LearnedPreimage::denoise`]).
-    Learned,
-}
-
 /// Windows de-noised per call of the sample de-noiser in [`denoise_windowed`] (Python's
 /// `gkpca._windows.WINDOW_CHUNK`; a multiple of the engine's batch of 128 rows).
 pub const WINDOW_CHUNK: usize = 4096;
@@ -1710,14 +1644,7 @@ where
     }
     let n_windows = n - window + 1;
     let mut out = Array2::<f64>::zeros((n, d));
-    let mut diag = Denoised {
-        poses: Array2::zeros((0, d)),
-        n_iter: Vec::with_capacity(n_windows),
-        converged: Vec::with_capacity(n_windows),
-        restarted: Vec::with_capacity(n_windows),
-        flagged: Vec::with_capacity(n_windows),
-        feature_distance: Vec::with_capacity(n_windows),
-    };
+    let mut diag = Denoised::with_capacity(n_windows, d);
     let mut s0 = 0;
     while s0 < n_windows {
         let s1 = n_windows.min(s0 + chunk);
@@ -1743,11 +1670,7 @@ where
             let mut dst = out.slice_mut(ndarray::s![s0 + j..s1 + j, ..]);
             dst += &z.poses.slice(ndarray::s![.., j * d..(j + 1) * d]);
         }
-        diag.n_iter.extend(z.n_iter);
-        diag.converged.extend(z.converged);
-        diag.restarted.extend(z.restarted);
-        diag.flagged.extend(z.flagged);
-        diag.feature_distance.extend(z.feature_distance);
+        diag.extend_diagnostics(z);
         s0 = s1;
     }
     for (t, mut row) in out.rows_mut().into_iter().enumerate() {
@@ -1879,7 +1802,7 @@ mod tests {
         m.params_mut().set("n_jobs", -1);
         assert_eq!(m.n_jobs().unwrap(), None);
         m.params_mut().set("init", "nearest");
-        assert_eq!(m.preimage_options().unwrap().init, PreimageInit::Nearest);
+        assert_eq!(m.preimage_options().unwrap().init, Start::Nearest);
     }
 }
 

@@ -2,6 +2,8 @@
 
 use std::sync::OnceLock;
 
+use ndarray::{Array2, ArrayView2};
+
 use crate::error::{GkpcaError, Result, invalid};
 
 /// The process that first ran [`with_threads`] with `None` (and so may have started rayon's
@@ -63,4 +65,18 @@ pub fn with_threads<T: Send>(n_jobs: Option<usize>, f: impl FnOnce() -> T + Send
             Ok(pool.install(f))
         }
     }
+}
+
+/// The rows of the parts one after the other (the results of parallel batches, in order).
+pub(crate) fn concat<'a>(
+    parts: impl Iterator<Item = ArrayView2<'a, f64>>,
+    ncols: usize,
+) -> Array2<f64> {
+    let mut data = Vec::new();
+    let mut rows = 0;
+    for p in parts {
+        rows += p.nrows();
+        data.extend(p.iter());
+    }
+    Array2::from_shape_vec((rows, ncols), data).expect("consistent parts")
 }

@@ -2,8 +2,7 @@
 
 use gkpca::kernel::{gram, kernel_block};
 use gkpca::{
-    EigenSolver, Kernel, KernelPca, KernelSpec, KpcaOptions, Pca, PreimageInit, PreimageOptions,
-    preimage,
+    EigenSolver, Kernel, KernelPca, KernelSpec, KpcaOptions, Pca, PreimageOptions, Start, preimage,
 };
 use ndarray::{Array1, Array2, Axis};
 use proptest::prelude::*;
@@ -174,7 +173,7 @@ proptest! {
         let model = KernelPca::fit(x.view(), spec, KpcaOptions { n_components: n.min(4), eigen_solver: EigenSolver::Dense }).unwrap();
         let noisy = x.mapv(|v| v + 0.05);
         let opts = PreimageOptions { max_iter: 2000, tol: 1e-12, ..Default::default() };
-        let out = preimage::denoise(&model, noisy.view(), &opts).unwrap();
+        let out = preimage::fixed_point::denoise(&model, noisy.view(), &opts.validate().unwrap(), None).unwrap();
         let gamma = model.gamma(noisy.view(), None).unwrap();
         for i in 0..n {
             prop_assert!(out.poses.row(i).iter().all(|v| v.is_finite()));
@@ -254,7 +253,13 @@ fn results_do_not_depend_on_thread_count() {
                 },
             )
             .unwrap();
-            let d = preimage::denoise(&m, noisy.view(), &PreimageOptions::default()).unwrap();
+            let d = preimage::fixed_point::denoise(
+                &m,
+                noisy.view(),
+                &PreimageOptions::default().validate().unwrap(),
+                None,
+            )
+            .unwrap();
             (m.alpha().to_owned(), d.poses, d.n_iter)
         })
         .unwrap()
@@ -286,7 +291,13 @@ fn linear_kernel_denoising_equals_pca() {
         },
     )
     .unwrap();
-    let z = preimage::denoise(&m, noisy.view(), &PreimageOptions::default()).unwrap();
+    let z = preimage::fixed_point::denoise(
+        &m,
+        noisy.view(),
+        &PreimageOptions::default().validate().unwrap(),
+        None,
+    )
+    .unwrap();
     let p = Pca::fit(x.view(), k)
         .unwrap()
         .denoise(noisy.view())
@@ -317,18 +328,21 @@ fn collapse_restarts_from_nearest_and_flags_when_hopeless() {
     )
     .unwrap();
     let far = ndarray::array![[1000.0, -1000.0], [0.05, 0.1]];
-    for init in [PreimageInit::Input, PreimageInit::Nearest] {
-        let out = preimage::denoise(
+    for init in [Start::Input, Start::Nearest] {
+        let out = preimage::fixed_point::denoise(
             &m,
             far.view(),
             &PreimageOptions {
                 init,
                 ..Default::default()
-            },
+            }
+            .validate()
+            .unwrap(),
+            None,
         )
         .unwrap();
         assert!(out.poses.iter().all(|v| v.is_finite()), "{:?}", out.poses);
-        if init == PreimageInit::Input {
+        if init == Start::Input {
             assert!(out.restarted[0], "the far pose must restart");
         }
         assert!(!out.flagged[1]);
@@ -408,21 +422,34 @@ fn bad_input_is_an_error_not_a_panic() {
         max_iter: 0,
         ..Default::default()
     };
-    assert!(preimage::denoise(&m, x.view(), &po).is_err());
+    assert!(po.validate().is_err());
     let po = PreimageOptions {
         tol: f64::NAN,
         ..Default::default()
     };
-    assert!(preimage::denoise(&m, x.view(), &po).is_err());
+    assert!(po.validate().is_err());
     let poly =
         KernelPca::fit(x.view(), KernelSpec::polynomial(2, 1.0, 1.0).unwrap(), opts).unwrap();
-    assert!(preimage::denoise(&poly, x.view(), &PreimageOptions::default()).is_err());
+    assert!(
+        preimage::fixed_point::denoise(
+            &poly,
+            x.view(),
+            &PreimageOptions::default().validate().unwrap(),
+            None
+        )
+        .is_err()
+    );
     // Constant data: no positive eigenvalue, no panic; de-noising returns the constant.
     let c = Array2::<f64>::from_elem((5, 2), 3.0);
     let mc = KernelPca::fit(c.view(), spec, opts).unwrap();
     assert_eq!(mc.n_components(), 0);
-    let z =
-        preimage::denoise(&mc, c.mapv(|v| v + 0.1).view(), &PreimageOptions::default()).unwrap();
+    let z = preimage::fixed_point::denoise(
+        &mc,
+        c.mapv(|v| v + 0.1).view(),
+        &PreimageOptions::default().validate().unwrap(),
+        None,
+    )
+    .unwrap();
     assert!(
         z.poses.iter().all(|v| (v - 3.0).abs() < 1e-6),
         "{:?}",

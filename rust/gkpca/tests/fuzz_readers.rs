@@ -17,7 +17,7 @@ use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::time::{Duration, Instant};
 
 use gkpca::greedy::{GreedyKpca, GreedyOptions};
-use gkpca::preimage_learned::{LearnedOptions, LearnedPreimage};
+use gkpca::preimage::{LearnedOptions, LearnedPreimage};
 use gkpca::{EigenSolver, GkpcaError, KernelPca, KernelSpec, KpcaOptions, Model, Pca};
 use gkpca::{PreimageOptions, npy};
 use ndarray::Array2;
@@ -42,7 +42,8 @@ fn model_seeds() -> Vec<Vec<u8>> {
     let g = KernelSpec::gaussian(1.0).unwrap();
     let pca = Model::pca(Pca::fit(x.view(), 2).unwrap());
     let kp = KernelPca::fit(x.view(), g, opts).unwrap();
-    let learned = LearnedPreimage::fit(&kp, &LearnedOptions::default()).unwrap();
+    let learned =
+        LearnedPreimage::fit(&kp, &LearnedOptions::default().validate().unwrap()).unwrap();
     let kpca = Model::kernel_pca(kp.clone(), &opts, &PreimageOptions::default());
     let mut with_learned = kpca.clone();
     with_learned.set_learned_preimage(Some(learned)).unwrap();

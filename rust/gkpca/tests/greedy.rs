@@ -135,8 +135,8 @@ fn subset_equals_kpca_trained_on_the_selected_frames() {
     let e2 = kp.feature_space_error(x.view(), None).unwrap();
     assert!((&e1 - &e2).mapv(f64::abs).iter().all(|&v| v < 1e-10));
     let o = PreimageOptions::default();
-    let d1 = preimage::denoise(&m, x.view(), &o).unwrap();
-    let d2 = preimage::denoise(&kp, x.view(), &o).unwrap();
+    let d1 = preimage::fixed_point::denoise(&m, x.view(), &o.validate().unwrap(), None).unwrap();
+    let d2 = preimage::fixed_point::denoise(&kp, x.view(), &o.validate().unwrap(), None).unwrap();
     assert!(max_abs(d1.poses.view(), d2.poses.view()) < 1e-8);
 }
 
@@ -176,8 +176,10 @@ fn nystrom_with_every_frame_reproduces_full_kpca() {
     let e2 = full.feature_space_error(probe.view(), None).unwrap();
     assert!((&e1 - &e2).mapv(f64::abs).iter().all(|&v| v < 1e-8));
     let o = PreimageOptions::default();
-    let d1 = preimage::denoise(&m, probe.view(), &o).unwrap();
-    let d2 = preimage::denoise(&full, probe.view(), &o).unwrap();
+    let d1 =
+        preimage::fixed_point::denoise(&m, probe.view(), &o.validate().unwrap(), None).unwrap();
+    let d2 =
+        preimage::fixed_point::denoise(&full, probe.view(), &o.validate().unwrap(), None).unwrap();
     assert!(max_abs(d1.poses.view(), d2.poses.view()) < 1e-6);
 }
 
@@ -331,7 +333,13 @@ fn deterministic_across_thread_counts() {
             pool.install(|| {
                 let m = GreedyKpca::fit(xt.view(), gauss(0.3), opts(8, basis, Some(mb))).unwrap();
                 let probe = xt.slice(ndarray::s![..100, ..]);
-                let d = preimage::denoise(&m, probe, &PreimageOptions::default()).unwrap();
+                let d = preimage::fixed_point::denoise(
+                    &m,
+                    probe,
+                    &PreimageOptions::default().validate().unwrap(),
+                    None,
+                )
+                .unwrap();
                 (
                     m.alpha().to_owned(),
                     m.selection().unwrap().clone(),

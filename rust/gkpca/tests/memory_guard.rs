@@ -2,7 +2,7 @@
 //! limit is global to this test binary).
 
 use gkpca::greedy::{GreedyKpca, GreedyOptions};
-use gkpca::preimage_learned::{LearnedOptions, LearnedPreimage};
+use gkpca::preimage::{LearnedOptions, LearnedPreimage};
 use gkpca::{EigenSolver, GkpcaError, KernelPca, KernelSpec, KpcaOptions, Pca};
 use ndarray::Array2;
 
@@ -58,7 +58,7 @@ fn every_square_allocation_is_checked_against_the_limit() {
     let r = GreedyKpca::fit(distinct.view(), narrow, g);
     assert!(r.is_err(), "greedy with a 300-frame basis under 0.5 MB");
     refused(
-        LearnedPreimage::fit(&fitted, &LearnedOptions::default()),
+        LearnedPreimage::fit(&fitted, &LearnedOptions::default().validate().unwrap()),
         &["learned pre-image", "300 x 300"],
     );
     // small problems still run under the limit

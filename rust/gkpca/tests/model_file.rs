@@ -8,8 +8,8 @@ use gkpca::greedy::{Basis, GreedyKpca, GreedyOptions};
 use gkpca::model::{FORMAT_VERSION, JsonValue, PREFIX_LEN, crc32, header_offset};
 use gkpca::select::{SelectOptions, Selection};
 use gkpca::{
-    EigenSolver, GkpcaError, KernelPca, KernelSpec, KpcaOptions, Model, Pca, PreimageInit,
-    PreimageOptions, npy, preimage,
+    EigenSolver, GkpcaError, KernelPca, KernelSpec, KpcaOptions, Model, Pca, PreimageOptions,
+    Start, npy, preimage,
 };
 use ndarray::Array2;
 
@@ -64,8 +64,8 @@ fn models() -> Vec<(&'static str, Model)> {
     let near = PreimageOptions {
         max_iter: 40,
         tol: 1e-5,
-        init: PreimageInit::Nearest,
-        n_components: None,
+        init: Start::Nearest,
+        ..Default::default()
     };
     let gopts = |basis, selection, seed| GreedyOptions {
         n_components: 5,
@@ -131,10 +131,15 @@ fn models() -> Vec<(&'static str, Model)> {
 /// The engine call the model stands for, made directly (not through `Model`).
 fn reference_denoise(m: &Model, x: &Array2<f64>) -> Array2<f64> {
     let opts = m.preimage_options().unwrap();
+    let fp = |model: &dyn gkpca::Projector| {
+        preimage::fixed_point::denoise(model, x.view(), &opts, None)
+            .unwrap()
+            .poses
+    };
     match m {
         Model::Pca { model, .. } => model.denoise(x.view()).unwrap(),
-        Model::KernelPca { model, .. } => preimage::denoise(model, x.view(), &opts).unwrap().poses,
-        Model::GreedyKpca { model, .. } => preimage::denoise(model, x.view(), &opts).unwrap().poses,
+        Model::KernelPca { model, .. } => fp(model),
+        Model::GreedyKpca { model, .. } => fp(model),
         _ => unreachable!("a new model kind needs a reference here"),
     }
 }
@@ -215,10 +220,7 @@ fn the_stored_settings_drive_denoise() {
     let all = models();
     let (_, m) = all.iter().find(|(n, _)| *n == "kpca_nearest").unwrap();
     let o = m.preimage_options().unwrap();
-    assert_eq!(
-        (o.max_iter, o.tol, o.init),
-        (40, 1e-5, PreimageInit::Nearest)
-    );
+    assert_eq!((o.max_iter, o.tol, o.init), (40, 1e-5, Start::Nearest));
     let d = m.denoise(noisy.view()).unwrap();
     assert!(d.n_iter.iter().all(|&n| n <= 40));
     // Other settings give another result: the stored ones are really used.
@@ -585,9 +587,7 @@ fn average(z: &Array2<f64>, n: usize, w: usize, d: usize) -> Array2<f64> {
 
 #[test]
 fn windows_and_every_preimage_round_trip_and_match_the_engine() {
-    use gkpca::model::PreimageMethod;
-    use gkpca::preimage_learned::{LearnedOptions, LearnedPreimage};
-    use gkpca::preimages::{self, FixedPointOptions, KwokTsangOptions, Start};
+    use gkpca::preimage::{self, LearnedOptions, LearnedPreimage, Start};
     let x = poses(60, 2, 0.0);
     let noisy = poses(40, 3, 0.15);
     let gauss = KernelSpec::gaussian(1.2).unwrap();
@@ -599,27 +599,32 @@ fn windows_and_every_preimage_round_trip_and_match_the_engine() {
         let xw = stack(&x, w);
         let nw = stack(&noisy, w);
         let kp = KernelPca::fit(xw.view(), gauss, kopts).unwrap();
-        let kt = KwokTsangOptions {
+        let kt = PreimageOptions {
             n_neighbors: 7,
-            n_components: None,
-        };
-        let fp = FixedPointOptions {
-            start: Start::KwokTsang,
+            ..Default::default()
+        }
+        .validate()
+        .unwrap();
+        let fp = PreimageOptions {
+            init: Start::KwokTsang,
             lambda: 0.05,
             n_neighbors: 7,
             ..Default::default()
-        };
-        let learned = LearnedPreimage::fit(&kp, &LearnedOptions::default()).unwrap();
+        }
+        .validate()
+        .unwrap();
+        let learned =
+            LearnedPreimage::fit(&kp, &LearnedOptions::default().validate().unwrap()).unwrap();
         let cases: Vec<(&str, Array2<f64>)> = vec![
             (
                 "kwok-tsang",
-                preimages::kwok_tsang(&kp, nw.view(), &kt, None)
+                preimage::kwok_tsang::denoise(&kp, nw.view(), &kt, None)
                     .unwrap()
                     .poses,
             ),
             (
                 "fixed-point",
-                preimages::fixed_point(&kp, nw.view(), &fp, None)
+                preimage::fixed_point::denoise(&kp, nw.view(), &fp, None)
                     .unwrap()
                     .poses,
             ),
@@ -652,12 +657,12 @@ fn windows_and_every_preimage_round_trip_and_match_the_engine() {
             assert!(err < 1e-12, "{name} w={w}: {err}");
             assert_eq!(got.n_iter.len(), noisy.nrows() - w + 1);
             // the explicit plan gives the same
-            let plan = back.preimage_method().unwrap();
-            let again = back.denoise_method(noisy.view(), &plan, None).unwrap();
+            let (method, opts) = back.preimage_method().unwrap();
+            let again = back
+                .denoise_method(noisy.view(), method, &opts, None)
+                .unwrap();
             assert_eq!(again.poses, got.poses);
-            if name == "learned" {
-                assert!(matches!(plan, PreimageMethod::Learned));
-            }
+            assert_eq!(method.name(), name);
         }
     }
     // PCA with a window, and too short a motion
@@ -725,14 +730,15 @@ fn overlapping_or_gapped_sections_are_refused() {
 /// instead of silently becoming a fixed-point model.
 #[test]
 fn learned_preimage_needs_its_parameter() {
-    use gkpca::preimage_learned::{LearnedOptions, LearnedPreimage};
+    use gkpca::preimage::{LearnedOptions, LearnedPreimage};
     let x = poses(120, 2, 0.02);
     let opts = KpcaOptions {
         n_components: 5,
         eigen_solver: EigenSolver::Dense,
     };
     let kp = KernelPca::fit(x.view(), KernelSpec::gaussian(0.9).unwrap(), opts).unwrap();
-    let learned = LearnedPreimage::fit(&kp, &LearnedOptions::default()).unwrap();
+    let learned =
+        LearnedPreimage::fit(&kp, &LearnedOptions::default().validate().unwrap()).unwrap();
     let mut m = Model::kernel_pca(kp, &opts, &PreimageOptions::default());
     m.set_learned_preimage(Some(learned)).unwrap();
     let blob = m.to_bytes().unwrap();

@@ -15,7 +15,7 @@
 //! # Example
 //! ```
 //! use gkpca::{EigenSolver, KernelPca, KernelSpec, KpcaOptions};
-//! use gkpca::preimage_learned::{LearnedOptions, LearnedPreimage};
+//! use gkpca::preimage::learned::{LearnedOptions, LearnedPreimage};
 //! use ndarray::Array2;
 //! let x = Array2::from_shape_fn((80, 2), |(i, j)| {
 //!     let t = i as f64 / 12.0;
@@ -23,7 +23,8 @@
 //! });
 //! let opts = KpcaOptions { n_components: 8, eigen_solver: EigenSolver::Dense };
 //! let m = KernelPca::fit(x.view(), KernelSpec::gaussian(0.7).unwrap(), opts).unwrap();
-//! let l = LearnedPreimage::fit(&m, &LearnedOptions { alpha: 1e-6, ..Default::default() }).unwrap();
+//! let o = LearnedOptions { alpha: 1e-6, ..Default::default() }.validate().unwrap();
+//! let l = LearnedPreimage::fit(&m, &o).unwrap();
 //! let d = l.denoise(&m, x.view()).unwrap();
 //! let err = (&d.poses - &x).mapv(f64::abs).fold(0.0f64, |a, &b| a.max(b));
 //! assert!(err < 1e-2);
@@ -39,10 +40,11 @@ use ndarray::{Array1, Array2, ArrayView1, ArrayView2, Axis};
 
 use crate::error::{GkpcaError, Result, invalid};
 use crate::kernel::{self, KernelSpec, Rows};
-use crate::preimage::Denoised;
-use crate::preimages::{
-    BasisCoordinates, BatchOut, Coordinates, batches, check_input, feature_distances,
+use crate::preimage::common::{
+    BatchOut, Denoised, Projector, batches, check_input, feature_distances,
 };
+use crate::preimage::coordinates::BasisCoordinates;
+use crate::preimage::options::Valid;
 use crate::validate::check_matrix;
 
 /// Rows sampled (evenly spaced) to estimate the median distance between coordinates.
@@ -56,10 +58,10 @@ pub const SIGMA_FACTOR: f64 = 2.0;
 ///
 /// # Example
 /// ```
-/// let o = gkpca::preimage_learned::LearnedOptions { alpha: 0.0, ..Default::default() };
+/// let o = gkpca::preimage::learned::LearnedOptions { alpha: 0.0, ..Default::default() };
 /// assert!(o.validate().is_err());
 /// ```
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct LearnedOptions {
     /// Width `s` of the regression's Gaussian kernel on the coordinates (`None`:
     /// [`SIGMA_FACTOR`] times the median distance between the training coordinates).
@@ -82,7 +84,10 @@ impl Default for LearnedOptions {
 
 impl LearnedOptions {
     /// Checks `sigma > 0` (if given) and `alpha > 0`, finite.
-    pub fn validate(&self) -> Result<()> {
+    ///
+    /// # Errors
+    /// An `InvalidParameter` naming `preimage_sigma` or `preimage_alpha`.
+    pub fn validate(&self) -> Result<Valid<LearnedOptions>> {
         if let Some(s) = self.sigma {
             KernelSpec::gaussian(s).map_err(|_| {
                 invalid("preimage_sigma", format!("must be finite and > 0, got {s}"))
@@ -94,7 +99,7 @@ impl LearnedOptions {
                 format!("must be finite and > 0, got {}", self.alpha),
             ));
         }
-        Ok(())
+        Ok(Valid::checked(*self))
     }
 }
 
@@ -115,27 +120,36 @@ impl LearnedPreimage {
     /// # Errors
     /// Invalid options, too many axes, a polynomial kernel, or a regression matrix that is not
     /// positive definite (raise `alpha`).
-    pub fn fit<P: Coordinates + ?Sized>(model: &P, opts: &LearnedOptions) -> Result<Self> {
-        opts.validate()?;
-        let coords = BasisCoordinates::compute(model, opts.n_components)?;
-        Self::fit_coords(model, &coords, opts)
+    pub fn fit<P: Projector + ?Sized>(model: &P, opts: &Valid<LearnedOptions>) -> Result<Self> {
+        Self::fit_coords(model, None, opts)
     }
 
-    /// [`LearnedPreimage::fit`] from basis coordinates computed before.
-    pub fn fit_coords<P: Coordinates + ?Sized>(
+    /// [`LearnedPreimage::fit`] from basis coordinates computed before (`None`: computed
+    /// here).
+    ///
+    /// # Errors
+    /// As [`LearnedPreimage::fit`]; coordinates of another model or with other axes than
+    /// `opts.n_components`.
+    ///
+    /// # Example
+    /// ```
+    /// use gkpca::{EigenSolver, KernelPca, KernelSpec, KpcaOptions};
+    /// use gkpca::preimage::{BasisCoordinates, learned::{LearnedOptions, LearnedPreimage}};
+    /// use ndarray::array;
+    /// let x = array![[0.0], [1.0], [3.0], [4.0]];
+    /// let opts = KpcaOptions { n_components: 2, eigen_solver: EigenSolver::Dense };
+    /// let m = KernelPca::fit(x.view(), KernelSpec::gaussian(1.5).unwrap(), opts).unwrap();
+    /// let c = BasisCoordinates::compute(&m, None).unwrap();
+    /// let o = LearnedOptions::default().validate().unwrap();
+    /// let l = LearnedPreimage::fit_coords(&m, Some(&c), &o).unwrap();
+    /// assert_eq!(l.n_components(), 2);
+    /// ```
+    pub fn fit_coords<P: Projector + ?Sized>(
         model: &P,
-        coords: &BasisCoordinates,
-        opts: &LearnedOptions,
+        coords: Option<&BasisCoordinates>,
+        opts: &Valid<LearnedOptions>,
     ) -> Result<Self> {
-        opts.validate()?;
         let basis = model.basis();
-        if coords.beta.nrows() != basis.nrows() {
-            return Err(GkpcaError::ShapeMismatch {
-                what: "basis coordinates",
-                expected: format!("({}, k)", basis.nrows()),
-                got: format!("{:?}", coords.beta.shape()),
-            });
-        }
         let nb = basis.nrows();
         crate::memory::check(
             "preimage",
@@ -143,6 +157,7 @@ impl LearnedPreimage {
             crate::memory::f64s(nb, nb, 2.5),
             crate::memory::KPCA_HINT,
         )?;
+        let coords = BasisCoordinates::for_model(model, coords, opts.n_components)?;
         let beta = coords.beta.clone();
         let sigma = match opts.sigma {
             Some(s) => s,
@@ -208,7 +223,7 @@ impl LearnedPreimage {
     ///
     /// # Example
     /// ```
-    /// use gkpca::preimage_learned::LearnedPreimage;
+    /// use gkpca::preimage::learned::LearnedPreimage;
     /// use ndarray::array;
     /// let l = LearnedPreimage::from_parts(array![[0.0], [1.0]], array![[1.0, 0.0], [0.0, 1.0]],
     ///     array![0.5, 0.5], 1.0, 1e-3).unwrap();
@@ -295,7 +310,7 @@ impl LearnedPreimage {
     ///
     /// # Example
     /// ```
-    /// use gkpca::preimage_learned::LearnedPreimage;
+    /// use gkpca::preimage::learned::LearnedPreimage;
     /// use ndarray::array;
     /// let l = LearnedPreimage::from_parts(
     ///     array![[0.0], [1.0]], array![[1.0, 0.0], [0.0, 1.0]], array![0.0, 0.0], 1.0, 1e-3,
@@ -350,7 +365,7 @@ impl LearnedPreimage {
     /// # Errors
     /// Feature count unlike fit's, non-finite input, a model with fewer axes or another pose
     /// size than the regression was learned with, or a polynomial kernel.
-    pub fn denoise<P: Coordinates + ?Sized>(
+    pub fn denoise<P: Projector + ?Sized>(
         &self,
         model: &P,
         x: ArrayView2<'_, f64>,
@@ -368,8 +383,7 @@ impl LearnedPreimage {
                 got: format!("{k} axes, {} values", self.mean.len()),
             });
         }
-        let x = x.as_standard_layout();
-        Ok(batches(x.view(), |xb, sb| {
+        Ok(batches(x, |xb, sb| {
             let (e, beta) = model.expand_coords(xb, sb, k);
             let z = self.predict_unchecked(beta.view());
             let fd = feature_distances(model, &z, &e);
@@ -396,7 +410,7 @@ fn rows_of<'a, S: ndarray::Data<Elem = f64>>(
 /// # Example
 /// ```
 /// use ndarray::array;
-/// assert_eq!(gkpca::preimage_learned::median_distance(array![[0.0], [1.0], [3.0]].view()), 2.0);
+/// assert_eq!(gkpca::preimage::learned::median_distance(array![[0.0], [1.0], [3.0]].view()), 2.0);
 /// ```
 pub fn median_distance(x: ArrayView2<'_, f64>) -> f64 {
     let n = x.nrows();
@@ -467,7 +481,7 @@ mod tests {
             alpha: 0.1,
             n_components: None,
         };
-        let l = LearnedPreimage::fit(&m, &opts).unwrap();
+        let l = LearnedPreimage::fit(&m, &opts.validate().unwrap()).unwrap();
         // (K + αI) W = X - x̄ holds
         let kern = KernelSpec::gaussian(0.4).unwrap();
         let k = kernel::kernel_block(&kern, l.beta(), l.beta()).unwrap();
@@ -508,7 +522,7 @@ mod tests {
             },
         )
         .unwrap();
-        let l = LearnedPreimage::fit(&g, &LearnedOptions::default()).unwrap();
+        let l = LearnedPreimage::fit(&g, &LearnedOptions::default().validate().unwrap()).unwrap();
         assert_eq!(l.beta().nrows(), g.n_basis());
         let d = l.denoise(&g, x.view()).unwrap();
         assert!(d.poses.iter().all(|v| v.is_finite()));
@@ -537,11 +551,11 @@ mod tests {
                 ..Default::default()
             },
         ] {
-            let e = LearnedPreimage::fit(&m, &o).unwrap_err();
+            let e = o.validate().unwrap_err();
             assert!(e.is_input_error(), "{e}");
             assert!(e.to_string().contains("preimage_"), "{e}");
         }
-        let l = LearnedPreimage::fit(&m, &LearnedOptions::default()).unwrap();
+        let l = LearnedPreimage::fit(&m, &LearnedOptions::default().validate().unwrap()).unwrap();
         let other = KernelPca::fit(
             wave(20).slice(ndarray::s![.., ..2]),
             KernelSpec::gaussian(1.0).unwrap(),

@@ -45,6 +45,7 @@ lint: $(STAMP)
 	$(VENV)/bin/ruff check python tests bench
 	$(VENV)/bin/ruff format --check python tests bench
 	$(VPY) -m mypy.stubtest gkpca._core
+	$(VPY) tools/module_graph.py
 
 test: build test-rust test-python lint
 

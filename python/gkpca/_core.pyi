@@ -1,5 +1,6 @@
 """Type stubs of the Rust extension ``gkpca._core`` (engine bindings)."""
 
+from collections.abc import Callable
 from typing import Any, final
 
 import numpy as np
@@ -31,6 +32,13 @@ __all__ = [
     "select_count_limit",
     "SHARD_CHUNK",
     "RANK_RTOL",
+    "preimage_methods",
+    "preimage_starts",
+    "WINDOW_CHUNK",
+    "DEFAULT_COMPONENTS",
+    "stack_windows",
+    "window_counts",
+    "denoise_windowed",
 ]
 
 class InputError(ValueError): ...
@@ -162,6 +170,19 @@ def preimage_starts() -> list[str]:
     """The fixed point's starts' names, as the engine parses them (``init``)."""
     ...
 
+# ---- temporal windows (rust/gkpca-python/src/windows.rs) -----------------------------------
+WINDOW_CHUNK: int
+DEFAULT_COMPONENTS: int
+
+def stack_windows(a: _F64, window: int) -> _F64: ...
+def window_counts(n: int, window: int) -> _F64: ...
+def denoise_windowed(
+    a: _F64,
+    window: int,
+    denoise_rows: Callable[[_F64], tuple[_F64, Any]],
+    chunk: int,
+) -> tuple[_F64, list[Any]]: ...
+
 # ---- greedy KPCA (rust/gkpca-python/src/greedy.rs) ------------------------------------------
 _I64 = NDArray[np.int64]
 
@@ -190,7 +211,7 @@ class GreedyKpcaModel:
     def fit(
         x: _F64,
         n_components: int | None = None,
-        default_components: int = 32,
+        default_components: int | None = None,
         basis: str = "subset",
         kernel: str = "gaussian",
         sigma: float = 1.0,
@@ -215,7 +236,7 @@ class GreedyKpcaModel:
         residual_max: _F64,
         stop: str,
         n_components: int | None,
-        default_components: int,
+        default_components: int | None = None,
         kernel: str = "gaussian",
         sigma: float = 1.0,
         degree: int = 3,

@@ -10,6 +10,9 @@ De-noising runs over chunks of at most :data:`WINDOW_CHUNK` windows, carrying th
 frames of overlap, so a long motion never has all its windows in memory; the chunk size is a
 multiple of the engine's batch of 128 rows and the overlaps are summed in window order, so the
 result does not depend on it.
+
+The windowing itself is the engine's (``gkpca::model::{stack_windows, window_counts,
+denoise_windowed}`` through ``_core``); this module checks the Python-side arguments.
 """
 
 from __future__ import annotations
@@ -20,11 +23,12 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from . import _core
 from ._base import check_int
 from .exceptions import InputError
 
 #: Windows de-noised per engine call (a multiple of the engine's batch of 128 rows).
-WINDOW_CHUNK = 4096
+WINDOW_CHUNK: int = _core.WINDOW_CHUNK
 
 
 def check_window(window: Any) -> int:
@@ -69,11 +73,7 @@ def stack_windows(A: NDArray[np.float64], window: int) -> NDArray[np.float64]:
            [2., 3., 4., 5.],
            [4., 5., 6., 7.]])
     """
-    n, d = A.shape
-    if window == 1:
-        return np.ascontiguousarray(A)
-    view = np.lib.stride_tricks.sliding_window_view(A, window, axis=0)  # (n-w+1, d, w)
-    return np.ascontiguousarray(view.transpose(0, 2, 1)).reshape(n - window + 1, window * d)
+    return _core.stack_windows(np.ascontiguousarray(A, dtype=np.float64), window)
 
 
 def window_counts(n: int, window: int) -> NDArray[np.float64]:
@@ -84,9 +84,7 @@ def window_counts(n: int, window: int) -> NDArray[np.float64]:
     >>> window_counts(5, 3)
     array([1., 2., 3., 2., 1.])
     """
-    t = np.arange(n)
-    last = n - window
-    return (np.minimum(t, last) - np.maximum(0, t - window + 1) + 1).astype(np.float64)
+    return _core.window_counts(n, window)
 
 
 def denoise_windowed(
@@ -110,20 +108,14 @@ def denoise_windowed(
     >>> bool(np.allclose(Z, A))
     True
     """
-    n, d = A.shape
     check_length(A, window)
     size = WINDOW_CHUNK if chunk is None else check_int(chunk, "chunk", 1)
-    n_windows = n - window + 1
-    out = np.zeros((n, d))
-    infos = []
-    for s0 in range(0, n_windows, size):
-        s1 = min(n_windows, s0 + size)
-        W = stack_windows(A[s0 : s1 + window - 1], window)
+
+    def rows(W: NDArray[np.float64]) -> tuple[NDArray[np.float64], Any]:
         Z, info = denoise_rows(W)
-        Z = np.asarray(Z).reshape(s1 - s0, window, d)
-        infos.append(info)
-        # offsets from the last to the first: every frame sums its windows in window order
-        for j in range(window - 1, -1, -1):
-            out[s0 + j : s1 + j] += Z[:, j]
-    out /= window_counts(n, window)[:, None]
-    return out, infos
+        return np.ascontiguousarray(np.asarray(Z, dtype=np.float64).reshape(W.shape)), info
+
+    out, infos = _core.denoise_windowed(
+        np.ascontiguousarray(A, dtype=np.float64), window, rows, size
+    )
+    return out, list(infos)

@@ -95,13 +95,13 @@ kernel_model_pymethods!(PyGreedyKpca, {
     /// Selects basis frames among the rows of `x` and fits the axes. `n_components=None`
     /// keeps `min(default_components, M)` axes.
     #[staticmethod]
-    #[pyo3(signature = (x, n_components=None, default_components=32, basis="subset", kernel="gaussian", sigma=1.0, degree=3, gamma=1.0, coef0=1.0, selection="greedy", lookahead=10, n_basis=None, fraction=None, tol=None, tol_mean=None, seed=0, eigen_solver="auto", n_jobs=None))]
+    #[pyo3(signature = (x, n_components=None, default_components=None, basis="subset", kernel="gaussian", sigma=1.0, degree=3, gamma=1.0, coef0=1.0, selection="greedy", lookahead=10, n_basis=None, fraction=None, tol=None, tol_mean=None, seed=0, eigen_solver="auto", n_jobs=None))]
     #[allow(clippy::too_many_arguments)]
     fn fit(
         py: Python<'_>,
         x: PyReadonlyArray2<'_, f64>,
         n_components: Option<usize>,
-        default_components: usize,
+        default_components: Option<usize>,
         basis: &str,
         kernel: &str,
         sigma: f64,
@@ -125,7 +125,7 @@ kernel_model_pymethods!(PyGreedyKpca, {
         let x = owned2(&x);
         let inner = compute(py, n_jobs, || {
             let sel = select(x.view(), &spec, &opts)?;
-            let k = n_components.unwrap_or(default_components.min(sel.indices.len()).max(1));
+            let k = n_components.unwrap_or_else(|| defaults(default_components, sel.indices.len()));
             GreedyKpca::from_selection(x.view(), spec, sel, basis, k, solver)
         })?;
         Ok(PyGreedyKpca { inner })
@@ -134,7 +134,7 @@ kernel_model_pymethods!(PyGreedyKpca, {
     /// Fits the subset basis on frames selected elsewhere (the distributed selection): the
     /// basis frames in selection order and their selection record.
     #[staticmethod]
-    #[pyo3(signature = (x_basis, indices, residual_mean, residual_max, stop, n_components, default_components, kernel="gaussian", sigma=1.0, degree=3, gamma=1.0, coef0=1.0, eigen_solver="auto", n_jobs=None))]
+    #[pyo3(signature = (x_basis, indices, residual_mean, residual_max, stop, n_components, default_components=None, kernel="gaussian", sigma=1.0, degree=3, gamma=1.0, coef0=1.0, eigen_solver="auto", n_jobs=None))]
     #[allow(clippy::too_many_arguments)]
     fn fit_subset(
         py: Python<'_>,
@@ -144,7 +144,7 @@ kernel_model_pymethods!(PyGreedyKpca, {
         residual_max: PyReadonlyArray1<'_, f64>,
         stop: &str,
         n_components: Option<usize>,
-        default_components: usize,
+        default_components: Option<usize>,
         kernel: &str,
         sigma: f64,
         degree: u32,
@@ -167,7 +167,7 @@ kernel_model_pymethods!(PyGreedyKpca, {
         };
         let xb = owned2(&x_basis);
         let m = xb.nrows();
-        let k = n_components.unwrap_or(default_components.min(m).max(1));
+        let k = n_components.unwrap_or_else(|| defaults(default_components, m));
         let inner = compute(py, n_jobs, move || {
             GreedyKpca::from_subset(xb.view(), spec, record, k, solver)
         })?;
@@ -270,7 +270,17 @@ kernel_model_pymethods!(PyGreedyKpca, {
 });
 
 /// Adds the greedy KPCA functions and classes to the module.
+/// The axes kept for `n_components=None` among `m` basis frames: the engine's default
+/// (`gkpca::kpca::default_components`), or `min(default, m)` for an explicit `default`.
+fn defaults(default: Option<usize>, m: usize) -> usize {
+    match default {
+        Some(d) => d.min(m).max(1),
+        None => gkpca::kpca::default_components(m),
+    }
+}
+
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add("DEFAULT_COMPONENTS", gkpca::kpca::DEFAULT_COMPONENTS)?;
     m.add_class::<PyGreedyKpca>()?;
     m.add_function(wrap_pyfunction!(greedy_select, m)?)?;
     m.add_function(wrap_pyfunction!(select_count_limit, m)?)?;

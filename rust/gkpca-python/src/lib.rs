@@ -17,6 +17,7 @@ mod greedy;
 mod preimages;
 mod shard;
 mod temporal;
+mod windows;
 
 pyo3::create_exception!(
     _core,
@@ -459,5 +460,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     preimages::register(m)?;
     temporal::register(m)?;
     shard::register(m)?;
+    windows::register(m)?;
     Ok(())
 }

@@ -90,10 +90,11 @@ pub struct GreedyOptions {
 }
 
 impl Default for GreedyOptions {
-    /// 10 axes, subset basis, the default selection (greedy, 30%), automatic eigensolver.
+    /// [`DEFAULT_COMPONENTS`](crate::kpca::DEFAULT_COMPONENTS) axes (Python's default too),
+    /// subset basis, the default selection (greedy, 30%), automatic eigensolver.
     fn default() -> Self {
         GreedyOptions {
-            n_components: 10,
+            n_components: crate::kpca::DEFAULT_COMPONENTS,
             basis: Basis::Subset,
             select: SelectOptions::default(),
             eigen_solver: EigenSolver::Auto,

@@ -15,6 +15,22 @@ use crate::validate::{check_features, check_matrix};
 /// Relative threshold below which an eigenvalue of the centred kernel matrix counts as zero.
 pub const EIGEN_RTOL: f64 = 1e-10;
 
+/// Principal axes kept when none are asked for (Python's `n_components=None`):
+/// [`default_components`] of the most there can be.
+pub const DEFAULT_COMPONENTS: usize = 32;
+
+/// The default number of axes for a model with at most `max` of them:
+/// `min(DEFAULT_COMPONENTS, max)`, at least 1.
+///
+/// # Example
+/// ```
+/// assert_eq!(gkpca::kpca::default_components(10), 10);
+/// assert_eq!(gkpca::kpca::default_components(1000), gkpca::kpca::DEFAULT_COMPONENTS);
+/// ```
+pub fn default_components(max: usize) -> usize {
+    DEFAULT_COMPONENTS.min(max).max(1)
+}
+
 /// Options of [`KernelPca::fit`].
 ///
 /// # Example

@@ -1617,12 +1617,8 @@ pub fn denoise_windowed<F>(
 where
     F: FnMut(ArrayView2<'_, f64>) -> Result<Denoised>,
 {
-    if window == 0 {
-        return Err(GkpcaError::InvalidParameter {
-            name: "window",
-            reason: "must be >= 1, got 0".into(),
-        });
-    }
+    let (n, d) = x.dim();
+    check_window(n, window)?;
     if chunk == 0 {
         return Err(GkpcaError::InvalidParameter {
             name: "chunk",
@@ -1632,16 +1628,6 @@ where
     if window == 1 {
         return denoise_rows(x);
     }
-    let (n, d) = x.dim();
-    if n < window {
-        return Err(GkpcaError::InvalidParameter {
-            name: "window",
-            reason: format!(
-                "x has {n} frames, fewer than window={window}; a motion needs at least window \
-                 frames"
-            ),
-        });
-    }
     let n_windows = n - window + 1;
     let mut out = Array2::<f64>::zeros((n, d));
     let mut diag = Denoised::with_capacity(n_windows, d);
@@ -1649,14 +1635,7 @@ where
     while s0 < n_windows {
         let s1 = n_windows.min(s0 + chunk);
         let m = s1 - s0;
-        let mut w = Array2::<f64>::zeros((m, window * d));
-        for i in 0..m {
-            let mut row = w.row_mut(i);
-            for j in 0..window {
-                row.slice_mut(ndarray::s![j * d..(j + 1) * d])
-                    .assign(&x.row(s0 + i + j));
-            }
-        }
+        let w = stack_windows(x.slice(ndarray::s![s0..s1 + window - 1, ..]), window)?;
         let z = denoise_rows(w.view())?;
         if z.poses.dim() != (m, window * d) {
             return Err(GkpcaError::ShapeMismatch {
@@ -1673,13 +1652,74 @@ where
         diag.extend_diagnostics(z);
         s0 = s1;
     }
-    for (t, mut row) in out.rows_mut().into_iter().enumerate() {
-        let last = n - window;
-        let count = (t.min(last) - t.saturating_sub(window - 1) + 1) as f64;
+    for (mut row, count) in out.rows_mut().into_iter().zip(window_counts(n, window)?) {
         row.mapv_inplace(|v| v / count);
     }
     diag.poses = out;
     Ok(diag)
+}
+
+/// The `n - w + 1` windows of `w` consecutive frames of `x` (`n × d`), one per row (`w·d`
+/// values, frame by frame).
+///
+/// # Errors
+/// `window` 0 or more than the frames of `x`.
+///
+/// # Example
+/// ```
+/// use ndarray::array;
+/// let w = gkpca::model::stack_windows(array![[0.0, 1.0], [2.0, 3.0], [4.0, 5.0]].view(), 2);
+/// assert_eq!(w.unwrap(), array![[0.0, 1.0, 2.0, 3.0], [2.0, 3.0, 4.0, 5.0]]);
+/// ```
+pub fn stack_windows(x: ArrayView2<'_, f64>, window: usize) -> Result<Array2<f64>> {
+    let (n, d) = x.dim();
+    check_window(n, window)?;
+    let m = n - window + 1;
+    let mut w = Array2::<f64>::zeros((m, window * d));
+    for i in 0..m {
+        let mut row = w.row_mut(i);
+        for j in 0..window {
+            row.slice_mut(ndarray::s![j * d..(j + 1) * d])
+                .assign(&x.row(i + j));
+        }
+    }
+    Ok(w)
+}
+
+/// How many of the `n - w + 1` windows of `w` frames contain each of the `n` frames.
+///
+/// # Errors
+/// `window` 0 or more than `n`.
+///
+/// # Example
+/// ```
+/// assert_eq!(gkpca::model::window_counts(5, 3).unwrap(), vec![1.0, 2.0, 3.0, 2.0, 1.0]);
+/// ```
+pub fn window_counts(n: usize, window: usize) -> Result<Vec<f64>> {
+    check_window(n, window)?;
+    let last = n - window;
+    Ok((0..n)
+        .map(|t| (t.min(last) - t.saturating_sub(window - 1) + 1) as f64)
+        .collect())
+}
+
+fn check_window(n: usize, window: usize) -> Result<()> {
+    if window == 0 {
+        return Err(GkpcaError::InvalidParameter {
+            name: "window",
+            reason: "must be >= 1, got 0".into(),
+        });
+    }
+    if n < window {
+        return Err(GkpcaError::InvalidParameter {
+            name: "window",
+            reason: format!(
+                "x has {n} frames, fewer than window={window}; a motion needs at least window \
+                 frames"
+            ),
+        });
+    }
+    Ok(())
 }
 
 /// Writes `data` to `path` through a new temporary file in the same folder and a rename, so

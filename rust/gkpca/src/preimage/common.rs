@@ -52,6 +52,20 @@ impl Denoised {
         }
     }
 
+    /// A non-iterative pre-image: 0 iterations, converged, never restarted; `flagged` and the
+    /// feature distances as given.
+    pub(crate) fn non_iterative(
+        poses: Array2<f64>,
+        flagged: Vec<bool>,
+        feature_distance: Vec<f64>,
+    ) -> Denoised {
+        Denoised {
+            flagged,
+            feature_distance,
+            ..Denoised::exact(poses)
+        }
+    }
+
     /// Appends the diagnostics of `other` (its poses are not used).
     pub(crate) fn extend_diagnostics(&mut self, other: Denoised) {
         self.n_iter.extend(other.n_iter);
@@ -246,45 +260,13 @@ pub(crate) fn check_input<P: Projector + ?Sized>(model: &P, x: ArrayView2<'_, f6
     Ok(())
 }
 
-/// Per-batch output, merged into a [`Denoised`] by [`batches`].
-pub(crate) struct BatchOut {
-    pub poses: Array2<f64>,
-    pub n_iter: Vec<usize>,
-    pub converged: Vec<bool>,
-    pub restarted: Vec<bool>,
-    pub flagged: Vec<bool>,
-    pub feature_distance: Vec<f64>,
-}
-
-impl BatchOut {
-    /// A non-iterative batch: 0 iterations, converged, never restarted.
-    pub(crate) fn exact(
-        poses: Array2<f64>,
-        flagged: Vec<bool>,
-        feature_distance: Vec<f64>,
-    ) -> Self {
-        let b = poses.nrows();
-        BatchOut {
-            poses,
-            n_iter: vec![0; b],
-            converged: vec![true; b],
-            restarted: vec![false; b],
-            flagged,
-            feature_distance,
-        }
-    }
-}
-
-fn assemble(parts: Vec<BatchOut>, d: usize) -> Denoised {
+/// The parts of [`batches`]' output, in order, as one.
+fn assemble(parts: Vec<Denoised>, d: usize) -> Denoised {
     let poses = concat(parts.iter().map(|p| p.poses.view()), d);
     let mut out = Denoised::with_capacity(poses.nrows(), d);
     out.poses = poses;
     for p in parts {
-        out.n_iter.extend(p.n_iter);
-        out.converged.extend(p.converged);
-        out.restarted.extend(p.restarted);
-        out.flagged.extend(p.flagged);
-        out.feature_distance.extend(p.feature_distance);
+        out.extend_diagnostics(p);
     }
     out
 }
@@ -296,13 +278,13 @@ const POSE_BATCH: usize = 128;
 /// depend on the thread count.
 pub(crate) fn batches<F>(x: ArrayView2<'_, f64>, f: F) -> Denoised
 where
-    F: Fn(ArrayView2<'_, f64>, ArrayView1<'_, f64>) -> BatchOut + Sync,
+    F: Fn(ArrayView2<'_, f64>, ArrayView1<'_, f64>) -> Denoised + Sync,
 {
     let x = x.as_standard_layout();
     let x = x.view();
     let sq = kernel::row_sq_norms(x);
     let n = x.nrows();
-    let parts: Vec<BatchOut> = (0..n.div_ceil(POSE_BATCH))
+    let parts: Vec<Denoised> = (0..n.div_ceil(POSE_BATCH))
         .into_par_iter()
         .map(|t| {
             let (r0, r1) = (t * POSE_BATCH, ((t + 1) * POSE_BATCH).min(n));

@@ -33,8 +33,8 @@ use ndarray::{Array1, Array2, ArrayView2, s};
 use crate::error::Result;
 use crate::kernel::{self, Kernel, KernelSpec};
 use crate::preimage::common::{
-    BatchOut, Denoised, Expansion, Projector, batches, check_input, feature_distances,
-    nearest_basis, resolve_k, rms_spread, weighted_sum,
+    Denoised, Expansion, Projector, batches, check_input, feature_distances, nearest_basis,
+    resolve_k, rms_spread, weighted_sum,
 };
 use crate::preimage::coordinates::BasisCoordinates;
 use crate::preimage::kwok_tsang;
@@ -102,14 +102,14 @@ fn linear_batch<P: Projector + ?Sized>(
     xb: ArrayView2<'_, f64>,
     e: Expansion,
     lambda: f64,
-) -> BatchOut {
+) -> Denoised {
     let mut z = weighted_sum(&e.gamma, model.basis());
     if lambda > 0.0 {
         z.scaled_add(lambda, &xb);
         z.mapv_inplace(|v| v / (1.0 + lambda));
     }
     let fd = feature_distances(model, &z, &e);
-    BatchOut::exact(z, vec![false; xb.nrows()], fd)
+    Denoised::non_iterative(z, vec![false; xb.nrows()], fd)
 }
 
 struct PoseState {
@@ -197,7 +197,7 @@ fn iterate<P: Projector + ?Sized>(
     z0: Option<Array2<f64>>,
     opts: &PreimageOptions,
     scale: f64,
-) -> BatchOut {
+) -> Denoised {
     let basis = model.basis();
     let b = xb.nrows();
     let d = xb.ncols();
@@ -312,7 +312,7 @@ fn iterate<P: Projector + ?Sized>(
         poses.row_mut(i).assign(&st.z);
     }
     let fd = feature_distances(model, &poses, &e);
-    BatchOut {
+    Denoised {
         poses,
         n_iter: states.iter().map(|s| s.iters).collect(),
         converged: states.iter().map(|s| s.converged).collect(),

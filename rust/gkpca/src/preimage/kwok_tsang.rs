@@ -26,9 +26,7 @@ use ndarray::{Array1, Array2, ArrayView2};
 use crate::eigen::{EigenSolver, top_eigenpairs};
 use crate::error::Result;
 use crate::kernel::KernelSpec;
-use crate::preimage::common::{
-    BatchOut, Denoised, Projector, batches, check_input, feature_distances,
-};
+use crate::preimage::common::{Denoised, Projector, batches, check_input, feature_distances};
 use crate::preimage::coordinates::BasisCoordinates;
 use crate::preimage::options::{PreimageOptions, Valid};
 
@@ -85,7 +83,7 @@ pub fn denoise<P: Projector + ?Sized>(
         let (e, beta) = model.expand_coords(xb, sb, k);
         let (z, flagged) = batch(model, &coords, beta.view(), opts.n_neighbors);
         let fd = feature_distances(model, &z, &e);
-        BatchOut::exact(z, flagged, fd)
+        Denoised::non_iterative(z, flagged, fd)
     }))
 }
 

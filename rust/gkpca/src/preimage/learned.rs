@@ -40,9 +40,7 @@ use ndarray::{Array1, Array2, ArrayView1, ArrayView2, Axis};
 
 use crate::error::{GkpcaError, Result, invalid};
 use crate::kernel::{self, KernelSpec, Rows};
-use crate::preimage::common::{
-    BatchOut, Denoised, Projector, batches, check_input, feature_distances,
-};
+use crate::preimage::common::{Denoised, Projector, batches, check_input, feature_distances};
 use crate::preimage::coordinates::BasisCoordinates;
 use crate::preimage::options::Valid;
 use crate::validate::check_matrix;
@@ -387,7 +385,7 @@ impl LearnedPreimage {
             let (e, beta) = model.expand_coords(xb, sb, k);
             let z = self.predict_unchecked(beta.view());
             let fd = feature_distances(model, &z, &e);
-            BatchOut::exact(z, vec![false; xb.nrows()], fd)
+            Denoised::non_iterative(z, vec![false; xb.nrows()], fd)
         }))
     }
 }

@@ -29,7 +29,7 @@ field. Readers ignore header keys and arrays they do not know; a change to the m
 file bumps ``FORMAT_VERSION``.
 
 The Rust crate reads and writes the same files (``gkpca::Model`` in
-``rust/gkpca/src/model.rs``; its README documents the format with the arrays of each
+``rust/gkpca/src/model/``; its README documents the format with the arrays of each
 estimator), so a model saved here de-noises identically in a native tool and back.
 """
 

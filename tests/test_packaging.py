@@ -241,7 +241,7 @@ def test_the_sdist_has_both_crates_and_builds(build_env, tmp_path):
         "rust/gkpca/Cargo.toml",
         "rust/gkpca/README.md",
         "rust/gkpca/src/lib.rs",
-        "rust/gkpca/src/model.rs",
+        "rust/gkpca/src/model/mod.rs",
         "rust/gkpca/examples/denoise.rs",
         "rust/gkpca-python/Cargo.toml",
         "rust/gkpca-python/src/lib.rs",

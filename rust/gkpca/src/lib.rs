@@ -43,6 +43,7 @@ pub mod pca;
 pub mod preimage;
 pub mod preimage_learned;
 pub mod preimages;
+pub mod robust;
 pub mod validate;
 
 pub use eigen::EigenSolver;

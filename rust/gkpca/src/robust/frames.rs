@@ -1,0 +1,339 @@
+//! Along frames: the temporal fill across a gap, runs of missing frames, the offset correction
+//! that joins a model fill to the observed motion at both ends of a gap, the running-median
+//! spike detector, windows of frames and the robust losses.
+
+use ndarray::{Array2, ArrayView2};
+
+/// The robust loss of the reweighting.
+///
+/// # Example
+/// ```
+/// use gkpca::robust::Loss;
+/// assert_eq!(Loss::parse("tukey").unwrap(), Loss::Tukey);
+/// assert!((Loss::Huber.weight(0.5, 1.0) - 1.0).abs() < 1e-12);
+/// assert_eq!(Loss::Tukey.weight(2.0, 1.0), 0.0);
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Loss {
+    /// Huber: weight `min(1, c / u)`; large residuals keep a small weight.
+    Huber,
+    /// Tukey's biweight: `(1 - (u/c)²)²` below `c`, 0 above (outliers are dropped).
+    Tukey,
+}
+
+impl Loss {
+    /// Parses "huber" or "tukey".
+    pub fn parse(name: &str) -> crate::Result<Self> {
+        match name {
+            "huber" => Ok(Loss::Huber),
+            "tukey" => Ok(Loss::Tukey),
+            other => Err(crate::error::invalid(
+                "loss",
+                format!("unknown loss {other:?}; expected \"huber\" or \"tukey\""),
+            )),
+        }
+    }
+
+    /// The IRLS weight of a residual `u` (in noise stds) at threshold `c > 0`, in `[0, 1]`.
+    pub fn weight(self, u: f64, c: f64) -> f64 {
+        if !u.is_finite() {
+            return 0.0;
+        }
+        let u = u.abs();
+        match self {
+            Loss::Huber => {
+                if u <= c {
+                    1.0
+                } else {
+                    c / u
+                }
+            }
+            Loss::Tukey => {
+                if u >= c {
+                    0.0
+                } else {
+                    let r = u / c;
+                    (1.0 - r * r) * (1.0 - r * r)
+                }
+            }
+        }
+    }
+}
+
+/// Runs `[start, end)` of `true` in a column of flags.
+pub(crate) fn runs(flags: impl Iterator<Item = bool>) -> Vec<(usize, usize)> {
+    let mut out = Vec::new();
+    let mut start = None;
+    let mut n = 0;
+    for (i, f) in flags.enumerate() {
+        n = i + 1;
+        match (f, start) {
+            (true, None) => start = Some(i),
+            (false, Some(s)) => {
+                out.push((s, i));
+                start = None;
+            }
+            _ => {}
+        }
+    }
+    if let Some(s) = start {
+        out.push((s, n));
+    }
+    out
+}
+
+/// Linear interpolation along frames across every run of `missing` in each column of `x`,
+/// constant beyond the first and last observed frames; a column with nothing observed takes
+/// `fallback[j]`.
+pub(crate) fn interpolate(
+    x: ArrayView2<'_, f64>,
+    missing: &Array2<bool>,
+    fallback: &[f64],
+) -> Array2<f64> {
+    let (n, d) = x.dim();
+    let mut out = x.to_owned();
+    for j in 0..d {
+        let col = missing.column(j);
+        if col.iter().all(|&m| m) {
+            out.column_mut(j).fill(fallback[j]);
+            continue;
+        }
+        for (s, e) in runs(col.iter().copied()) {
+            let left = (s > 0).then(|| x[[s - 1, j]]);
+            let right = (e < n).then(|| x[[e, j]]);
+            for t in s..e {
+                out[[t, j]] = match (left, right) {
+                    (Some(a), Some(b)) => {
+                        let f = (t + 1 - s) as f64 / (e - s + 1) as f64;
+                        a + f * (b - a)
+                    }
+                    (Some(a), None) => a,
+                    (None, Some(b)) => b,
+                    (None, None) => fallback[j],
+                };
+            }
+        }
+    }
+    out
+}
+
+/// `missing` widened by `margin` frames on both sides of each run, per column.
+pub(crate) fn dilate(missing: &Array2<bool>, margin: usize) -> Array2<bool> {
+    let (n, d) = missing.dim();
+    let mut out = missing.clone();
+    if margin == 0 {
+        return out;
+    }
+    for j in 0..d {
+        for (s, e) in runs(missing.column(j).iter().copied()) {
+            for t in s.saturating_sub(margin)..(e + margin).min(n) {
+                out[[t, j]] = true;
+            }
+        }
+    }
+    out
+}
+
+/// Joins a model fill `z` to the observed motion `x`: for every run of `est` in a column (the
+/// coordinates estimated by the model), the offsets `x - z` on its observed frames (`!missing`)
+/// before and after the gap are averaged per side and ramped linearly across the run, then
+/// added to `z` on the `missing` frames. Runs with no observed frame keep `z`.
+pub(crate) fn join_offsets(
+    x: ArrayView2<'_, f64>,
+    z: &Array2<f64>,
+    missing: &Array2<bool>,
+    est: &Array2<bool>,
+) -> Array2<f64> {
+    let (_, d) = x.dim();
+    let mut out = z.clone();
+    for j in 0..d {
+        for (s, e) in runs(est.column(j).iter().copied()) {
+            let mut first_miss = None;
+            let mut last_miss = None;
+            for t in s..e {
+                if missing[[t, j]] {
+                    first_miss.get_or_insert(t);
+                    last_miss = Some(t);
+                }
+            }
+            let (Some(a), Some(b)) = (first_miss, last_miss) else {
+                continue;
+            };
+            let side = |lo: usize, hi: usize| {
+                let (mut sum, mut cnt) = (0.0, 0usize);
+                for t in lo..hi {
+                    if !missing[[t, j]] {
+                        sum += x[[t, j]] - z[[t, j]];
+                        cnt += 1;
+                    }
+                }
+                (cnt > 0).then(|| sum / cnt as f64)
+            };
+            let before = side(s, a);
+            let after = side(b + 1, e);
+            for t in a..=b {
+                if !missing[[t, j]] {
+                    continue;
+                }
+                let off = match (before, after) {
+                    (Some(p), Some(q)) => {
+                        let f = (t + 1 - a) as f64 / (b - a + 2) as f64;
+                        p + f * (q - p)
+                    }
+                    (Some(p), None) => p,
+                    (None, Some(q)) => q,
+                    (None, None) => 0.0,
+                };
+                out[[t, j]] += off;
+            }
+        }
+    }
+    out
+}
+
+/// Per frame and group of `group` consecutive columns: the distance of the observed values to
+/// the running median of `filled` over `2h + 1` frames (oddly reflected at the ends), in
+/// units of the group's noise radius `sqrt(Σ σ_j²)`. Unobserved groups get 0.
+pub(crate) fn median_residuals(
+    filled: &Array2<f64>,
+    observed: &Array2<bool>,
+    noise: &[f64],
+    group: usize,
+    h: usize,
+) -> Array2<f64> {
+    let (n, d) = filled.dim();
+    let ng = d / group;
+    let mut med = Array2::<f64>::zeros((n, d));
+    let mut buf = Vec::with_capacity(2 * h + 1);
+    for j in 0..d {
+        for t in 0..n {
+            buf.clear();
+            // odd reflection at the ends (2 x_0 - x_k), which keeps a linear trend
+            for k in -(h as i64)..=(h as i64) {
+                let s = t as i64 + k;
+                let v = if s < 0 {
+                    let r = (-s).min(n as i64 - 1) as usize;
+                    2.0 * filled[[0, j]] - filled[[r, j]]
+                } else if s >= n as i64 {
+                    let r = (2 * (n as i64 - 1) - s).max(0) as usize;
+                    2.0 * filled[[n - 1, j]] - filled[[r, j]]
+                } else {
+                    filled[[s as usize, j]]
+                };
+                buf.push(v);
+            }
+            buf.sort_unstable_by(f64::total_cmp);
+            let m = buf.len();
+            med[[t, j]] = if m % 2 == 1 {
+                buf[m / 2]
+            } else {
+                0.5 * (buf[m / 2 - 1] + buf[m / 2])
+            };
+        }
+    }
+    let mut out = Array2::<f64>::zeros((n, ng));
+    for g in 0..ng {
+        let cols = g * group..(g + 1) * group;
+        let radius = group_radius(noise, cols.clone());
+        for t in 0..n {
+            if !cols.clone().all(|j| observed[[t, j]]) {
+                continue;
+            }
+            let r2: f64 = cols
+                .clone()
+                .map(|j| (filled[[t, j]] - med[[t, j]]).powi(2))
+                .sum();
+            out[[t, g]] = r2.max(0.0).sqrt() / radius;
+        }
+    }
+    out
+}
+
+/// `sqrt(Σ σ_j²)` over `cols`, at least a tiny positive floor (a division guard).
+pub(crate) fn group_radius(noise: &[f64], cols: std::ops::Range<usize>) -> f64 {
+    let r = cols.map(|j| noise[j] * noise[j]).sum::<f64>().sqrt();
+    if r.is_finite() && r > 1e-300 {
+        r
+    } else {
+        1e-300
+    }
+}
+
+/// The `n - w + 1` windows of `w` frames of `x`, frame by frame (as the Python windows).
+pub(crate) fn stack<T: Copy + Default>(x: &Array2<T>, w: usize) -> Array2<T> {
+    let (n, d) = x.dim();
+    let m = n + 1 - w;
+    let mut out = Array2::<T>::from_elem((m, w * d), T::default());
+    for r in 0..m {
+        for s in 0..w {
+            for j in 0..d {
+                out[[r, s * d + j]] = x[[r + s, j]];
+            }
+        }
+    }
+    out
+}
+
+/// Each frame the mean of its copies in the windows `z` (`(n - w + 1) × w·d`), summed in
+/// window order.
+pub(crate) fn fold(z: &Array2<f64>, n: usize, d: usize, w: usize) -> Array2<f64> {
+    let mut out = Array2::<f64>::zeros((n, d));
+    let mut cnt = vec![0.0f64; n];
+    for r in 0..z.nrows() {
+        for s in 0..w {
+            cnt[r + s] += 1.0;
+            for j in 0..d {
+                out[[r + s, j]] += z[[r, s * d + j]];
+            }
+        }
+    }
+    for (t, c) in cnt.iter().enumerate() {
+        if *c > 0.0 {
+            out.row_mut(t).mapv_inplace(|v| v / c);
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use ndarray::array;
+
+    #[test]
+    fn runs_find_every_run_including_the_ends() {
+        let f = [true, false, true, true, false, true];
+        assert_eq!(runs(f.iter().copied()), vec![(0, 1), (2, 4), (5, 6)]);
+    }
+
+    #[test]
+    fn interpolation_is_linear_inside_and_constant_at_the_ends() {
+        let x = array![[f64::NAN], [1.0], [f64::NAN], [f64::NAN], [4.0], [f64::NAN]];
+        let m = x.mapv(|v| v.is_nan());
+        let y = interpolate(x.view(), &m, &[0.0]);
+        let want = [1.0, 1.0, 2.0, 3.0, 4.0, 4.0];
+        for (a, b) in y.iter().zip(want) {
+            assert!((a - b).abs() < 1e-12, "{y:?}");
+        }
+    }
+
+    #[test]
+    fn offsets_join_the_fill_to_both_ends_of_a_gap() {
+        // the fill is the truth shifted by 1 before and by 3 after: the join removes both
+        let x = array![[0.0], [0.0], [f64::NAN], [f64::NAN], [0.0], [0.0]];
+        let z = array![[1.0], [1.0], [2.0], [2.0], [3.0], [3.0]];
+        let miss = x.mapv(|v| v.is_nan());
+        let est = dilate(&miss, 2);
+        let j = join_offsets(x.view(), &z, &miss, &est);
+        assert!((j[[2, 0]] - (2.0 - (1.0 + 2.0 / 3.0))).abs() < 1e-12);
+        assert!((j[[3, 0]] - (2.0 - (1.0 + 4.0 / 3.0))).abs() < 1e-12);
+    }
+
+    #[test]
+    fn stack_and_fold_are_inverse_on_consistent_windows() {
+        let x = Array2::from_shape_fn((7, 2), |(i, j)| (i * 3 + j) as f64);
+        let w = stack(&x, 3);
+        assert_eq!(w.dim(), (5, 6));
+        assert_eq!(fold(&w, 7, 2, 3), x);
+    }
+}

@@ -1,0 +1,435 @@
+//! Missing values and outliers: gap filling from the learned motion and a robust pre-image.
+//!
+//! A motion (`n` frames × `d` values) holds `NaN` where a value is missing. [`complete`]
+//! returns it complete:
+//!
+//! 1. **Temporal fill**: every gap is first filled along frames by linear interpolation
+//!    (constant before the first and after the last observed frame; a value never observed
+//!    takes the model's mean).
+//! 2. **Spikes** (with [`RobustOptions`]): per frame and joint (a group of `group` values),
+//!    the distance to the running median over `2h + 1` frames in units of the joint's noise
+//!    radius `sqrt(Σ σ_j²)`; joints above `threshold` are outliers and treated as missing.
+//! 3. **Masked projection and pre-image**, per window of frames (the model's samples), in
+//!    parallel batches: the kernel distances to the basis use the observed coordinates only
+//!    (weights `w`, scaled to the full width), the projection onto the `k` axes uses those
+//!    kernel rows, and the fixed point of Mika et al. updates the missing coordinates freely
+//!    while the observed ones are tied to the input with the fidelity `λ w_j` ([`KernelFill`]);
+//!    linear PCA solves the masked least squares instead ([`PcaFill`]). The windows are folded
+//!    back into frames (each frame the mean of its copies), the gaps refilled, and the
+//!    projection repeated (the refilled values entering the kernel with weight
+//!    `fill_weight`) until the fill moves less than `tol` (relative to the motion's spread) or
+//!    `max_outer` passes. With [`RobustOptions`] every pass also reweighs the observed joints
+//!    by the robust loss ([`Loss`], Huber or Tukey) of their residual against the pre-image
+//!    (iteratively reweighted least squares); a joint the loss drops (Tukey weight 0, Huber
+//!    residual above the threshold) whose temporal residual is above half the threshold is
+//!    an outlier too.
+//! 4. **Join**: the model's estimate is also computed on `margin` observed frames on each
+//!    side of a gap (as if missing there); its offsets to the observed values there are
+//!    ramped across the gap and added, so the fill meets the motion at both ends.
+//!
+//! Observed values that are not outliers are returned unchanged (bit for bit).
+//!
+//! # Example
+//! ```
+//! use gkpca::{EigenSolver, KernelPca, KernelSpec, KpcaOptions};
+//! use gkpca::robust::{self, CompleteOptions, KernelFill};
+//! use ndarray::Array2;
+//! let x = Array2::from_shape_fn((120, 2), |(i, j)| {
+//!     let t = i as f64 / 9.0;
+//!     if j == 0 { t.cos() } else { t.sin() }
+//! });
+//! let opts = KpcaOptions { n_components: 6, eigen_solver: EigenSolver::Dense };
+//! let m = KernelPca::fit(x.view(), KernelSpec::gaussian(0.8).unwrap(), opts).unwrap();
+//! let mut gappy = x.clone();
+//! for t in 40..70 { gappy[[t, 1]] = f64::NAN; }
+//! let fill = KernelFill::kpca(&m, None, 1.0, 200, 1e-8).unwrap();
+//! let out = robust::complete(&fill, gappy.view(), &CompleteOptions::default()).unwrap();
+//! assert_eq!(out.filled.iter().filter(|&&f| f).count(), 30);
+//! assert!((out.poses[[55, 1]] - x[[55, 1]]).abs() < 0.2);
+//! ```
+
+mod fill;
+mod frames;
+
+pub use fill::{KernelFill, PcaFill, RowFill};
+pub use frames::Loss;
+
+use ndarray::{Array2, ArrayView2, Axis, s};
+use rayon::prelude::*;
+
+use crate::error::{GkpcaError, Result, invalid};
+
+/// Rows per parallel batch (fixed, so results do not depend on the thread count).
+const FILL_BATCH: usize = 128;
+
+/// Spike detection and reweighting.
+///
+/// # Example
+/// ```
+/// let r = gkpca::robust::RobustOptions::new(vec![0.01; 6]);
+/// assert!(r.validate(6).is_ok());
+/// assert!(r.validate(5).is_err());
+/// ```
+#[derive(Debug, Clone)]
+pub struct RobustOptions {
+    /// The loss of the reweighting.
+    pub loss: Loss,
+    /// Outlier threshold, in noise radii of a joint (default 4).
+    pub threshold: f64,
+    /// Noise std of every value of a frame (`d`; e.g. `gkpca.estimate_noise`).
+    pub noise_std: Vec<f64>,
+    /// Values per joint (3 for positions or bone vectors; must divide `d`).
+    pub group: usize,
+    /// Half width `h` of the running median (frames).
+    pub half_width: usize,
+}
+
+impl RobustOptions {
+    /// Tukey loss, threshold 4, groups of 3 (or 1 when 3 does not divide `d`), `h = 3`.
+    pub fn new(noise_std: Vec<f64>) -> Self {
+        let group = if noise_std.len() % 3 == 0 { 3 } else { 1 };
+        RobustOptions {
+            loss: Loss::Tukey,
+            threshold: 4.0,
+            noise_std,
+            group,
+            half_width: 3,
+        }
+    }
+
+    /// Checks the threshold (> 0), the noise (`d` finite values ≥ 0) and the group.
+    pub fn validate(&self, d: usize) -> Result<()> {
+        if !(self.threshold.is_finite() && self.threshold > 0.0) {
+            return Err(invalid(
+                "threshold",
+                format!("must be finite and > 0, got {}", self.threshold),
+            ));
+        }
+        if self.noise_std.len() != d {
+            return Err(invalid(
+                "noise_std",
+                format!(
+                    "needs one value per coordinate ({d}), got {}",
+                    self.noise_std.len()
+                ),
+            ));
+        }
+        if let Some((j, v)) = self
+            .noise_std
+            .iter()
+            .enumerate()
+            .find(|(_, v)| !(v.is_finite() && **v >= 0.0))
+        {
+            return Err(invalid(
+                "noise_std",
+                format!("value {j} is {v}; must be finite and >= 0"),
+            ));
+        }
+        if self.group == 0 || d % self.group != 0 {
+            return Err(invalid(
+                "group",
+                format!("must divide the {d} values per frame, got {}", self.group),
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// Options of [`complete`].
+///
+/// # Example
+/// ```
+/// let o = gkpca::robust::CompleteOptions { max_outer: 0, ..Default::default() };
+/// assert!(o.validate().is_err());
+/// ```
+#[derive(Debug, Clone)]
+pub struct CompleteOptions {
+    /// Frames per model sample (the estimator's `window`).
+    pub window: usize,
+    /// Refill passes (≥ 1).
+    pub max_outer: usize,
+    /// Stop when the fill moves less than `tol` × the motion's RMS spread.
+    pub tol: f64,
+    /// Weight of the refilled values in the kernel distances of later passes, in `[0, 1]`.
+    pub fill_weight: f64,
+    /// Observed frames on each side of a gap where the model's estimate is joined.
+    pub margin: usize,
+    /// Spike detection and reweighting (`None`: off).
+    pub robust: Option<RobustOptions>,
+}
+
+impl Default for CompleteOptions {
+    fn default() -> Self {
+        CompleteOptions {
+            window: 1,
+            max_outer: 3,
+            tol: 1e-4,
+            fill_weight: 0.0,
+            margin: 3,
+            robust: None,
+        }
+    }
+}
+
+impl CompleteOptions {
+    /// Checks `window ≥ 1`, `max_outer ≥ 1`, `tol ≥ 0` and `fill_weight` in `[0, 1]`.
+    pub fn validate(&self) -> Result<()> {
+        if self.window < 1 {
+            return Err(invalid("window", "must be >= 1"));
+        }
+        if self.max_outer < 1 {
+            return Err(invalid("max_outer", "must be >= 1"));
+        }
+        if !(self.tol.is_finite() && self.tol >= 0.0) {
+            return Err(invalid(
+                "tol",
+                format!("must be finite and >= 0, got {}", self.tol),
+            ));
+        }
+        if !(0.0..=1.0).contains(&self.fill_weight) {
+            return Err(invalid(
+                "fill_weight",
+                format!("must be in [0, 1], got {}", self.fill_weight),
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// The output of [`complete`].
+#[derive(Debug, Clone)]
+pub struct Completed {
+    /// The complete motion (`n × d`).
+    pub poses: Array2<f64>,
+    /// What was missing (`NaN` in the input) and filled.
+    pub filled: Array2<bool>,
+    /// Observed values flagged as outliers (and replaced by the fill).
+    pub outliers: Array2<bool>,
+    /// The final weight of every value (0: missing or outlier).
+    pub weights: Array2<f64>,
+    /// Refill passes run.
+    pub n_outer: usize,
+}
+
+/// Linear interpolation along frames across the `NaN` of every column (constant at the ends;
+/// a column with no value takes 0).
+///
+/// # Errors
+/// An empty motion or an infinite value (naming its frame and column).
+///
+/// # Example
+/// ```
+/// use ndarray::array;
+/// let x = array![[0.0], [f64::NAN], [2.0]];
+/// assert_eq!(gkpca::robust::interpolate(x.view()).unwrap()[[1, 0]], 1.0);
+/// ```
+pub fn interpolate(x: ArrayView2<'_, f64>) -> Result<Array2<f64>> {
+    check_motion(x)?;
+    let missing = x.mapv(|v| v.is_nan());
+    Ok(frames::interpolate(x, &missing, &vec![0.0; x.ncols()]))
+}
+
+fn check_motion(x: ArrayView2<'_, f64>) -> Result<()> {
+    if x.nrows() == 0 || x.ncols() == 0 {
+        return Err(GkpcaError::Empty {
+            what: "x",
+            reason: "at least one frame and one value are required".into(),
+        });
+    }
+    for (row, r) in x.rows().into_iter().enumerate() {
+        if let Some((col, &value)) = r.iter().enumerate().find(|(_, v)| v.is_infinite()) {
+            return Err(GkpcaError::NonFinite {
+                what: "x",
+                row,
+                col,
+                value,
+            });
+        }
+    }
+    Ok(())
+}
+
+/// Completes the motion `x` (frames × values, `NaN` = missing) with the model `fill` (see the
+/// module documentation).
+///
+/// # Errors
+/// Invalid options, a width unlike the model's (`window` × values per frame), fewer frames
+/// than `window`, infinite values, or nothing observed at all.
+pub fn complete<F: RowFill + ?Sized>(
+    fill: &F,
+    x: ArrayView2<'_, f64>,
+    opts: &CompleteOptions,
+) -> Result<Completed> {
+    opts.validate()?;
+    check_motion(x)?;
+    let (n, d) = x.dim();
+    let w = opts.window;
+    if fill.width() != w * d {
+        return Err(GkpcaError::ShapeMismatch {
+            what: "x",
+            expected: format!(
+                "{} values per frame (model width {} / window {w})",
+                fill.width() / w,
+                fill.width()
+            ),
+            got: format!("{d} values per frame (shape [{n}, {d}])"),
+        });
+    }
+    if n < w {
+        return Err(invalid(
+            "x",
+            format!("has {n} frames, fewer than window={w}"),
+        ));
+    }
+    if let Some(r) = &opts.robust {
+        r.validate(d)?;
+    }
+    let nan = x.mapv(|v| v.is_nan());
+    if nan.iter().all(|&m| m) {
+        return Err(GkpcaError::Empty {
+            what: "x",
+            reason: "every value is missing (NaN); nothing to fill from".into(),
+        });
+    }
+    let mean_row = fill.mean_row();
+    let frame_mean: Vec<f64> = (0..d)
+        .map(|j| (0..w).map(|s| mean_row[s * d + j]).sum::<f64>() / w as f64)
+        .collect();
+    // temporal fill and the spike detector
+    let mut missing = nan.clone();
+    let mut outliers = Array2::<bool>::from_elem((n, d), false);
+    let mut utemp: Option<Array2<f64>> = None;
+    if let Some(r) = &opts.robust {
+        let pre = frames::interpolate(x, &nan, &frame_mean);
+        let u = frames::median_residuals(&pre, &!&nan, &r.noise_std, r.group, r.half_width);
+        for t in 0..n {
+            for g in 0..d / r.group {
+                if u[[t, g]] > r.threshold {
+                    for j in g * r.group..(g + 1) * r.group {
+                        outliers[[t, j]] = true;
+                        missing[[t, j]] = true;
+                    }
+                }
+            }
+        }
+        utemp = Some(u);
+    }
+    let mut cur = frames::interpolate(x, &missing, &frame_mean);
+    let est = frames::dilate(&missing, opts.margin);
+    let spread = {
+        let v = cur.var_axis(Axis(0), 0.0).mean().unwrap_or(0.0).sqrt();
+        if v > 0.0 && v.is_finite() { v } else { 1.0 }
+    };
+    // robust weights per value (1: trusted)
+    let mut rw = Array2::<f64>::ones((n, d));
+    let mut z = cur.clone();
+    let mut n_outer = 0;
+    for pass in 0..opts.max_outer {
+        n_outer = pass + 1;
+        let mut kw = Array2::<f64>::zeros((n, d));
+        let mut fw = Array2::<f64>::zeros((n, d));
+        for ((t, j), v) in kw.indexed_iter_mut() {
+            if est[[t, j]] {
+                *v = if pass > 0 { opts.fill_weight } else { 0.0 };
+            } else {
+                *v = rw[[t, j]];
+                fw[[t, j]] = rw[[t, j]];
+            }
+        }
+        let xr = frames::stack(&cur, w);
+        let mut kwr = frames::stack(&kw, w);
+        let fwr = frames::stack(&fw, w);
+        // a window with nothing observed is projected from its temporal fill
+        for mut row in kwr.rows_mut() {
+            if row.iter().all(|&v| v <= 0.0) {
+                row.fill(1.0);
+            }
+        }
+        let m = xr.nrows();
+        let parts: Vec<Array2<f64>> = (0..m.div_ceil(FILL_BATCH))
+            .into_par_iter()
+            .map(|t| {
+                let (r0, r1) = (t * FILL_BATCH, ((t + 1) * FILL_BATCH).min(m));
+                fill.fill_rows(
+                    xr.slice(s![r0..r1, ..]),
+                    kwr.slice(s![r0..r1, ..]),
+                    fwr.slice(s![r0..r1, ..]),
+                )
+            })
+            .collect();
+        let views: Vec<_> = parts.iter().map(|p| p.view()).collect();
+        let zr = ndarray::concatenate(Axis(0), &views).expect("same widths");
+        z = frames::fold(&zr, n, d, w);
+        if !z.iter().all(|v| v.is_finite()) {
+            return Err(GkpcaError::Numerical {
+                stage: "the masked pre-image",
+                reason: "a filled value is not finite".into(),
+            });
+        }
+        let mut change = 0.0f64;
+        for ((t, j), v) in cur.indexed_iter_mut() {
+            if missing[[t, j]] {
+                change = change.max((z[[t, j]] - *v).abs());
+                *v = z[[t, j]];
+            }
+        }
+        if let Some(r) = &opts.robust {
+            for g in 0..d / r.group {
+                let cols = g * r.group..(g + 1) * r.group;
+                let radius = frames::group_radius(&r.noise_std, cols.clone());
+                for t in 0..n {
+                    if cols.clone().any(|j| est[[t, j]]) {
+                        continue;
+                    }
+                    let r2: f64 = cols.clone().map(|j| (x[[t, j]] - z[[t, j]]).powi(2)).sum();
+                    let wt = r.loss.weight(r2.max(0.0).sqrt() / radius, r.threshold);
+                    for j in cols.clone() {
+                        change = change.max((rw[[t, j]] - wt).abs() * spread);
+                        rw[[t, j]] = wt;
+                    }
+                }
+            }
+        }
+        if change <= opts.tol * spread {
+            break;
+        }
+    }
+    // joints the robust loss dropped (and that jump in time too) are outliers
+    if let (Some(r), Some(u)) = (&opts.robust, &utemp) {
+        for g in 0..d / r.group {
+            for t in 0..n {
+                let j0 = g * r.group;
+                let dropped = match r.loss {
+                    Loss::Tukey => rw[[t, j0]] <= 0.0,
+                    Loss::Huber => rw[[t, j0]] < 1.0,
+                };
+                if dropped && !est[[t, j0]] && u[[t, g]] > 0.5 * r.threshold {
+                    for j in j0..j0 + r.group {
+                        outliers[[t, j]] = true;
+                        missing[[t, j]] = true;
+                    }
+                }
+            }
+        }
+    }
+    let est_final = frames::dilate(&missing, opts.margin);
+    let joined = frames::join_offsets(x, &z, &missing, &est_final);
+    let mut poses = x.to_owned();
+    let mut weights = rw;
+    for ((t, j), v) in poses.indexed_iter_mut() {
+        if missing[[t, j]] {
+            *v = joined[[t, j]];
+            weights[[t, j]] = 0.0;
+        }
+    }
+    Ok(Completed {
+        poses,
+        filled: nan,
+        outliers,
+        weights,
+        n_outer,
+    })
+}
+
+#[cfg(test)]
+mod tests;

@@ -22,6 +22,7 @@ from ._base import DenoiseInfo, check_array, mean_squared_error, median_distance
 from ._estimators import KernelPCADenoiser, PCADenoiser
 from ._greedy import GreedyKernelPCADenoiser, GreedySelection, greedy_select
 from ._io import load, save
+from ._missing import GapInfo
 from ._motion_denoiser import MotionDenoiseInfo, MotionDenoiser
 from ._noise import estimate_noise
 from ._sklearn import make_denoise_scorer
@@ -33,6 +34,7 @@ __version__ = "0.1.0"
 
 __all__ = [
     "DenoiseInfo",
+    "GapInfo",
     "GreedyKernelPCADenoiser",
     "GreedySelection",
     "InputError",

@@ -31,6 +31,8 @@ __all__ = [
     "select_count_limit",
     "SHARD_CHUNK",
     "RANK_RTOL",
+    "fill_gaps",
+    "interpolate_gaps",
 ]
 
 class InputError(ValueError): ...
@@ -400,3 +402,24 @@ def combine_stats(
 def select_count_limit(
     n: int, n_basis: int | None = None, fraction: float | None = None
 ) -> int: ...
+
+def fill_gaps(
+    model: KernelPcaModel | GreedyKpcaModel | PcaModel,
+    x: _F64,
+    n_components: int | None = None,
+    window: int = 1,
+    lam: float = 1.0,
+    max_iter: int = 200,
+    tol: float = 1e-7,
+    max_outer: int = 3,
+    outer_tol: float = 1e-4,
+    fill_weight: float = 0.0,
+    margin: int = 3,
+    noise_std: _F64 | None = None,
+    loss: str = "tukey",
+    threshold: float = 4.0,
+    group: int | None = None,
+    half_width: int = 3,
+    n_jobs: int | None = None,
+) -> tuple[_F64, NDArray[np.bool_], NDArray[np.bool_], _F64, int]: ...
+def interpolate_gaps(x: _F64, n_jobs: int | None = None) -> _F64: ...

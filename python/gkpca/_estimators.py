@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from . import _core
+from . import _core, _missing
 from ._base import (
     BaseDenoiser,
     DenoiseInfo,
@@ -235,9 +235,16 @@ class PCADenoiser(_Persistent):
         A = self._rows(X)  # first: raises NotFittedError before _model is read
         return self._model.transform(A)
 
-    def denoise(self, X: ArrayLike) -> NDArray[np.float64]:
-        """Reconstruct the poses from their top principal coordinates (same shape as ``X``)."""
+    def denoise(self, X: ArrayLike, robust: bool = False) -> NDArray[np.float64]:
+        """Reconstruct the poses from their top principal coordinates (same shape as ``X``).
+
+        ``NaN`` marks missing values: they are filled first by masked least squares on the
+        axes, and ``robust=True`` also flags and fills spikes (``docs/gaps.md``);
+        ``denoise_info_`` (a :class:`gkpca.GapInfo`) holds the masks ``filled`` and
+        ``outliers``."""
+        X, gaps = _missing.estimator_fill(self, X, robust)
         Z, _ = self._denoise_frames(X, lambda W: (self._model.denoise(W), None))
+        _missing.attach(self, None, gaps, Z.shape)
         return Z
 
     def _denoise_prefix(self, X: ArrayLike, n_components: int) -> NDArray[np.float64]:
@@ -616,8 +623,13 @@ class KernelPCADenoiser(_Persistent):
         k = None if n_components is None else check_int(n_components, "n_components", 0)
         return self._model.feature_space_error(A, k, n_jobs=check_n_jobs(self.n_jobs))
 
-    def denoise(self, X: ArrayLike, return_info: bool = False) -> Any:
+    def denoise(self, X: ArrayLike, return_info: bool = False, robust: bool = False) -> Any:
         """De-noise poses: project in feature space, then the pre-image ``preimage``.
+
+        ``NaN`` marks missing values: they are filled first from the learned motion (masked
+        kernel, weighted pre-image, joined to the motion across each gap), and
+        ``robust=True`` also flags and fills spikes (``docs/gaps.md``); ``denoise_info_``
+        then also holds the masks ``filled`` and ``outliers`` (frames x values).
 
         With ``window_ > 1`` every window of consecutive frames is de-noised and each frame
         is the mean of its de-noised copies; the diagnostics are then per window.
@@ -632,9 +644,10 @@ class KernelPCADenoiser(_Persistent):
         -------
         ndarray of the shape of ``X`` (and a DenoiseInfo if ``return_info``)
         """
+        X, gaps = _missing.estimator_fill(self, X, robust)
         Z, raws = self._denoise_frames(X, self._denoise_samples)
         info = DenoiseInfo(**{key: np.concatenate([r[key] for r in raws]) for key in raws[0]})
-        self.denoise_info_ = info
+        info = _missing.attach(self, info, gaps, Z.shape)
         return (Z, info) if return_info else Z
 
     # -- persistence ------------------------------------------------------------------------

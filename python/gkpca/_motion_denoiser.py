@@ -55,7 +55,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from . import temporal
+from . import _missing, temporal
 from ._base import check_array, check_float, check_int, check_n_jobs, median_distance
 from ._estimators import _Persistent
 from ._greedy import GreedyKernelPCADenoiser
@@ -373,12 +373,16 @@ class MotionDenoiser(_Persistent):
         i = int(np.argmin(np.abs(np.log(stds) - np.log(max(level, 1e-300)))))
         return dict(self.rungs_[i])
 
-    def denoise(self, X: ArrayLike, return_info: bool = False) -> Any:
+    def denoise(self, X: ArrayLike, return_info: bool = False, robust: bool = False) -> Any:
         """De-noise the motion ``X`` (frames × values, in time order); same shape.
 
         The noise level is estimated from ``X``; ``denoise_info_`` reports it, the setting
-        used and the frames that fell back to the temporal stage.
+        used and the frames that fell back to the temporal stage. ``NaN`` marks missing
+        values and ``robust=True`` flags spikes: both are filled from the learned motion
+        first, filled bones keep the input's lengths, and ``denoise_info_.filled`` /
+        ``.outliers`` are their masks (``docs/gaps.md``).
         """
+        X, gaps = _missing.motion_fill(self, X, robust)
         A = self._check_input(X)
         n, d = A.shape
         if n < MIN_FRAMES:
@@ -547,7 +551,7 @@ class MotionDenoiser(_Persistent):
             risk=float(risk) / n,
             risk_noisy=float(S) / n,
         )
-        self.denoise_info_ = info
+        Z, info = _missing.motion_finish(self, Z, info, gaps)
         return (Z, info) if return_info else Z
 
     # -- persistence -----------------------------------------------------------------------

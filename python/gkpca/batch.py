@@ -458,6 +458,10 @@ def denoise_file(
     info = getattr(est, "denoise_info_", None)
     if hasattr(info, "summary"):
         say(info.summary())
+    from ._missing import gap_line
+
+    if gap := gap_line(info):  # values filled (NaN) and spikes flagged
+        say(gap)
     noise, fb, filled = _info_values(est)
     dst.parent.mkdir(parents=True, exist_ok=True)
     save_motion(motion.with_poses(Z, twist=twist), dst)

@@ -87,8 +87,8 @@ fn greedy_select<'py>(
 /// A fitted reduced-set kernel PCA model (engine object behind
 /// `gkpca.GreedyKernelPCADenoiser`).
 #[pyclass(module = "gkpca._core", name = "GreedyKpcaModel", frozen)]
-struct PyGreedyKpca {
-    inner: GreedyKpca,
+pub(crate) struct PyGreedyKpca {
+    pub(crate) inner: GreedyKpca,
 }
 
 kernel_model_pymethods!(PyGreedyKpca, {

@@ -15,6 +15,7 @@ use pyo3::types::PyDict;
 
 mod greedy;
 mod preimages;
+mod robust;
 mod shard;
 mod temporal;
 
@@ -450,5 +451,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     preimages::register(m)?;
     temporal::register(m)?;
     shard::register(m)?;
+    robust::register(m)?;
     Ok(())
 }

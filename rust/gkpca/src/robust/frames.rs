@@ -192,7 +192,7 @@ pub(crate) fn join_offsets(
 }
 
 /// Per frame and group of `group` consecutive columns: the distance of the observed values to
-/// the running median of `filled` over `2h + 1` frames (oddly reflected at the ends), in
+/// the running median of `filled` over `2h + 1` frames (shifted inside the take at its ends), after removing the window's trend (Siegel's repeated-median slope), in
 /// units of the group's noise radius `sqrt(Σ σ_j²)`. Unobserved groups get 0.
 pub(crate) fn median_residuals(
     filled: &Array2<f64>,
@@ -204,31 +204,35 @@ pub(crate) fn median_residuals(
     let (n, d) = filled.dim();
     let ng = d / group;
     let mut med = Array2::<f64>::zeros((n, d));
-    let mut buf = Vec::with_capacity(2 * h + 1);
+    let width = (2 * h + 1).min(n);
+    let mut vals = Vec::with_capacity(width);
+    let mut slopes = Vec::with_capacity(width);
+    let mut inner = Vec::with_capacity(width);
     for j in 0..d {
         for t in 0..n {
-            buf.clear();
-            // odd reflection at the ends (2 x_0 - x_k), which keeps a linear trend
-            for k in -(h as i64)..=(h as i64) {
-                let s = t as i64 + k;
-                let v = if s < 0 {
-                    let r = (-s).min(n as i64 - 1) as usize;
-                    2.0 * filled[[0, j]] - filled[[r, j]]
-                } else if s >= n as i64 {
-                    let r = (2 * (n as i64 - 1) - s).max(0) as usize;
-                    2.0 * filled[[n - 1, j]] - filled[[r, j]]
-                } else {
-                    filled[[s as usize, j]]
-                };
-                buf.push(v);
+            // a window of 2h + 1 frames around t, shifted inside the take at its ends
+            let lo = t.saturating_sub(h).min(n - width);
+            vals.clear();
+            vals.extend((lo..lo + width).map(|s| filled[[s, j]]));
+            // Siegel's repeated-median slope: a trend that one-sided windows do not bias
+            slopes.clear();
+            for (a, &va) in vals.iter().enumerate() {
+                inner.clear();
+                for (b, &vb) in vals.iter().enumerate() {
+                    if a != b {
+                        inner.push((vb - va) / (b as f64 - a as f64));
+                    }
+                }
+                if !inner.is_empty() {
+                    slopes.push(median(&mut inner));
+                }
             }
-            buf.sort_unstable_by(f64::total_cmp);
-            let m = buf.len();
-            med[[t, j]] = if m % 2 == 1 {
-                buf[m / 2]
-            } else {
-                0.5 * (buf[m / 2 - 1] + buf[m / 2])
-            };
+            let slope = if slopes.is_empty() { 0.0 } else { median(&mut slopes) };
+            let tc = (t - lo) as f64;
+            for (b, v) in vals.iter_mut().enumerate() {
+                *v -= slope * (b as f64 - tc);
+            }
+            med[[t, j]] = median(&mut vals);
         }
     }
     let mut out = Array2::<f64>::zeros((n, ng));
@@ -247,6 +251,17 @@ pub(crate) fn median_residuals(
         }
     }
     out
+}
+
+/// The median of `v` (reordered), the mean of the middle two for an even count.
+pub(crate) fn median(v: &mut [f64]) -> f64 {
+    v.sort_unstable_by(f64::total_cmp);
+    let m = v.len();
+    if m % 2 == 1 {
+        v[m / 2]
+    } else {
+        0.5 * (v[m / 2 - 1] + v[m / 2])
+    }
 }
 
 /// `sqrt(Σ σ_j²)` over `cols`, at least a tiny positive floor (a division guard).

@@ -20,7 +20,8 @@
 //!    `fill_weight`) until the fill moves less than `tol` (relative to the motion's spread) or
 //!    `max_outer` passes. With [`RobustOptions`] every pass also reweighs the observed joints
 //!    by the robust loss ([`Loss`], Huber or Tukey) of their residual against the pre-image
-//!    (iteratively reweighted least squares); a joint the loss drops (Tukey weight 0, Huber
+//!    (iteratively reweighted least squares; the residual in units of the larger of the noise
+//!    radius and the model's typical residual on that joint); a joint the loss drops (Tukey weight 0, Huber
 //!    residual above the threshold) whose temporal residual is above half the threshold is
 //!    an outlier too.
 //! 4. **Join**: the model's estimate is also computed on `margin` observed frames on each
@@ -58,6 +59,10 @@ use ndarray::{Array2, ArrayView2, Axis, s};
 use rayon::prelude::*;
 
 use crate::error::{GkpcaError, Result, invalid};
+
+/// The median of `|e| / sqrt(Σ σ²)` for Gaussian noise `e` on a joint of 3 values
+/// (`sqrt(median χ²₃ / 3)`).
+const MEDIAN_NOISE_RADIUS: f64 = 0.888;
 
 /// Rows per parallel batch (fixed, so results do not depend on the thread count).
 const FILL_BATCH: usize = 128;
@@ -377,12 +382,26 @@ pub fn complete<F: RowFill + ?Sized>(
             for g in 0..d / r.group {
                 let cols = g * r.group..(g + 1) * r.group;
                 let radius = frames::group_radius(&r.noise_std, cols.clone());
-                for t in 0..n {
-                    if cols.clone().any(|j| est[[t, j]]) {
-                        continue;
-                    }
-                    let r2: f64 = cols.clone().map(|j| (x[[t, j]] - z[[t, j]]).powi(2)).sum();
-                    let wt = r.loss.weight(r2.max(0.0).sqrt() / radius, r.threshold);
+                let u: Vec<Option<f64>> = (0..n)
+                    .map(|t| {
+                        (!cols.clone().any(|j| est[[t, j]])).then(|| {
+                            let r2: f64 =
+                                cols.clone().map(|j| (x[[t, j]] - z[[t, j]]).powi(2)).sum();
+                            r2.max(0.0).sqrt() / radius
+                        })
+                    })
+                    .collect();
+                // the model's own error on this joint sets the scale when it is above the
+                // noise's (a residual of pure noise has a median near 0.9 radii)
+                let mut seen: Vec<f64> = u.iter().flatten().copied().collect();
+                let scale = if seen.is_empty() {
+                    1.0
+                } else {
+                    (frames::median(&mut seen) / MEDIAN_NOISE_RADIUS).max(1.0)
+                };
+                for (t, ut) in u.iter().enumerate() {
+                    let Some(ut) = ut else { continue };
+                    let wt = r.loss.weight(ut / scale, r.threshold);
                     for j in cols.clone() {
                         change = change.max((rw[[t, j]] - wt).abs() * spread);
                         rw[[t, j]] = wt;

@@ -1,0 +1,116 @@
+//! Bindings of the gap filling and spike detection (`gkpca::robust`): conversion, GIL release
+//! through `compute`, errors only.
+
+use gkpca::robust::{self, CompleteOptions, KernelFill, Loss, PcaFill, RobustOptions};
+use numpy::{IntoPyArray, PyArray2, PyReadonlyArray1, PyReadonlyArray2};
+use pyo3::prelude::*;
+
+use crate::greedy::PyGreedyKpca;
+use crate::{PyKernelPca, PyPca, PyRes, compute, owned2};
+
+type Filled<'py> = (
+    Bound<'py, PyArray2<f64>>,
+    Bound<'py, PyArray2<bool>>,
+    Bound<'py, PyArray2<bool>>,
+    Bound<'py, PyArray2<f64>>,
+    usize,
+);
+
+/// Completes a motion with NaN for missing values: (poses, filled, outliers, weights,
+/// n_outer). `model` is a KernelPcaModel, GreedyKpcaModel or PcaModel; `noise_std` turns the
+/// spike detection on.
+#[pyfunction]
+#[pyo3(signature = (model, x, n_components=None, window=1, lam=1.0, max_iter=200, tol=1e-7, max_outer=3, outer_tol=1e-4, fill_weight=0.0, margin=3, noise_std=None, loss="tukey", threshold=4.0, group=None, half_width=3, n_jobs=None))]
+#[allow(clippy::too_many_arguments)]
+fn fill_gaps<'py>(
+    py: Python<'py>,
+    model: &Bound<'py, PyAny>,
+    x: PyReadonlyArray2<'py, f64>,
+    n_components: Option<usize>,
+    window: usize,
+    lam: f64,
+    max_iter: usize,
+    tol: f64,
+    max_outer: usize,
+    outer_tol: f64,
+    fill_weight: f64,
+    margin: usize,
+    noise_std: Option<PyReadonlyArray1<'py, f64>>,
+    loss: &str,
+    threshold: f64,
+    group: Option<usize>,
+    half_width: usize,
+    n_jobs: Option<usize>,
+) -> PyResult<Filled<'py>> {
+    let x = owned2(&x);
+    let robust = match noise_std {
+        None => None,
+        Some(s) => {
+            let mut r = RobustOptions::new(s.as_array().to_vec());
+            r.loss = Loss::parse(loss).map_err(crate::PyGkpcaErr::from)?;
+            r.threshold = threshold;
+            r.half_width = half_width;
+            if let Some(g) = group {
+                r.group = g;
+            }
+            Some(r)
+        }
+    };
+    let opts = CompleteOptions {
+        window,
+        max_outer,
+        tol: outer_tol,
+        fill_weight,
+        margin,
+        robust,
+    };
+    let out: PyRes<robust::Completed> = if let Ok(m) = model.cast::<PyKernelPca>() {
+        let m = &m.get().inner;
+        compute(py, n_jobs, || {
+            let f = KernelFill::kpca(m, n_components, lam, max_iter, tol)?;
+            robust::complete(&f, x.view(), &opts)
+        })
+    } else if let Ok(m) = model.cast::<PyGreedyKpca>() {
+        let m = &m.get().inner;
+        compute(py, n_jobs, || {
+            let f = KernelFill::greedy(m, n_components, lam, max_iter, tol)?;
+            robust::complete(&f, x.view(), &opts)
+        })
+    } else if let Ok(m) = model.cast::<PyPca>() {
+        let m = &m.get().inner;
+        compute(py, n_jobs, || {
+            let f = PcaFill::new(m, n_components)?;
+            robust::complete(&f, x.view(), &opts)
+        })
+    } else {
+        return Err(pyo3::exceptions::PyTypeError::new_err(
+            "model must be a KernelPcaModel, GreedyKpcaModel or PcaModel",
+        ));
+    };
+    let c = out?;
+    Ok((
+        c.poses.into_pyarray(py),
+        c.filled.into_pyarray(py),
+        c.outliers.into_pyarray(py),
+        c.weights.into_pyarray(py),
+        c.n_outer,
+    ))
+}
+
+/// Linear interpolation along frames across the NaN of every column (constant at the ends).
+#[pyfunction]
+#[pyo3(signature = (x, n_jobs=None))]
+fn interpolate_gaps<'py>(
+    py: Python<'py>,
+    x: PyReadonlyArray2<'py, f64>,
+    n_jobs: Option<usize>,
+) -> PyRes<Bound<'py, PyArray2<f64>>> {
+    let x = owned2(&x);
+    Ok(compute(py, n_jobs, || robust::interpolate(x.view()))?.into_pyarray(py))
+}
+
+pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_function(wrap_pyfunction!(fill_gaps, m)?)?;
+    m.add_function(wrap_pyfunction!(interpolate_gaps, m)?)?;
+    Ok(())
+}

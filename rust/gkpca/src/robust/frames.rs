@@ -227,7 +227,11 @@ pub(crate) fn median_residuals(
                     slopes.push(median(&mut inner));
                 }
             }
-            let slope = if slopes.is_empty() { 0.0 } else { median(&mut slopes) };
+            let slope = if slopes.is_empty() {
+                0.0
+            } else {
+                median(&mut slopes)
+            };
             let tc = (t - lo) as f64;
             for (b, v) in vals.iter_mut().enumerate() {
                 *v -= slope * (b as f64 - tc);

@@ -327,6 +327,7 @@ pub fn complete<F: RowFill + ?Sized>(
     };
     // robust weights per value (1: trusted)
     let mut rw = Array2::<f64>::ones((n, d));
+    let mut scales = vec![1.0; opts.robust.as_ref().map_or(0, |r| d / r.group)];
     let mut z = cur.clone();
     let mut n_outer = 0;
     for pass in 0..opts.max_outer {
@@ -350,20 +351,39 @@ pub fn complete<F: RowFill + ?Sized>(
                 row.fill(1.0);
             }
         }
-        let m = xr.nrows();
+        // only the windows that hold an estimated value (or, for the reweighting, a value
+        // not fully trusted; every window on the first pass) need the pre-image
+        let estr = frames::stack(&est, w);
+        let rwr = frames::stack(&rw, w);
+        let rows: Vec<usize> = (0..xr.nrows())
+            .filter(|&r| {
+                estr.row(r).iter().any(|&e| e)
+                    || (opts.robust.is_some() && (pass == 0 || rwr.row(r).iter().any(|&v| v < 1.0)))
+            })
+            .collect();
+        let xs = xr.select(Axis(0), &rows);
+        let ks = kwr.select(Axis(0), &rows);
+        let fs = fwr.select(Axis(0), &rows);
+        let m = rows.len();
         let parts: Vec<Array2<f64>> = (0..m.div_ceil(FILL_BATCH))
             .into_par_iter()
             .map(|t| {
                 let (r0, r1) = (t * FILL_BATCH, ((t + 1) * FILL_BATCH).min(m));
                 fill.fill_rows(
-                    xr.slice(s![r0..r1, ..]),
-                    kwr.slice(s![r0..r1, ..]),
-                    fwr.slice(s![r0..r1, ..]),
+                    xs.slice(s![r0..r1, ..]),
+                    ks.slice(s![r0..r1, ..]),
+                    fs.slice(s![r0..r1, ..]),
                 )
             })
             .collect();
-        let views: Vec<_> = parts.iter().map(|p| p.view()).collect();
-        let zr = ndarray::concatenate(Axis(0), &views).expect("same widths");
+        let mut zr = xr.clone();
+        let mut next = 0;
+        for p in &parts {
+            for row in p.rows() {
+                zr.row_mut(rows[next]).assign(&row);
+                next += 1;
+            }
+        }
         z = frames::fold(&zr, n, d, w);
         if !z.iter().all(|v| v.is_finite()) {
             return Err(GkpcaError::Numerical {
@@ -393,12 +413,16 @@ pub fn complete<F: RowFill + ?Sized>(
                     .collect();
                 // the model's own error on this joint sets the scale when it is above the
                 // noise's (a residual of pure noise has a median near 0.9 radii)
-                let mut seen: Vec<f64> = u.iter().flatten().copied().collect();
-                let scale = if seen.is_empty() {
-                    1.0
-                } else {
-                    (frames::median(&mut seen) / MEDIAN_NOISE_RADIUS).max(1.0)
-                };
+                // (from the first pass, where every window was projected)
+                if pass == 0 {
+                    let mut seen: Vec<f64> = u.iter().flatten().copied().collect();
+                    scales[g] = if seen.is_empty() {
+                        1.0
+                    } else {
+                        (frames::median(&mut seen) / MEDIAN_NOISE_RADIUS).max(1.0)
+                    };
+                }
+                let scale = scales[g];
                 for (t, ut) in u.iter().enumerate() {
                     let Some(ut) = ut else { continue };
                     let wt = r.loss.weight(ut / scale, r.threshold);

@@ -88,11 +88,38 @@ fn check_fill_options(lambda: f64, max_iter: usize, tol: f64) -> Result<()> {
         ..Default::default()
     }
     .validate()
+    .map(|_| ())
+}
+
+/// The axes to use: all (`None`) or `k ≤ max_components`.
+fn resolve_k<P: Projector + ?Sized>(model: &P, k: Option<usize>) -> Result<usize> {
+    let max = model.max_components();
+    match k {
+        None => Ok(max),
+        Some(k) if k <= max => Ok(k),
+        Some(k) => Err(crate::error::invalid(
+            "n_components",
+            format!("at most {max} axes were kept at fit, got {k}"),
+        )),
+    }
+}
+
+/// Root mean squared distance of the rows to their mean (1 when it is 0): the scale of the
+/// step tolerance, as in the pre-images.
+fn rms_spread(b: ArrayView2<'_, f64>) -> f64 {
+    let mean = b.mean_axis(Axis(0)).expect("non-empty");
+    let ss: f64 = b
+        .rows()
+        .into_iter()
+        .map(|r| (&r - &mean).mapv(|v| v * v).sum())
+        .sum();
+    let s = (ss / b.nrows() as f64).sqrt();
+    if s > 0.0 && s.is_finite() { s } else { 1.0 }
 }
 
 impl<'a> KernelFill<'a, KernelPca> {
     /// The completer of a kernel PCA model with its first `k` axes (`None`: all), fidelity
-    /// `lambda` (as [`crate::preimages::FixedPointOptions::lambda`]), iteration cap and step
+    /// `lambda` (as [`crate::PreimageOptions::lambda`]), iteration cap and step
     /// tolerance (relative to the training poses' spread).
     ///
     /// # Errors
@@ -106,7 +133,7 @@ impl<'a> KernelFill<'a, KernelPca> {
     ) -> Result<Self> {
         let sigma = gaussian_sigma(model.kernel())?;
         check_fill_options(lambda, max_iter, tol)?;
-        let k = crate::preimages::resolve_k(model, k)?;
+        let k = resolve_k(model, k)?;
         let n = model.x_train().nrows();
         let alpha = model.alpha().slice(s![.., ..k]).to_owned();
         let s = alpha.sum_axis(Axis(0));
@@ -134,7 +161,7 @@ impl<'a> KernelFill<'a, GreedyKpca> {
     ) -> Result<Self> {
         let sigma = gaussian_sigma(model.kernel())?;
         check_fill_options(lambda, max_iter, tol)?;
-        let k = crate::preimages::resolve_k(model, k)?;
+        let k = resolve_k(model, k)?;
         let a = model.alpha().slice(s![.., ..k]).to_owned();
         // β = k(x, B) A - o: the offset o from the first basis frame's own projection
         let b0 = model.basis().slice(s![0..1, ..]).to_owned();
@@ -177,7 +204,7 @@ impl<'a, P: Projector + ?Sized> KernelFill<'a, P> {
     ) -> Self {
         let basis = model.basis();
         let bsq2 = basis.mapv(|v| v * v);
-        let step_tol = tol * crate::preimage::rms_spread(basis);
+        let step_tol = tol * rms_spread(basis);
         KernelFill {
             model,
             sigma,

@@ -79,8 +79,10 @@ def test_every_estimator_fills_nan_and_reports_what_it_filled(models, name):
 
 def test_a_long_gap_is_filled_closer_than_linear_and_cubic_interpolation(models):
     clean = models["test"]
-    moving = np.argsort(np.std(clean, axis=0).reshape(-1, 3).max(axis=1))[-4:]  # 4 joints
-    cols = [3 * j + c for j in moving[:2] for c in range(3)]
+    # two limb joints that move (not the root's travel, which no pose model predicts)
+    amp = np.std(clean, axis=0).reshape(-1, 3).max(axis=1)
+    limbs = np.flatnonzero((amp > 0.3) & (amp < 1.5))[:2]
+    cols = [3 * j + c for j in limbs for c in range(3)]
     Y = _gap(clean, 150, 60, cols)
     m = np.isnan(Y)
     filled, gaps = _missing.complete(models["greedy"]._model, Y)

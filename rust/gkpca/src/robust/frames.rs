@@ -191,9 +191,12 @@ pub(crate) fn join_offsets(
     out
 }
 
-/// Per frame and group of `group` consecutive columns: the distance of the observed values to
-/// the running median of `filled` over `2h + 1` frames (shifted inside the take at its ends), after removing the window's trend (Siegel's repeated-median slope), in
-/// units of the group's noise radius `sqrt(Σ σ_j²)`. Unobserved groups get 0.
+/// Per frame and group of `group` consecutive columns (a joint): the distance of the observed
+/// values to the running median of `filled` over `2h + 1` frames (shifted inside the take at
+/// its ends) after removing the window's trend (Siegel's repeated-median slope), in units of
+/// the larger of the joint's noise radius `sqrt(Σ σ_j²)` and the window's own typical
+/// distance (a Hampel identifier: fast, kinked motion raises the scale, a lone spike does
+/// not). Unobserved groups get 0.
 pub(crate) fn median_residuals(
     filled: &Array2<f64>,
     observed: &Array2<bool>,
@@ -203,18 +206,18 @@ pub(crate) fn median_residuals(
 ) -> Array2<f64> {
     let (n, d) = filled.dim();
     let ng = d / group;
-    let mut med = Array2::<f64>::zeros((n, d));
     let width = (2 * h + 1).min(n);
+    let mut med = Array2::<f64>::zeros((n, d));
+    let mut slope_of = Array2::<f64>::zeros((n, d));
     let mut vals = Vec::with_capacity(width);
     let mut slopes = Vec::with_capacity(width);
     let mut inner = Vec::with_capacity(width);
+    let lo_of = |t: usize| t.saturating_sub(h).min(n - width);
     for j in 0..d {
         for t in 0..n {
-            // a window of 2h + 1 frames around t, shifted inside the take at its ends
-            let lo = t.saturating_sub(h).min(n - width);
+            let lo = lo_of(t);
             vals.clear();
             vals.extend((lo..lo + width).map(|s| filled[[s, j]]));
-            // Siegel's repeated-median slope: a trend that one-sided windows do not bias
             slopes.clear();
             for (a, &va) in vals.iter().enumerate() {
                 inner.clear();
@@ -237,9 +240,11 @@ pub(crate) fn median_residuals(
                 *v -= slope * (b as f64 - tc);
             }
             med[[t, j]] = median(&mut vals);
+            slope_of[[t, j]] = slope;
         }
     }
     let mut out = Array2::<f64>::zeros((n, ng));
+    let mut dist = Vec::with_capacity(width);
     for g in 0..ng {
         let cols = g * group..(g + 1) * group;
         let radius = group_radius(noise, cols.clone());
@@ -247,15 +252,33 @@ pub(crate) fn median_residuals(
             if !cols.clone().all(|j| observed[[t, j]]) {
                 continue;
             }
-            let r2: f64 = cols
-                .clone()
-                .map(|j| (filled[[t, j]] - med[[t, j]]).powi(2))
-                .sum();
-            out[[t, g]] = r2.max(0.0).sqrt() / radius;
+            let lo = lo_of(t);
+            dist.clear();
+            let mut own = 0.0;
+            for s in lo..lo + width {
+                let r2: f64 = cols
+                    .clone()
+                    .map(|j| {
+                        let line = med[[t, j]] + slope_of[[t, j]] * (s as f64 - t as f64);
+                        (filled[[s, j]] - line).powi(2)
+                    })
+                    .sum();
+                let e = r2.max(0.0).sqrt();
+                if s == t {
+                    own = e;
+                }
+                dist.push(e);
+            }
+            let local = median(&mut dist) / MEDIAN_RADIUS;
+            out[[t, g]] = own / radius.max(local);
         }
     }
     out
 }
+
+/// The median of `|e| / sqrt(Σ σ²)` for Gaussian noise `e` on a joint of 3 values
+/// (`sqrt(median χ²₃ / 3)`).
+pub(crate) const MEDIAN_RADIUS: f64 = 0.888;
 
 /// The median of `v` (reordered), the mean of the middle two for an even count.
 pub(crate) fn median(v: &mut [f64]) -> f64 {

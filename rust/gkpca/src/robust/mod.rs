@@ -7,8 +7,9 @@
 //!    (constant before the first and after the last observed frame; a value never observed
 //!    takes the model's mean).
 //! 2. **Spikes** (with [`RobustOptions`]): per frame and joint (a group of `group` values),
-//!    the distance to the running median over `2h + 1` frames in units of the joint's noise
-//!    radius `sqrt(Σ σ_j²)`; joints above `threshold` are outliers and treated as missing.
+//!    the distance to the (detrended) running median over `2h + 1` frames in units of the
+//!    larger of the joint's noise radius `sqrt(Σ σ_j²)` and the window's typical distance (a
+//!    Hampel identifier); joints above `threshold` are outliers and treated as missing.
 //! 3. **Masked projection and pre-image**, per window of frames (the model's samples), in
 //!    parallel batches: the kernel distances to the basis use the observed coordinates only
 //!    (weights `w`, scaled to the full width), the projection onto the `k` axes uses those
@@ -59,10 +60,6 @@ use ndarray::{Array2, ArrayView2, Axis, s};
 use rayon::prelude::*;
 
 use crate::error::{GkpcaError, Result, invalid};
-
-/// The median of `|e| / sqrt(Σ σ²)` for Gaussian noise `e` on a joint of 3 values
-/// (`sqrt(median χ²₃ / 3)`).
-const MEDIAN_NOISE_RADIUS: f64 = 0.888;
 
 /// Rows per parallel batch (fixed, so results do not depend on the thread count).
 const FILL_BATCH: usize = 128;
@@ -419,7 +416,7 @@ pub fn complete<F: RowFill + ?Sized>(
                     scales[g] = if seen.is_empty() {
                         1.0
                     } else {
-                        (frames::median(&mut seen) / MEDIAN_NOISE_RADIUS).max(1.0)
+                        (frames::median(&mut seen) / frames::MEDIAN_RADIUS).max(1.0)
                     };
                 }
                 let scale = scales[g];

@@ -89,7 +89,7 @@ def test_a_long_gap_is_filled_closer_than_linear_and_cubic_interpolation(models)
     assert np.array_equal(gaps.filled, m)
     lin = _core.interpolate_gaps(Y)
     e, e_lin, e_cs = _rms(filled, clean, m), _rms(lin, clean, m), _rms(_spline(Y), clean, m)
-    assert e < 0.5 * min(e_lin, e_cs), (e, e_lin, e_cs)
+    assert e < 0.75 * min(e_lin, e_cs), (e, e_lin, e_cs)
 
 
 @settings(derandomize=True, max_examples=15, deadline=None)

@@ -212,33 +212,35 @@ pub(crate) fn median_residuals(
     let mut vals = Vec::with_capacity(width);
     let mut slopes = Vec::with_capacity(width);
     let mut inner = Vec::with_capacity(width);
+    let mut frames_in = Vec::with_capacity(width);
     let lo_of = |t: usize| t.saturating_sub(h).min(n - width);
     for j in 0..d {
         for t in 0..n {
+            // the observed frames of the window only (a gap's fill is no evidence)
             let lo = lo_of(t);
-            vals.clear();
-            vals.extend((lo..lo + width).map(|s| filled[[s, j]]));
+            frames_in.clear();
+            frames_in.extend((lo..lo + width).filter(|&s| observed[[s, j]]));
+            if frames_in.len() < 3 {
+                med[[t, j]] = filled[[t, j]];
+                continue;
+            }
             slopes.clear();
-            for (a, &va) in vals.iter().enumerate() {
+            for &a in frames_in.iter() {
                 inner.clear();
-                for (b, &vb) in vals.iter().enumerate() {
+                for &b in frames_in.iter() {
                     if a != b {
-                        inner.push((vb - va) / (b as f64 - a as f64));
+                        inner.push((filled[[b, j]] - filled[[a, j]]) / (b as f64 - a as f64));
                     }
                 }
-                if !inner.is_empty() {
-                    slopes.push(median(&mut inner));
-                }
+                slopes.push(median(&mut inner));
             }
-            let slope = if slopes.is_empty() {
-                0.0
-            } else {
-                median(&mut slopes)
-            };
-            let tc = (t - lo) as f64;
-            for (b, v) in vals.iter_mut().enumerate() {
-                *v -= slope * (b as f64 - tc);
-            }
+            let slope = median(&mut slopes);
+            vals.clear();
+            vals.extend(
+                frames_in
+                    .iter()
+                    .map(|&b| filled[[b, j]] - slope * (b as f64 - t as f64)),
+            );
             med[[t, j]] = median(&mut vals);
             slope_of[[t, j]] = slope;
         }
@@ -255,7 +257,7 @@ pub(crate) fn median_residuals(
             let lo = lo_of(t);
             dist.clear();
             let mut own = 0.0;
-            for s in lo..lo + width {
+            for s in (lo..lo + width).filter(|&s| cols.clone().all(|j| observed[[s, j]])) {
                 let r2: f64 = cols
                     .clone()
                     .map(|j| {
@@ -268,6 +270,9 @@ pub(crate) fn median_residuals(
                     own = e;
                 }
                 dist.push(e);
+            }
+            if dist.len() < 3 {
+                continue;
             }
             let local = median(&mut dist) / MEDIAN_RADIUS;
             out[[t, g]] = own / radius.max(local);

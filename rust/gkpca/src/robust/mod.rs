@@ -300,7 +300,6 @@ pub fn complete<F: RowFill + ?Sized>(
     // temporal fill and the spike detector
     let mut missing = nan.clone();
     let mut outliers = Array2::<bool>::from_elem((n, d), false);
-    let mut utemp: Option<Array2<f64>> = None;
     if let Some(r) = &opts.robust {
         let pre = frames::interpolate(x, &nan, &frame_mean);
         let u = frames::median_residuals(&pre, &!&nan, &r.noise_std, r.group, r.half_width);
@@ -314,7 +313,6 @@ pub fn complete<F: RowFill + ?Sized>(
                 }
             }
         }
-        utemp = Some(u);
     }
     let mut cur = frames::interpolate(x, &missing, &frame_mean);
     let est = frames::dilate(&missing, opts.margin);
@@ -432,24 +430,6 @@ pub fn complete<F: RowFill + ?Sized>(
         }
         if change <= opts.tol * spread {
             break;
-        }
-    }
-    // joints the robust loss dropped (and that jump in time too) are outliers
-    if let (Some(r), Some(u)) = (&opts.robust, &utemp) {
-        for g in 0..d / r.group {
-            for t in 0..n {
-                let j0 = g * r.group;
-                let dropped = match r.loss {
-                    Loss::Tukey => rw[[t, j0]] <= 0.0,
-                    Loss::Huber => rw[[t, j0]] < 1.0,
-                };
-                if dropped && !est[[t, j0]] && u[[t, g]] > 0.5 * r.threshold {
-                    for j in j0..j0 + r.group {
-                        outliers[[t, j]] = true;
-                        missing[[t, j]] = true;
-                    }
-                }
-            }
         }
     }
     let est_final = frames::dilate(&missing, opts.margin);

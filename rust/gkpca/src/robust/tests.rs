@@ -5,8 +5,13 @@ use proptest::prelude::*;
 
 /// A smooth 3-joint motion on a closed curve (9 values per frame), deterministic.
 fn motion(n: usize, phase: f64) -> Array2<f64> {
+    motion_at(n, phase, 15.0)
+}
+
+/// [`motion`] with `per_radian` frames per radian of its phase.
+fn motion_at(n: usize, phase: f64, per_radian: f64) -> Array2<f64> {
     Array2::from_shape_fn((n, 9), |(i, j)| {
-        let t = i as f64 / 15.0 + phase;
+        let t = i as f64 / per_radian + phase;
         let g = (j / 3) as f64;
         match j % 3 {
             0 => (t + g).cos() * (1.0 + 0.2 * g),
@@ -128,8 +133,10 @@ fn windows_of_frames_are_filled() {
 
 #[test]
 fn spikes_are_flagged_and_replaced_and_clean_joints_are_not() {
-    let train = motion(400, 0.0);
-    let clean = motion(300, 0.3);
+    // slower than the gap tests' motion: the detector's window scale rises where the motion
+    // bends more than the noise within its 7 frames, as fast synthetic motion does
+    let train = motion_at(1000, 0.0, 40.0);
+    let clean = motion_at(300, 0.3, 40.0);
     let noise = 0.01;
     // deterministic pseudo-noise
     let mut x = Array2::from_shape_fn(clean.dim(), |(i, j)| {

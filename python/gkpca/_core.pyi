@@ -423,6 +423,7 @@ def fill_gaps(
     outer_tol: float = 1e-4,
     fill_weight: float = 0.0,
     margin: int = 3,
+    smooth: float = 2.0,
     noise_std: _F64 | None = None,
     loss: str = "tukey",
     threshold: float = 4.0,

@@ -20,7 +20,7 @@ type Filled<'py> = (
 /// n_outer). `model` is a KernelPcaModel, GreedyKpcaModel or PcaModel; `noise_std` turns the
 /// spike detection on.
 #[pyfunction]
-#[pyo3(signature = (model, x, n_components=None, window=1, lam=1.0, max_iter=200, tol=1e-7, max_outer=3, outer_tol=1e-4, fill_weight=0.0, margin=3, noise_std=None, loss="tukey", threshold=4.0, group=None, half_width=3, n_jobs=None))]
+#[pyo3(signature = (model, x, n_components=None, window=1, lam=1.0, max_iter=200, tol=1e-7, max_outer=3, outer_tol=1e-4, fill_weight=0.0, margin=3, smooth=2.0, noise_std=None, loss="tukey", threshold=4.0, group=None, half_width=3, n_jobs=None))]
 #[allow(clippy::too_many_arguments)]
 fn fill_gaps<'py>(
     py: Python<'py>,
@@ -35,6 +35,7 @@ fn fill_gaps<'py>(
     outer_tol: f64,
     fill_weight: f64,
     margin: usize,
+    smooth: f64,
     noise_std: Option<PyReadonlyArray1<'py, f64>>,
     loss: &str,
     threshold: f64,
@@ -62,6 +63,7 @@ fn fill_gaps<'py>(
         tol: outer_tol,
         fill_weight,
         margin,
+        smooth,
         robust,
     };
     let out: PyRes<robust::Completed> = if let Ok(m) = model.cast::<PyKernelPca>() {

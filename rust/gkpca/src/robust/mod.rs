@@ -25,8 +25,9 @@
 //!    radius and the model's typical residual on that joint); a joint the loss drops (Tukey weight 0, Huber
 //!    residual above the threshold) whose temporal residual is above half the threshold is
 //!    an outlier too.
-//! 4. **Join**: the model's estimate is also computed on `margin` observed frames on each
-//!    side of a gap (as if missing there); its offsets to the observed values there are
+//! 4. **Join**: the model's estimates are smoothed along frames (Gaussian, `smooth` frames)
+//!    and are also computed on `margin` observed frames on each side of a gap (as if missing
+//!    there); their offsets to the observed values there are
 //!    ramped across the gap and added, so the fill meets the motion at both ends.
 //!
 //! Observed values that are not outliers are returned unchanged (bit for bit).
@@ -156,6 +157,9 @@ pub struct CompleteOptions {
     pub fill_weight: f64,
     /// Observed frames on each side of a gap where the model's estimate is joined.
     pub margin: usize,
+    /// Std (frames) of the Gaussian smoothing of the model's estimates along frames before
+    /// the join (0: none).
+    pub smooth: f64,
     /// Spike detection and reweighting (`None`: off).
     pub robust: Option<RobustOptions>,
 }
@@ -168,6 +172,7 @@ impl Default for CompleteOptions {
             tol: 1e-4,
             fill_weight: 0.0,
             margin: 3,
+            smooth: 2.0,
             robust: None,
         }
     }
@@ -186,6 +191,12 @@ impl CompleteOptions {
             return Err(invalid(
                 "tol",
                 format!("must be finite and >= 0, got {}", self.tol),
+            ));
+        }
+        if !(self.smooth.is_finite() && self.smooth >= 0.0) {
+            return Err(invalid(
+                "smooth",
+                format!("must be finite and >= 0, got {}", self.smooth),
             ));
         }
         if !(0.0..=1.0).contains(&self.fill_weight) {
@@ -431,6 +442,11 @@ pub fn complete<F: RowFill + ?Sized>(
         if change <= opts.tol * spread {
             break;
         }
+    }
+    // the per-frame estimates jitter from frame to frame: smooth them along frames (the
+    // engine's Gaussian filter) before joining them to the motion
+    if opts.smooth > 0.0 && n > 1 {
+        z = crate::temporal::gaussian(z.view(), opts.smooth)?;
     }
     let est_final = frames::dilate(&missing, opts.margin);
     let joined = frames::join_offsets(x, &z, &missing, &est_final);

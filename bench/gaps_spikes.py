@@ -89,7 +89,9 @@ def main() -> None:
     sd = float(np.mean(np.std(train, axis=0)))
     t0 = time.perf_counter()
     est = gkpca.MotionDenoiser(fps=120.0).fit(train)
-    print(f"fit on 35_01 ({train.shape}) in {time.perf_counter() - t0:.1f} s; test 35_02 {test.shape}")
+    print(
+        f"fit on 35_01 ({train.shape}) in {time.perf_counter() - t0:.1f} s; test 35_02 {test.shape}"
+    )
     rng = np.random.default_rng(args.seed)
 
     print("\n## gaps (clean 35_02, RMS error over the filled values)")

@@ -55,7 +55,9 @@ def _rms(a: np.ndarray, b: np.ndarray, mask: np.ndarray) -> float:
 @pytest.mark.parametrize("name", ["kpca", "greedy", "pca"])
 def test_no_nan_gives_exactly_the_result_of_the_path_without_gap_filling(models, name):
     est = models[name]
-    X = models["test"] + np.random.default_rng(3).normal(0, 0.05 * models["sd"], models["test"].shape)
+    X = models["test"] + np.random.default_rng(3).normal(
+        0, 0.05 * models["sd"], models["test"].shape
+    )
     Z = est.denoise(X)
     if name == "pca":
         old = est._model.denoise(X)
@@ -136,15 +138,15 @@ def test_spikes_are_flagged_and_replaced_by_the_robust_path(models):
     X = clean + rng.normal(0, noise, clean.shape)
     frames = rng.choice(360, 8, replace=False)
     joints = rng.integers(0, clean.shape[1] // 3, 8)
-    for t, j in zip(frames, joints):
+    for t, j in zip(frames, joints, strict=True):
         X[t, 3 * j : 3 * j + 3] += 10 * noise * rng.choice([-1.0, 1.0], 3)
     est = models["kpca"]
     Z = est.denoise(X, robust=True)
     out = est.denoise_info_.outliers
-    for t, j in zip(frames, joints):
+    for t, j in zip(frames, joints, strict=True):
         assert out[t, 3 * j]
     spiked = np.zeros(X.shape, bool)
-    for t, j in zip(frames, joints):
+    for t, j in zip(frames, joints, strict=True):
         spiked[t, 3 * j : 3 * j + 3] = True
     assert out[~spiked].mean() <= 0.01
     # the spiked values come back near the clean motion, far nearer than the spikes were

@@ -410,7 +410,6 @@ def combine_stats(
 def select_count_limit(
     n: int, n_basis: int | None = None, fraction: float | None = None
 ) -> int: ...
-
 def fill_gaps(
     model: KernelPcaModel | GreedyKpcaModel | PcaModel,
     x: _F64,

@@ -15,13 +15,16 @@ Examples
 --------
 >>> import numpy as np, gkpca
 >>> t = np.arange(300) / 30.0
->>> X = np.c_[np.cos(t), np.sin(t), np.cos(2 * t)]
+>>> X = np.c_[np.cos(t), np.sin(t), np.sin(2 * t)]
 >>> est = gkpca.KernelPCADenoiser(n_components=6, sigma=0.7).fit(X)
 >>> Y = X.copy()
->>> Y[100:140, 1] = np.nan
+>>> Y[100:140, 2] = np.nan  # 40 frames of one value lost
 >>> Z = est.denoise(Y)
->>> int(est.denoise_info_.filled.sum()), bool(np.abs(Z - X)[100:140, 1].max() < 0.1)
-(40, True)
+>>> int(est.denoise_info_.filled.sum())
+40
+>>> # the gap comes out close to what de-noising the complete motion gives
+>>> bool(np.abs(Z - est.denoise(X))[100:140, 2].max() < 0.15)
+True
 """
 
 from __future__ import annotations

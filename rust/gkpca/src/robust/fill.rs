@@ -436,7 +436,7 @@ impl RowFill for PcaFill<'_> {
         let mut out = Array2::<f64>::zeros(x.dim());
         for (i, mut o) in out.rows_mut().into_iter().enumerate() {
             let w = kw.row(i);
-            let r = (&x.row(i) - &mu) * &w;
+            let r = (&x.row(i) - &mu) * w;
             let vw = &v * &w.insert_axis(Axis(0));
             let mut g = vw.dot(&v.t());
             let tr = g.diag().sum();

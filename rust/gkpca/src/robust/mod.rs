@@ -90,7 +90,11 @@ pub struct RobustOptions {
 impl RobustOptions {
     /// Tukey loss, threshold 4, groups of 3 (or 1 when 3 does not divide `d`), `h = 3`.
     pub fn new(noise_std: Vec<f64>) -> Self {
-        let group = if noise_std.len() % 3 == 0 { 3 } else { 1 };
+        let group = if noise_std.len().is_multiple_of(3) {
+            3
+        } else {
+            1
+        };
         RobustOptions {
             loss: Loss::Tukey,
             threshold: 4.0,
@@ -128,7 +132,7 @@ impl RobustOptions {
                 format!("value {j} is {v}; must be finite and >= 0"),
             ));
         }
-        if self.group == 0 || d % self.group != 0 {
+        if self.group == 0 || !d.is_multiple_of(self.group) {
             return Err(invalid(
                 "group",
                 format!("must divide the {d} values per frame, got {}", self.group),
@@ -405,7 +409,7 @@ pub fn complete<F: RowFill + ?Sized>(
             }
         }
         if let Some(r) = &opts.robust {
-            for g in 0..d / r.group {
+            for (g, scale_g) in scales.iter_mut().enumerate() {
                 let cols = g * r.group..(g + 1) * r.group;
                 let radius = frames::group_radius(&r.noise_std, cols.clone());
                 let u: Vec<Option<f64>> = (0..n)
@@ -422,13 +426,13 @@ pub fn complete<F: RowFill + ?Sized>(
                 // (from the first pass, where every window was projected)
                 if pass == 0 {
                     let mut seen: Vec<f64> = u.iter().flatten().copied().collect();
-                    scales[g] = if seen.is_empty() {
+                    *scale_g = if seen.is_empty() {
                         1.0
                     } else {
                         (frames::median(&mut seen) / frames::MEDIAN_RADIUS).max(1.0)
                     };
                 }
-                let scale = scales[g];
+                let scale = *scale_g;
                 for (t, ut) in u.iter().enumerate() {
                     let Some(ut) = ut else { continue };
                     let wt = r.loss.weight(ut / scale, r.threshold);

@@ -15,6 +15,7 @@ use pyo3::types::PyDict;
 
 mod greedy;
 mod preimages;
+mod robust;
 mod shard;
 mod temporal;
 mod windows;
@@ -461,5 +462,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     temporal::register(m)?;
     shard::register(m)?;
     windows::register(m)?;
+    robust::register(m)?;
     Ok(())
 }

@@ -43,6 +43,7 @@ pub mod noise;
 pub mod npy;
 pub mod pca;
 pub mod preimage;
+pub mod robust;
 pub mod validate;
 
 pub use eigen::EigenSolver;

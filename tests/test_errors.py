@@ -61,6 +61,11 @@ IDS = [f"{kind}.{name}" for name, kind, _ in ENTRY_POINTS]
 def test_non_finite_names_row_and_column(name, kind, call, value):
     A = (X if name == "fit" else Y).copy()
     A[4, 2] = value
+    if name == "denoise" and np.isnan(value):
+        # NaN marks a missing value there: filled from the learned motion (tests/test_gaps.py)
+        Z = call(A)
+        assert np.all(np.isfinite(Z)) and Z.shape == A.shape
+        return
     with pytest.raises(InputError, match=r"row 4, column 2") as exc:
         call(A)
     assert "non-finite" in str(exc.value)

@@ -348,8 +348,8 @@ def _timed_denoise(
     finally:
         if "n_jobs" in params:
             est.set_params(n_jobs=old)
-    info = getattr(est, "denoise_info_", None)
-    iters = float(np.mean(info.n_iter)) if info is not None else float("nan")
+    n_iter = getattr(getattr(est, "denoise_info_", None), "n_iter", None)  # PCA: none
+    iters = float(np.mean(n_iter)) if n_iter is not None else float("nan")
     return Z, best, iters
 
 

@@ -191,3 +191,94 @@ def test_mocap_io_and_motion_do_not_import_each_other_even_lazily() -> None:
     assert cycle is None, "import cycle (function-level imports included): " + " -> ".join(
         cycle or []
     )
+
+
+def find_cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """Every strongly connected component of ``graph`` with more than one module (or a
+    self-loop), each as a sorted list: the import circles, all of them, not only the first."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    on_stack: set[str] = set()
+    stack: list[str] = []
+    out: list[list[str]] = []
+    counter = 0
+
+    def strongconnect(u: str) -> None:
+        nonlocal counter
+        index[u] = low[u] = counter
+        counter += 1
+        stack.append(u)
+        on_stack.add(u)
+        for v in sorted(graph.get(u, ())):
+            if v not in index:
+                strongconnect(v)
+                low[u] = min(low[u], low[v])
+            elif v in on_stack:
+                low[u] = min(low[u], index[v])
+        if low[u] == index[u]:
+            component: list[str] = []
+            while True:
+                w = stack.pop()
+                on_stack.discard(w)
+                component.append(w)
+                if w == u:
+                    break
+            if len(component) > 1 or u in graph.get(u, ()):
+                out.append(sorted(component))
+
+    for u in sorted(graph):
+        if u not in index:
+            strongconnect(u)
+    return sorted(out)
+
+
+def _describe(graph: dict[str, set[str]], component: list[str]) -> str:
+    members = set(component)
+    edges = [f"{u} -> {v}" for u in component for v in sorted(graph[u] & members)]
+    return "{" + ", ".join(component) + "}: " + "; ".join(edges)
+
+
+def test_package_has_no_import_cycle_even_through_imports_inside_functions() -> None:
+    """No circle at all: imports inside function bodies (lazy imports) count too, only
+    ``if TYPE_CHECKING:`` blocks (never run) do not. A lazy import that closes a circle only
+    hides it; the fix is a dependency that points one way."""
+    graph = import_graph(ROOT, _all_imports)
+    assert "gkpca.mocap.bvh" in graph["gkpca.mocap.asf"]  # lazy imports are seen
+    cycles = find_cycles(graph)
+    assert not cycles, "import cycles (function-level imports included):\n" + "\n".join(
+        _describe(graph, c) for c in cycles
+    )
+
+
+@pytest.mark.parametrize(
+    ("sources", "n_cycles"),
+    [
+        ({"a": "from . import b\n", "b": "def f():\n    from . import a\n"}, 1),
+        ({"a": "def f():\n    from .b import x\n", "b": "from .c import y\n", "c": "z = 1\n"}, 0),
+        (
+            {
+                "a": "from typing import TYPE_CHECKING\nif TYPE_CHECKING:\n    from .b import B\n",
+                "b": "def f():\n    from . import a\n",
+            },
+            0,
+        ),
+        (
+            {
+                "a": "class A:\n    def f(self):\n        from . import b\n",
+                "b": "from .a import A\n",
+                "c": "def g():\n    import gkpca_t.d\n",
+                "d": "from .c import g\n",
+            },
+            2,
+        ),
+    ],
+)
+def test_cycle_finder_with_all_imports_sees_function_bodies(
+    tmp_path: Path, sources: dict[str, str], n_cycles: int
+) -> None:
+    pkg = tmp_path / "gkpca_t"
+    pkg.mkdir()
+    (pkg / "__init__.py").write_text("")
+    for name, src in sources.items():
+        (pkg / f"{name}.py").write_text(src)
+    assert len(find_cycles(import_graph(pkg, _all_imports))) == n_cycles

@@ -21,6 +21,7 @@ from ._base import (
     check_params,
     median_distance,
 )
+from ._registry import register_estimator
 from ._windows import check_length, check_window, denoise_windowed, stack_windows
 from .exceptions import InputError, NumericalError
 
@@ -228,6 +229,7 @@ class _Persistent(BaseDenoiser):
         save(self, path)
 
 
+@register_estimator
 class PCADenoiser(_Persistent):
     """Linear PCA de-noiser, the baseline: project onto the top principal axes and reconstruct.
 
@@ -343,6 +345,7 @@ class PCADenoiser(_Persistent):
         self._set_model(model)
 
 
+@register_estimator
 class KernelPCADenoiser(_Persistent):
     """Kernel PCA de-noiser with the fixed-point pre-image (Mika et al. 1999), as in
     Tangkuampien & Suter (2006), or another pre-image.

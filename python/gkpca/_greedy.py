@@ -5,14 +5,13 @@ kernel evaluations instead of N."""
 from __future__ import annotations
 
 import warnings
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import _core
-from ._base import Integer, Options, Real, Seed, check_array, check_n_jobs, check_params
+from ._base import Integer, Options, check_array, check_n_jobs
 from ._estimators import (
     DEFAULT_COMPONENTS,
     EIGEN_SOLVERS,
@@ -22,112 +21,15 @@ from ._estimators import (
     check_kernel,
     kernel_params,
 )
+from ._registry import register_estimator
+from ._selection import BASES as BASES
+from ._selection import SELECTION_CONSTRAINTS as SELECTION_CONSTRAINTS
+from ._selection import SELECTIONS as SELECTIONS
+from ._selection import GreedySelection as GreedySelection
+from ._selection import _seed as _seed
+from ._selection import _selection_args as _selection_args
+from ._selection import _selection_kwargs as _selection_kwargs
 from .exceptions import InputError
-
-SELECTIONS = ("greedy", "lookahead", "rpcholesky", "uniform")
-BASES = ("subset", "nystrom")
-
-#: The selection's parameters (``tol``: the largest residual that stops it).
-SELECTION_CONSTRAINTS: dict[str, list[Any]] = {
-    "selection": [Options(SELECTIONS)],
-    "lookahead": [Integer(2)],
-    "n_basis": [None, Integer(1, "n_samples")],
-    "fraction": [None, Real(positive=True, high=1.0)],
-    "tol": [None, Real()],
-    "tol_mean": [None, Real()],
-    "random_state": [Seed()],
-}
-
-
-@dataclass(frozen=True)
-class GreedySelection:
-    """The result of :func:`greedy_select`.
-
-    Attributes
-    ----------
-    indices : ndarray of int64, shape (M,)
-        Selected frames, in selection order.
-    residual_mean : ndarray of shape (M,)
-        Mean feature-space residual ``eps_MS`` (the seed's eqs. 7 and 9) after each step.
-    residual_max : ndarray of shape (M,)
-        Largest residual after each step.
-    residuals : ndarray of shape (N,)
-        Final residual ``|Phi(x_i) - P Phi(x_i)|^2`` of every frame (0 for selected frames).
-    stop : str
-        What stopped the selection: "count" (``n_basis``/``fraction``), "tol", "tol_mean" or
-        "exhausted" (every frame lies in the span of the selected ones).
-    sigma : float
-        The Gaussian width used.
-    factor : ndarray of shape (N, M) or None
-        The pivoted Cholesky factor ``G`` (``G G^T`` approximates the kernel matrix), if asked.
-
-    Examples
-    --------
-    >>> import numpy as np
-    >>> from gkpca import greedy_select
-    >>> X = np.random.default_rng(0).normal(size=(50, 3))
-    >>> s = greedy_select(X, sigma=1.0, n_basis=5)
-    >>> s.indices.shape, s.stop
-    ((5,), 'count')
-    """
-
-    indices: NDArray[np.int64]
-    residual_mean: NDArray[np.float64]
-    residual_max: NDArray[np.float64]
-    residuals: NDArray[np.float64]
-    stop: str
-    sigma: float
-    factor: NDArray[np.float64] | None = None
-
-
-def _selection_kwargs(
-    n: int,
-    *,
-    n_basis: Any,
-    fraction: Any,
-    tol: Any,
-    tol_mean: Any,
-    selection: Any,
-    lookahead: Any,
-    random_state: Any,
-) -> dict[str, Any]:
-    """Check the selection parameters (InputError naming the bad one) and draw the seed."""
-    values = {
-        "selection": selection,
-        "lookahead": lookahead,
-        "n_basis": n_basis,
-        "fraction": fraction,
-        "tol": tol,
-        "tol_mean": tol_mean,
-        "random_state": random_state,
-    }
-    return _selection_args(check_params(SELECTION_CONSTRAINTS, values, n_samples=n))
-
-
-def _selection_args(checked: dict[str, Any]) -> dict[str, Any]:
-    """The engine's selection arguments from checked values (``SELECTION_CONSTRAINTS``)."""
-    nb = checked["n_basis"]
-    return {
-        "selection": checked["selection"],
-        "lookahead": checked["lookahead"],
-        "n_basis": nb,
-        "fraction": None if nb is not None else checked["fraction"],
-        "tol": checked["tol"],
-        "tol_mean": checked["tol_mean"],
-        "seed": _seed(checked["random_state"]),
-    }
-
-
-def _seed(random_state: Any) -> int:
-    """A 64-bit seed: an int as given; ``None`` draws one from NumPy's global generator (so
-    ``np.random.seed`` makes it reproducible); a ``np.random.Generator`` draws from it."""
-    if random_state is None:
-        return int(np.random.randint(0, 2**63 - 1, dtype=np.int64))  # noqa: NPY002 (global, as sklearn)
-    if isinstance(random_state, np.random.Generator):
-        return int(random_state.integers(0, 2**63 - 1))
-    if isinstance(random_state, np.random.RandomState):
-        return int(random_state.randint(0, 2**63 - 1, dtype=np.int64))
-    return int(Seed().check(random_state, "random_state", {}))
 
 
 def greedy_select(
@@ -222,6 +124,7 @@ def greedy_select(
     )
 
 
+@register_estimator
 class GreedyKernelPCADenoiser(KernelPCADenoiser):
     """Greedy kernel PCA de-noiser (GKPCA, Tangkuampien & Suter 2006): kernel PCA over a
     reduced set of training frames selected greedily, then the fixed-point pre-image.

@@ -62,41 +62,22 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import temporal
-from ._base import check_array, check_float, check_int, check_n_jobs, median_distance
+from ._base import check_array, check_float, check_int, check_n_jobs
 from ._estimators import _Persistent
 from ._greedy import GreedyKernelPCADenoiser
+from ._motion_grid import (
+    AFTER_FRACTIONS,
+    CUTOFF_FRACTIONS,
+    LEVELS,
+    _lowpass,
+)
 from ._noise import estimate_noise, excess_noise, noise_floor_ratio
-from ._windows import stack_windows, window_counts
+from ._registry import register_estimator
+from ._windows import window_counts
 from .exceptions import InputError
 
 __all__ = ["MotionDenoiser", "MotionDenoiseInfo", "LEVELS"]
 
-#: The noise ladder, as multiples of the training poses' mean per-coordinate sd.
-LEVELS: tuple[float, ...] = (0.01, 0.025, 0.06, 0.15, 0.35, 0.7, 1.5)
-#: Temporal windows of the kernel stage (those longer than a quarter of a block are dropped).
-WINDOWS: tuple[int, ...] = (1, 3)
-#: Kernel widths, as multiples of the median distance between training samples (windows).
-SIGMA_FACTORS: tuple[float, ...] = (1.0, 2.0, 4.0)
-#: Feature-space axes searched (clipped to the basis).
-K_LADDER: tuple[int, ...] = (32, 64, 128, 256, 512)
-#: Regularised pre-image weights searched (0: the seed's fixed point).
-LAMBDAS: tuple[float, ...] = (0.0,)
-#: Butterworth cutoffs of the temporal stage alone, as fractions of the frame rate.
-CUTOFF_FRACTIONS: tuple[float, ...] = (
-    0.004,
-    0.0083,
-    0.0125,
-    0.018,
-    0.025,
-    0.035,
-    0.05,
-    0.07,
-    0.1,
-    0.15,
-    0.22,
-)
-#: Butterworth cutoffs after the kernel stage (fractions of the frame rate).
-AFTER_FRACTIONS: tuple[float, ...] = (0.035, 0.05, 0.07, 0.1, 0.15)
 #: Gaussian smoother widths (frames at 120 fps) and Savitzky-Golay windows (frames at
 #: 120 fps, cubic) the temporal stage alone may also use.
 GAUSSIAN_SIGMAS: tuple[float, ...] = (1.0, 1.5, 2.0, 3.0, 4.0, 6.0)
@@ -111,21 +92,10 @@ MIX_TERMS = 3
 HUTCHINSON_PROBES = 32
 #: Guard radii searched, in units of the radius the estimated noise explains.
 TAUS: tuple[float, ...] = (1.0, 1.25, 1.5, 2.0)
-#: Fallback threshold: this factor times the 99th percentile of the held-out frames'
-#: feature-space distance at the rung's noise level.
-FALLBACK_FACTOR = 2.0
-FALLBACK_QUANTILE = 0.99
 #: Monte-Carlo SURE probe size, relative to the noise std.
 SURE_EPS = 0.05
 #: Frames a motion needs for ``denoise`` (noise estimation and the temporal stage).
 MIN_FRAMES = 16
-#: Butterworth order of the temporal stage.
-ORDER = 2
-
-
-def _lowpass(X: NDArray[np.float64], fps: float, cutoff: float) -> NDArray[np.float64]:
-    """The zero-lag Butterworth low-pass of the temporal stage (the engine's)."""
-    return temporal.butterworth(X, fps, cutoff=float(cutoff), order=ORDER)
 
 
 def _smoother(X: NDArray[np.float64], spec: tuple[str, float]) -> NDArray[np.float64]:
@@ -281,6 +251,7 @@ class MotionDenoiseInfo:
 
 
 # ---------------------------------------------------------------------------- estimator
+@register_estimator
 class MotionDenoiser(_Persistent):
     """The default de-noiser: tuned once over a ladder of noise levels, it estimates the
     input's noise, normalises bone lengths, guards every frame and falls back to a temporal
@@ -769,10 +740,6 @@ def _jsonable(r: dict[str, Any]) -> dict[str, Any]:
             v = v.item()
         out[k] = v
     return out
-
-
-def _median_window_distance(A: NDArray[np.float64], w: int) -> float:
-    return median_distance(stack_windows(A, w))
 
 
 def cli_estimator(args: Any, fps: float, error: type[Exception]) -> MotionDenoiser:

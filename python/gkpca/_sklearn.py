@@ -46,6 +46,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from ._checks import check_array, check_not_sparse, mean_squared_error
 from .exceptions import InputError
 
 __all__ = ["SklearnMixin", "make_denoise_scorer", "check_not_sparse"]
@@ -71,20 +72,6 @@ PIPELINE_MESSAGE = (
     "pipeline with scoring=gkpca.make_denoise_scorer(noise_std), or call score on the "
     "de-noiser with scaled clean poses"
 )
-
-
-def check_not_sparse(X: Any, name: str = "X") -> None:
-    """Refuse SciPy sparse matrices and arrays with a clear message.
-
-    Examples
-    --------
-    >>> check_not_sparse([[1.0]])
-    """
-    if hasattr(X, "tocsr") and hasattr(X, "nnz"):
-        raise InputError(
-            f"Sparse data was passed for {name} ({type(X).__name__}, shape {X.shape}), but "
-            "dense data is required: poses are dense; use X.toarray()"
-        )
 
 
 def _check_enough_samples(est: Any, X: Any) -> None:
@@ -331,8 +318,6 @@ class SklearnMixin:
         return self._output(Z, self._pose_names(), index)
 
     def _check_coordinates(self, Y: NDArray[Any]) -> NDArray[np.float64]:
-        from ._base import check_array
-
         A = check_array(Y, "X")
         k = self._n_outputs()
         if A.shape[1] != k:
@@ -456,8 +441,6 @@ def make_denoise_scorer(noise_std: float | ArrayLike, random_state: int = 0) -> 
         raise InputError(f"noise_std must be finite and >= 0, got {noise_std!r}")
 
     def scorer(estimator: Any, X: ArrayLike, y: Any = None) -> float:
-        from ._base import check_array, mean_squared_error
-
         check_not_sparse(X)
         clean = check_array(X)
         noisy = clean + np.random.default_rng(random_state).normal(size=clean.shape) * std

@@ -16,7 +16,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ._greedy import GreedyKernelPCADenoiser
-from ._motion_denoiser import (
+from ._motion_grid import (
     AFTER_FRACTIONS,
     CUTOFF_FRACTIONS,
     FALLBACK_FACTOR,

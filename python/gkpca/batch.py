@@ -38,6 +38,8 @@ from typing import IO, Any
 
 import numpy as np
 
+from ._progress import Progress
+
 __all__ = ["FileResult", "BatchResult", "denoise_file", "denoise_files", "expand_inputs"]
 
 MOTION_SUFFIXES = (".bvh", ".amc")
@@ -562,8 +564,6 @@ class _BatchProgress:
     """One bar for the whole run: files, frames, ETA (from the input sizes)."""
 
     def __init__(self, tasks: Sequence[Task], stream: IO[str] | None, enabled: bool) -> None:
-        from .cli import Progress
-
         self.bar = Progress(len(tasks), "de-noising", stream=stream, enabled=enabled)
         self.sizes = {t.input: _size(t.input) for t in tasks}
         self.total_bytes = max(sum(self.sizes.values()), 1)

@@ -25,7 +25,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from . import _core
-from ._base import MEDIAN_SAMPLE, median_distance
+from ._base import MEDIAN_SAMPLE, check_choice, check_int, check_n_jobs, median_distance
+from ._estimators import DEFAULT_COMPONENTS, EIGEN_SOLVERS, check_kernel
+from ._selection import GreedySelection, _selection_kwargs
 from .exceptions import InputError
 
 __all__ = ["ShardActor", "greedy_select_distributed", "fit_greedy", "is_distributed_input"]
@@ -233,8 +235,6 @@ def greedy_select_distributed(
         With ``factor=None``; ``x_basis`` (the selected frames) and, with ``return_memory``,
         ``memory`` (one dict per shard: ``peak_rss``, ``shard_bytes``) set as attributes.
     """
-    from ._greedy import GreedySelection, _selection_kwargs
-
     cl = _client(client)
     blocks, starts, n, d = _blocks(cl, X, n_shards, asf, drop_reference_frame)
     skw = _selection_kwargs(
@@ -309,8 +309,6 @@ def greedy_select_distributed(
 
 def _kernel_kwargs(sigma: Any, kernel: Any, degree: Any, gamma: Any, coef0: Any) -> dict[str, Any]:
     """The validated kernel parameters, as the estimators pass them to the engine."""
-    from ._estimators import check_kernel
-
     return check_kernel(None, sigma=sigma, kernel=kernel, degree=degree, gamma=gamma, coef0=coef0)
 
 
@@ -343,10 +341,6 @@ def _gather_rows(
 def fit_greedy(est: Any, X: Any, client: Any = None) -> Any:
     """``GreedyKernelPCADenoiser.fit`` on a Dask array or a list of motion files: distributed
     selection, then the kernel PCA of the selected frames on the client."""
-    from ._base import check_choice, check_int, check_n_jobs
-    from ._estimators import DEFAULT_COMPONENTS, EIGEN_SOLVERS
-    from ._greedy import _selection_kwargs
-
     if int(getattr(est, "window", 1)) != 1:
         raise InputError("distributed fit supports window=1 only")
     if est.basis != "subset":

@@ -136,6 +136,16 @@ class KernelPcaModel:
         coords: BasisCoordinates | None = None,
         n_jobs: int | None = None,
     ) -> tuple[_F64, dict[str, Any]]: ...
+    def preimage_from_gamma(
+        self,
+        x: _F64,
+        gamma: _F64,
+        max_iter: int = 500,
+        tol: float = 1e-07,
+        init: str = "input",
+        lam: float = 0.0,
+        n_jobs: int | None = None,
+    ) -> tuple[_F64, dict[str, Any]]: ...
     @property
     def x_train(self) -> _F64: ...
     @property
@@ -305,6 +315,16 @@ class GreedyKpcaModel:
         n_components: int | None = None,
         learned: LearnedPreimageModel | None = None,
         coords: BasisCoordinates | None = None,
+        n_jobs: int | None = None,
+    ) -> tuple[_F64, dict[str, Any]]: ...
+    def preimage_from_gamma(
+        self,
+        x: _F64,
+        gamma: _F64,
+        max_iter: int = 500,
+        tol: float = 1e-07,
+        init: str = "input",
+        lam: float = 0.0,
         n_jobs: int | None = None,
     ) -> tuple[_F64, dict[str, Any]]: ...
     @property

@@ -8,6 +8,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from .. import _core
 from .._estimators import KernelPCADenoiser
 from .._greedy import GreedyKernelPCADenoiser
 from ..exceptions import InputError
@@ -24,11 +25,6 @@ def _expansion_axes(est: Any) -> tuple[NDArray[np.float64], NDArray[np.float64]]
     return np.full(n, 1.0 / n), a - a.sum(axis=0) / n
 
 
-def _gauss(A: NDArray[np.float64], B: NDArray[np.float64], sigma: float) -> NDArray[np.float64]:
-    d2 = (A * A).sum(1)[:, None] + (B * B).sum(1)[None, :] - 2.0 * (A @ B.T)
-    return np.exp(-np.maximum(d2, 0.0) / (2.0 * sigma * sigma))
-
-
 def feature_noise_preimage(
     est: KernelPCADenoiser, X: NDArray[np.float64], feature_mse: float, seed: int
 ) -> tuple[NDArray[np.float64], float]:
@@ -37,8 +33,9 @@ def feature_noise_preimage(
     The principal coordinates ``beta`` of each pose get Gaussian noise ``e ~ N(0, s^2 I_k)``
     with ``k s^2 = feature_mse`` (the expected feature-space squared error, as the axes are
     orthonormal); the corrupted projection ``P Phi(x) + sum_j e_j V_j`` is mapped back to pose
-    space by the fixed-point iteration started at ``x`` (the estimator's ``max_iter`` and
-    tolerance; a collapsed denominator restarts once from the nearest basis pose).
+    space by the engine's fixed-point iteration started at ``x`` (the estimator's ``max_iter``
+    and tolerance; a collapsed denominator restarts once from the nearest basis pose),
+    ``gkpca::preimage::fixed_point::from_expansion``.
 
     Parameters
     ----------
@@ -68,63 +65,33 @@ def feature_noise_preimage(
     """
     if est.kernel_params_["kernel"] not in ("gaussian", "rbf"):
         raise InputError("feature_noise_preimage needs a Gaussian-kernel model")
-    B = np.asarray(est.X_fit_, dtype=float)
-    sigma = float(est.sigma_)
+    gamma, dg = _corrupted_expansion(est, X, feature_mse, seed)
+    if dg is not None:
+        K = _core.gram(np.asarray(est.X_fit_, dtype=float), sigma=float(est.sigma_))
+        measured = float(np.mean(np.einsum("ij,jk,ik->i", dg, K, dg)))
+    else:
+        measured = 0.0
+    tol = float(getattr(est, "preimage_tol", getattr(est, "tol", 1e-7)) or 0.0)
+    Z, _ = est._model.preimage_from_gamma(
+        np.array(X, dtype=float), gamma, max_iter=int(est.max_iter), tol=tol, n_jobs=est._n_jobs()
+    )
+    return Z, measured
+
+
+def _corrupted_expansion(
+    est: KernelPCADenoiser, X: NDArray[np.float64], feature_mse: float, seed: int
+) -> tuple[NDArray[np.float64], NDArray[np.float64] | None]:
+    """The expansion ``gamma`` (rows of X × basis frames) of the projections of ``X`` plus the
+    noise ``dgamma = e A^T`` (None when ``feature_mse`` is 0), and ``dgamma``."""
     c, Ax = _expansion_axes(est)
     beta = est.transform(X)
     gamma = c + beta @ Ax.T
     ref = est.expansion(X)
     if not np.allclose(gamma, ref, rtol=1e-6, atol=1e-9 * max(1.0, float(np.abs(ref).max()))):
         raise RuntimeError("the model's expansion is not c + beta A^T; update _expansion_axes")
+    if feature_mse <= 0:
+        return gamma, None
     k = Ax.shape[1]
-    rng = np.random.default_rng(seed)
-    e = rng.normal(0.0, np.sqrt(feature_mse / k), size=beta.shape) if feature_mse > 0 else None
-    if e is not None:
-        dg = e @ Ax.T
-        K = _gauss(B, B, sigma)
-        measured = float(np.mean(np.einsum("ij,jk,ik->i", dg, K, dg)))
-        gamma = gamma + dg
-    else:
-        measured = 0.0
-    tol = float(getattr(est, "preimage_tol", getattr(est, "tol", 1e-7)) or 0.0)
-    scale = float(np.sqrt(np.mean(np.sum((B - B.mean(0)) ** 2, axis=1))))
-    Z = _fixed_point(B, gamma, np.array(X, dtype=float), sigma, int(est.max_iter), tol * scale)
-    return Z, measured
-
-
-def _fixed_point(
-    B: NDArray[np.float64],
-    gamma: NDArray[np.float64],
-    Z: NDArray[np.float64],
-    sigma: float,
-    max_iter: int,
-    tol: float,
-) -> NDArray[np.float64]:
-    """``z <- sum_i g_i k(z, b_i) b_i / sum_i g_i k(z, b_i)`` for every row, vectorised."""
-    X0 = Z.copy()
-    active = np.arange(Z.shape[0])
-    restarted = np.zeros(Z.shape[0], dtype=bool)
-    for _ in range(max_iter):
-        if active.size == 0:
-            break
-        K = _gauss(Z[active], B, sigma)
-        W = gamma[active] * K
-        den = W.sum(axis=1)
-        collapsed = np.abs(den) < 1e-10 * np.abs(W).sum(axis=1)
-        new = (W @ B) / np.where(collapsed, 1.0, den)[:, None]
-        give_up = np.zeros(active.size, dtype=bool)
-        if collapsed.any():
-            where = np.flatnonzero(collapsed)
-            rows = active[where]
-            fresh = ~restarted[rows]
-            if fresh.any():  # restart once from the basis pose nearest to the input
-                near = np.argmax(_gauss(X0[rows[fresh]], B, sigma), axis=1)
-                Z[rows[fresh]] = B[near]
-                restarted[rows[fresh]] = True
-            new[where] = Z[rows]
-            give_up[where[~fresh]] = True
-        step = np.sqrt(np.sum((new - Z[active]) ** 2, axis=1))
-        Z[active] = new
-        done = ((step <= tol) & ~collapsed) | give_up
-        active = active[~done]
-    return Z
+    e = np.random.default_rng(seed).normal(0.0, np.sqrt(feature_mse / k), size=beta.shape)
+    dg = e @ Ax.T
+    return gamma + dg, dg

@@ -291,6 +291,27 @@ macro_rules! kernel_model_pymethods {
             )
         }
 
+        /// The fixed-point pre-image of the feature-space points `gamma` (n × M expansion
+        /// coefficients over the basis frames), started at the rows of `x`; returns (poses,
+        /// diagnostics).
+        #[pyo3(signature = (x, gamma, max_iter=500, tol=1e-7, init="input", lam=0.0, n_jobs=None))]
+        #[allow(clippy::too_many_arguments, clippy::type_complexity)]
+        fn preimage_from_gamma<'py>(
+            &self,
+            py: Python<'py>,
+            x: PyReadonlyArray2<'py, f64>,
+            gamma: PyReadonlyArray2<'py, f64>,
+            max_iter: usize,
+            tol: f64,
+            init: &str,
+            lam: f64,
+            n_jobs: Option<usize>,
+        ) -> PyResult<(Bound<'py, PyArray2<f64>>, Bound<'py, PyDict>)> {
+            crate::preimages::fixed_point_from_gamma(
+                py, &self.inner, x, gamma, max_iter, tol, init, lam, n_jobs,
+            )
+        }
+
         #[getter]
         fn alpha<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
             self.inner.alpha().to_owned().into_pyarray(py)

@@ -159,6 +159,29 @@ pub(crate) fn denoise_with<'py, P: Projector>(
     denoised_to_py(py, d)
 }
 
+/// The fixed-point pre-image of given expansions `gamma` (one row per pose of `x`, one column
+/// per basis frame), started at `x` (`gkpca::preimage::fixed_point::from_expansion`).
+#[allow(clippy::too_many_arguments, clippy::type_complexity)]
+pub(crate) fn fixed_point_from_gamma<'py, P: Projector>(
+    py: Python<'py>,
+    model: &P,
+    x: PyReadonlyArray2<'py, f64>,
+    gamma: PyReadonlyArray2<'py, f64>,
+    max_iter: usize,
+    tol: f64,
+    init: &str,
+    lam: f64,
+    n_jobs: Option<usize>,
+) -> PyResult<(Bound<'py, PyArray2<f64>>, Bound<'py, PyDict>)> {
+    let n_neighbors = gkpca::PreimageOptions::default().n_neighbors;
+    let opts = crate::preimage_options(max_iter, tol, init, lam, n_neighbors, None)?;
+    let (x, gamma) = (owned2(&x), owned2(&gamma));
+    let d = compute(py, n_jobs, || {
+        preimage::fixed_point::from_expansion(model, x.view(), gamma.view(), &opts)
+    })?;
+    denoised_to_py(py, d)
+}
+
 /// The pre-image methods' names, as the engine parses them (Python's `preimage` choices).
 #[pyfunction]
 fn preimage_methods() -> Vec<&'static str> {

@@ -280,6 +280,14 @@ pub(crate) fn batches<F>(x: ArrayView2<'_, f64>, f: F) -> Denoised
 where
     F: Fn(ArrayView2<'_, f64>, ArrayView1<'_, f64>) -> Denoised + Sync,
 {
+    batches_at(x, |_, xb, sb| f(xb, sb))
+}
+
+/// [`batches`], also passing each batch's rows of `x` (for per-row inputs beside `x`).
+pub(crate) fn batches_at<F>(x: ArrayView2<'_, f64>, f: F) -> Denoised
+where
+    F: Fn(std::ops::Range<usize>, ArrayView2<'_, f64>, ArrayView1<'_, f64>) -> Denoised + Sync,
+{
     let x = x.as_standard_layout();
     let x = x.view();
     let sq = kernel::row_sq_norms(x);
@@ -288,7 +296,7 @@ where
         .into_par_iter()
         .map(|t| {
             let (r0, r1) = (t * POSE_BATCH, ((t + 1) * POSE_BATCH).min(n));
-            f(x.slice(s![r0..r1, ..]), sq.slice(s![r0..r1]))
+            f(r0..r1, x.slice(s![r0..r1, ..]), sq.slice(s![r0..r1]))
         })
         .collect();
     assemble(parts, x.ncols())

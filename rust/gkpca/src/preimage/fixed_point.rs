@@ -30,15 +30,16 @@
 use faer::{Accum, MatMut, MatRef, Par, linalg::matmul::matmul};
 use ndarray::{Array1, Array2, ArrayView2, s};
 
-use crate::error::Result;
+use crate::error::{GkpcaError, Result, invalid};
 use crate::kernel::{self, Kernel, KernelSpec};
 use crate::preimage::common::{
-    Denoised, Expansion, Projector, batches, check_input, feature_distances, nearest_basis,
-    resolve_k, rms_spread, weighted_sum,
+    Denoised, Expansion, Projector, batches, batches_at, check_input, feature_distances,
+    kernel_rows_of, nearest_basis, resolve_k, rms_spread, weighted_sum,
 };
 use crate::preimage::coordinates::BasisCoordinates;
 use crate::preimage::kwok_tsang;
 use crate::preimage::options::{PreimageOptions, Start, Valid};
+use crate::validate::check_matrix;
 
 /// A relative collapse threshold: the iteration's denominator `Σ γ_i k(z, x_i)` counts as
 /// collapsed when its magnitude falls below this fraction of `Σ |γ_i| k(z, x_i)`.
@@ -93,6 +94,91 @@ pub fn denoise<P: Projector + ?Sized>(
         match kern {
             KernelSpec::Linear => linear_batch(model, xb, e, opts.lambda),
             _ => iterate(model, xb, e, z0, opts, scale),
+        }
+    }))
+}
+
+/// The fixed-point pre-image of given feature-space points: row `p` of `gamma` (`n × M`, over
+/// the model's `M` basis frames) is the point `Σ_i γ_pi Φ(b_i)`, mapped back to a pose by the
+/// iteration of [`denoise`] started at row `p` of `x` (or at its nearest basis frame,
+/// [`Start::Nearest`]; `λ` pulls toward `x`). [`denoise`] is this with the projection's
+/// expansion `γ(x)`; a corrupted or hand-made `γ` (noise added in feature space, a mix of
+/// projections) is not a projection of any pose, which is what this entry point is for.
+/// `max_iter`, `tol`, `init` and `lambda` of `opts` apply (`n_components` does not: `γ` is
+/// given). Diagnostics as for [`denoise`]; the feature distance is `|Φ(z) - Σ_i γ_pi Φ(b_i)|²`.
+///
+/// # Errors
+/// `x` with a feature count unlike fit's or non-finite, `gamma` not `n × M` or non-finite,
+/// the Kwok–Tsang start (it needs coordinates on the axes, which a given `γ` has not), or a
+/// kernel without a pre-image (polynomial).
+///
+/// # Example
+/// ```
+/// use gkpca::{EigenSolver, KernelPca, KernelSpec, KpcaOptions, PreimageOptions};
+/// use gkpca::preimage::{Projector, fixed_point};
+/// use ndarray::{Array1, Array2};
+/// let x = Array2::from_shape_fn((50, 2), |(i, j)| {
+///     let t = i as f64 / 8.0;
+///     if j == 0 { t.cos() } else { t.sin() }
+/// });
+/// let opts = KpcaOptions { n_components: 5, eigen_solver: EigenSolver::Dense };
+/// let m = KernelPca::fit(x.view(), KernelSpec::gaussian(0.8).unwrap(), opts).unwrap();
+/// let o = PreimageOptions::default().validate().unwrap();
+/// // the projection's own expansion gives exactly what `denoise` gives
+/// let sq: Array1<f64> = x.rows().into_iter().map(|r| r.dot(&r)).collect();
+/// let gamma = m.expand(x.view(), sq.view(), 5).gamma;
+/// let a = fixed_point::from_expansion(&m, x.view(), gamma.view(), &o).unwrap();
+/// let b = fixed_point::denoise(&m, x.view(), &o, None).unwrap();
+/// assert_eq!(a.poses, b.poses);
+/// ```
+pub fn from_expansion<P: Projector + ?Sized>(
+    model: &P,
+    x: ArrayView2<'_, f64>,
+    gamma: ArrayView2<'_, f64>,
+    opts: &Valid<PreimageOptions>,
+) -> Result<Denoised> {
+    check_input(model, x)?;
+    let m = model.basis().nrows();
+    if gamma.dim() != (x.nrows(), m) {
+        return Err(GkpcaError::ShapeMismatch {
+            what: "gamma",
+            expected: format!(
+                "({}, {m}): one row per pose of x, one column per basis frame",
+                x.nrows()
+            ),
+            got: format!("({}, {})", gamma.nrows(), gamma.ncols()),
+        });
+    }
+    check_matrix("gamma", gamma)?;
+    if opts.init == Start::KwokTsang {
+        return Err(invalid(
+            "init",
+            "the Kwok–Tsang start needs the coordinates of a projection; with a given gamma \
+             start at the input or the nearest basis frame",
+        ));
+    }
+    let gamma = gamma.as_standard_layout();
+    let basis = model.basis().to_owned();
+    let kbb = kernel_rows_of(model, &basis);
+    let scale = rms_spread(model.basis());
+    let kern = *model.kernel();
+    Ok(batches_at(x, |rows, xb, _| {
+        let g = gamma.slice(s![rows, ..]).to_owned();
+        let kg = g.dot(&kbb);
+        let proj_sq_norm = kg
+            .rows()
+            .into_iter()
+            .zip(g.rows())
+            .map(|(a, b)| a.dot(&b))
+            .collect();
+        let e = Expansion {
+            kx: kernel_rows_of(model, &xb.to_owned()),
+            gamma: g,
+            proj_sq_norm,
+        };
+        match kern {
+            KernelSpec::Linear => linear_batch(model, xb, e, opts.lambda),
+            _ => iterate(model, xb, e, None, opts, scale),
         }
     }))
 }
@@ -364,9 +450,20 @@ mod tests {
         sigma: f64,
         o: &PreimageOptions,
     ) -> Array2<f64> {
-        let b = m.basis();
         let sq: Array1<f64> = noisy.rows().into_iter().map(|r| r.dot(&r)).collect();
         let e = m.expand(noisy.view(), sq.view(), m.max_components());
+        oracle_from(m, noisy, &e.gamma, sigma, o)
+    }
+
+    /// [`oracle`] from a given expansion γ (one row per pose of `noisy`).
+    fn oracle_from<P: Projector + ?Sized>(
+        m: &P,
+        noisy: &Array2<f64>,
+        gamma: &Array2<f64>,
+        sigma: f64,
+        o: &PreimageOptions,
+    ) -> Array2<f64> {
+        let b = m.basis();
         let tol = o.tol * rms_spread(b);
         let c = o.lambda * sigma * sigma;
         let mut out = noisy.clone();
@@ -383,7 +480,7 @@ mod tests {
                 let (mut num, mut den) = (&x * c, c);
                 for (i, bi) in b.rows().into_iter().enumerate() {
                     let d2 = (&z - &bi).mapv(|v| v * v).sum();
-                    let w = e.gamma[[p, i]] * (-d2 / (2.0 * sigma * sigma)).exp();
+                    let w = gamma[[p, i]] * (-d2 / (2.0 * sigma * sigma)).exp();
                     num.scaled_add(w, &bi);
                     den += w;
                 }
@@ -487,5 +584,101 @@ mod tests {
         assert_ne!(a.poses, input.poses);
         let other = BasisCoordinates::compute(&kpca(&spiral(20, 0.0), 5, 1.0), None).unwrap();
         assert!(denoise(&m, noisy.view(), &o, Some(&other)).is_err());
+    }
+
+    /// γ of the model's projection of `x` plus a fixed perturbation: a feature-space point
+    /// that is no pose's projection.
+    fn corrupted_gamma<P: Projector>(m: &P, x: &Array2<f64>, amount: f64) -> Array2<f64> {
+        let sq: Array1<f64> = x.rows().into_iter().map(|r| r.dot(&r)).collect();
+        let e = m.expand(x.view(), sq.view(), m.max_components());
+        let scale = e.gamma.mapv(f64::abs).fold(0.0f64, |a, &v| a.max(v));
+        let mut g = e.gamma;
+        for ((p, i), v) in g.indexed_iter_mut() {
+            *v += amount * scale * ((((p * 13 + i * 7) % 17) as f64) / 8.0 - 1.0);
+        }
+        g
+    }
+
+    #[test]
+    fn from_expansion_matches_a_plain_loop_on_a_corrupted_expansion() {
+        let x = spiral(150, 0.0);
+        let start = spiral(150, 0.1);
+        let m = kpca(&x, 12, 0.9);
+        let g = GreedyKpca::fit(
+            x.view(),
+            KernelSpec::gaussian(0.9).unwrap(),
+            GreedyOptions {
+                n_components: 8,
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        let tol = 1e-5 * rms_spread(m.basis());
+        for init in [Start::Input, Start::Nearest] {
+            for lambda in [0.0, 0.05] {
+                let o = PreimageOptions {
+                    max_iter: 60,
+                    init,
+                    lambda,
+                    ..Default::default()
+                };
+                let v = o.validate().unwrap();
+                for (model, gm) in [
+                    (&m as &dyn Projector, corrupted_gamma(&m, &start, 0.05)),
+                    (&g as &dyn Projector, corrupted_gamma(&g, &start, 0.05)),
+                ] {
+                    let got = from_expansion(model, start.view(), gm.view(), &v).unwrap();
+                    let want = oracle_from(model, &start, &gm, 0.9, &o);
+                    let err = (&got.poses - &want)
+                        .mapv(f64::abs)
+                        .fold(0.0f64, |a, &v| a.max(v));
+                    assert!(
+                        err <= tol,
+                        "{init:?}, λ = {lambda}: {err} from the plain loop"
+                    );
+                    // the corruption matters: the result is not the projection's pre-image
+                    let plain = denoise(model, start.view(), &v, None).unwrap();
+                    let moved = (&got.poses - &plain.poses)
+                        .mapv(f64::abs)
+                        .fold(0.0f64, |a, &v| a.max(v));
+                    assert!(
+                        moved > 100.0 * tol,
+                        "the corruption did not move the pre-image"
+                    );
+                    // the feature distance is to the given point, not to the projection
+                    let kbb = kernel_rows_of(model, &model.basis().to_owned());
+                    let kz = kernel_rows_of(model, &got.poses);
+                    for p in 0..start.nrows() {
+                        let gp = gm.row(p);
+                        let want_fd =
+                            (1.0 - 2.0 * kz.row(p).dot(&gp) + gp.dot(&kbb.dot(&gp))).max(0.0);
+                        assert!((got.feature_distance[p] - want_fd).abs() <= 1e-9);
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn from_expansion_refuses_bad_gamma_and_the_kwok_tsang_start() {
+        let x = spiral(60, 0.0);
+        let m = kpca(&x, 6, 0.9);
+        let o = PreimageOptions::default().validate().unwrap();
+        let good = corrupted_gamma(&m, &x, 0.0);
+        assert!(from_expansion(&m, x.view(), good.view(), &o).is_ok());
+        let short = good.slice(s![.., 1..]).to_owned();
+        let err = from_expansion(&m, x.view(), short.view(), &o).unwrap_err();
+        assert!(err.to_string().contains("gamma"), "{err}");
+        let mut nan = good.clone();
+        nan[[3, 4]] = f64::NAN;
+        assert!(from_expansion(&m, x.view(), nan.view(), &o).is_err());
+        let kt = PreimageOptions {
+            init: Start::KwokTsang,
+            ..Default::default()
+        }
+        .validate()
+        .unwrap();
+        let err = from_expansion(&m, x.view(), good.view(), &kt).unwrap_err();
+        assert!(err.to_string().contains("init"), "{err}");
     }
 }

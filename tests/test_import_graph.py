@@ -282,3 +282,16 @@ def test_cycle_finder_with_all_imports_sees_function_bodies(
     for name, src in sources.items():
         (pkg / f"{name}.py").write_text(src)
     assert len(find_cycles(import_graph(pkg, _all_imports))) == n_cycles
+
+
+def test_model_file_finds_every_estimator_through_the_registry() -> None:
+    """``_io`` imports no estimator module: the estimator modules register their classes, and
+    every saveable estimator is registered under its own name."""
+    import gkpca
+    from gkpca._registry import estimator_classes
+
+    names = ("PCADenoiser", "KernelPCADenoiser", "GreedyKernelPCADenoiser", "MotionDenoiser")
+    assert estimator_classes() == {n: getattr(gkpca, n) for n in names}
+    graph = import_graph(ROOT, _all_imports)
+    estimators = {"gkpca._estimators", "gkpca._greedy", "gkpca._motion_denoiser"}
+    assert not graph["gkpca._io"] & estimators

@@ -47,6 +47,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ._fsutil import write_atomic
+from ._registry import estimator_classes
 from .exceptions import InputError
 
 MAGIC = b"GKPCAMDL"
@@ -59,22 +60,9 @@ _MAX_HEADER = 64 << 20
 
 
 def _registry() -> dict[str, type]:
-    from . import _estimators
-
-    reg: dict[str, type] = {
-        "PCADenoiser": _estimators.PCADenoiser,
-        "KernelPCADenoiser": _estimators.KernelPCADenoiser,
-    }
-    try:
-        from ._greedy import GreedyKernelPCADenoiser
-
-        reg["GreedyKernelPCADenoiser"] = GreedyKernelPCADenoiser
-    except ImportError:  # pragma: no cover - during development only
-        pass
-    from ._motion_denoiser import MotionDenoiser
-
-    reg["MotionDenoiser"] = MotionDenoiser
-    return reg
+    """The estimator classes a file may name: ``gkpca._registry``, which the estimator modules
+    fill when they are imported (this module never imports them)."""
+    return estimator_classes()
 
 
 def _json_params(est: Any) -> dict[str, Any]:

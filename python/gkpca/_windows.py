@@ -24,7 +24,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from . import _core
-from ._base import check_int
+from ._checks import check_int
 from .exceptions import InputError
 
 #: Windows de-noised per engine call (a multiple of the engine's batch of 128 rows).

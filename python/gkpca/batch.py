@@ -461,9 +461,7 @@ def denoise_file(
     if dst.exists() and dst.resolve() == src.resolve():
         raise ValueError(f"refusing to overwrite the input file {src}")
     if src.suffix.lower() == ".npz":
-        from .mocap.npz import denoise_take
-
-        return denoise_take(est, src, dst, model_name=model_name, report=say, t0=t0)
+        return _denoise_take(est, src, dst, model_name=model_name, report=say, t0=t0)
     motion = mocap.load(src, skeleton=asf, drop_reference_frame=drop_reference_frame)
     X = motion.poses
     expected = getattr(est, "n_features_in_", X.shape[1])
@@ -916,3 +914,66 @@ def print_report(result: BatchResult, stream: IO[str] | None = None) -> None:
     )
     for f in result.failed:
         print(f"gkpca: error: {f.input}: {f.error}", file=s)
+
+
+def _denoise_take(
+    est: Any,
+    src: str | os.PathLike[str],
+    dst: str | os.PathLike[str],
+    *,
+    model_name: str = "the model",
+    report: Any = None,
+    t0: float | None = None,
+) -> Any:
+    """De-noise (and fill) an ``.npz`` take with a fitted de-noiser and write ``dst`` (``.npz``
+    with the mask of what was filled, or the pose matrix as ``.npy`` / ``.csv``; BVH is
+    refused: a take has no skeleton). What :func:`denoise_file` does for ``.npz``
+    inputs; returns its :class:`FileResult`."""
+    from dataclasses import replace
+
+    from .mocap.npz import load_npz
+
+    t0 = time.perf_counter() if t0 is None else t0
+    say = report or (lambda _line: None)
+    src, dst = Path(src), Path(dst)
+    if dst.suffix.lower() == ".bvh":
+        raise ValueError(
+            f"cannot write {dst.name!r} from {src.name}: an .npz take has no skeleton to "
+            "rebuild BVH on; write .npz, .npy or .csv"
+        )
+    take = load_npz(src)
+    X = take.poses
+    expected = getattr(est, "n_features_in_", X.shape[1])
+    if expected != X.shape[1]:
+        raise ValueError(
+            f"{model_name} was trained on {expected}-value poses, {src} gives {X.shape[1]} "
+            "(a different skeleton or marker set?)"
+        )
+    Z = np.asarray(est.denoise(X), dtype=np.float64)
+    if np.isnan(Z).any():
+        raise ValueError(f"{model_name} left NaN in the de-noised {src} (it cannot fill gaps)")
+    info = getattr(est, "denoise_info_", None)
+    if hasattr(info, "summary"):
+        say(info.summary())
+    masks = _masks(info, Z.shape)
+    if not masks["mask"].any():
+        masks["mask"] = take.mask.copy()  # at least: what was missing is what got filled
+    meta = dict(take.meta)
+    meta["denoised"] = {"model": model_name, "input": str(src)}
+    noise_v, fb, filled = _info_values(est)
+    dst.parent.mkdir(parents=True, exist_ok=True)
+    # the output's outliers are the de-noiser's flags (if any), not the input's record
+    save_motion(replace(take, outliers=None).with_poses(Z, meta=meta, **masks), dst)
+    n_missing = int(np.isnan(X).sum())
+    if n_missing:
+        say(f"filled {n_missing} missing coordinates ({int(np.isnan(X).any(axis=1).sum())} frames)")
+    return FileResult(
+        input=str(src),
+        output=str(dst),
+        status="ok",
+        frames=int(X.shape[0]),
+        noise_std=noise_v,
+        n_fallback=fb,
+        n_filled=filled if filled is not None else int(np.isnan(X).any(axis=1).sum()),
+        seconds=time.perf_counter() - t0,
+    )

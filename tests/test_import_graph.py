@@ -10,8 +10,10 @@ imports its own package's ``__init__`` is not counted (a package runs its ``__in
 from __future__ import annotations
 
 import ast
+import importlib.util
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -87,31 +89,17 @@ def import_graph(
     return graph
 
 
-def find_cycle(graph: dict[str, set[str]]) -> list[str] | None:
-    """One cycle of ``graph`` as a list of modules (first == last), or None."""
-    state: dict[str, int] = {}
-    stack: list[str] = []
+def _load_tool() -> Any:
+    """``tools/module_graph.py`` (the engine's check): its ``find_cycle`` serves both."""
+    path = ROOT.parents[1] / "tools" / "module_graph.py"
+    spec = importlib.util.spec_from_file_location("gkpca_module_graph", path)
+    assert spec is not None and spec.loader is not None
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
 
-    def visit(u: str) -> list[str] | None:
-        state[u] = 1
-        stack.append(u)
-        for v in sorted(graph.get(u, ())):
-            if state.get(v) == 1:
-                return stack[stack.index(v) :] + [v]
-            if v not in state:
-                found = visit(v)
-                if found:
-                    return found
-        stack.pop()
-        state[u] = 2
-        return None
 
-    for u in sorted(graph):
-        if u not in state:
-            found = visit(u)
-            if found:
-                return found
-    return None
+find_cycle = _load_tool().find_cycle
 
 
 def test_package_has_no_import_cycle() -> None:

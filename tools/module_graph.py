@@ -19,7 +19,11 @@ from __future__ import annotations
 
 import re
 import sys
+from collections.abc import Iterable, Mapping
 from pathlib import Path
+from typing import TypeVar
+
+T = TypeVar("T")
 
 SRC = Path(__file__).resolve().parent.parent / "rust" / "gkpca" / "src"
 PATH = re.compile(r"\b(crate|super)((?:::[A-Za-z_][A-Za-z0-9_]*)+)")
@@ -81,14 +85,16 @@ def graph() -> dict[Path, set[Path]]:
     return edges
 
 
-def find_cycle(edges: dict[Path, set[Path]]) -> list[Path] | None:
-    state: dict[Path, int] = {}
-    stack: list[Path] = []
+def find_cycle(edges: Mapping[T, Iterable[T]]) -> list[T] | None:
+    """One cycle of the directed graph ``edges`` (first == last), or None (depth first, in
+    sorted order: deterministic). ``tests/test_import_graph.py`` uses it for Python too."""
+    state: dict[T, int] = {}
+    stack: list[T] = []
 
-    def visit(u: Path) -> list[Path] | None:
+    def visit(u: T) -> list[T] | None:
         state[u] = 1
         stack.append(u)
-        for v in sorted(edges[u]):
+        for v in sorted(edges.get(u, ())):  # type: ignore[type-var]
             if state.get(v) == 1:
                 return stack[stack.index(v) :] + [v]
             if v not in state:
@@ -99,7 +105,7 @@ def find_cycle(edges: dict[Path, set[Path]]) -> list[Path] | None:
         state[u] = 2
         return None
 
-    for u in sorted(edges):
+    for u in sorted(edges):  # type: ignore[type-var]
         if u not in state:
             found = visit(u)
             if found:
@@ -115,7 +121,7 @@ def main() -> int:
     edges = graph()
     if "--print" in sys.argv:
         for u in sorted(edges):
-            for v in sorted(edges[u]):
+            for v in sorted(edges.get(u, ())):  # type: ignore[type-var]
                 print(f"{u.relative_to(SRC)} -> {v.relative_to(SRC)}")
     cycle = find_cycle(edges)
     if cycle:

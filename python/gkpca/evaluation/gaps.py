@@ -47,7 +47,7 @@ from ..experiments import _derive, _Log
 from .fill import fill_linear, fill_pca, fill_spline
 from .methods import FILTERS, temporal_outputs
 from .protocol import QUICK, Case, Config, cases_from_data, procedural_cases
-from .report import measure
+from .report import csv_bytes, measure
 
 __all__ = ["GapConfig", "GAP_QUICK", "run_gaps", "GAP_METHODS", "SPIKE_METHODS"]
 
@@ -399,7 +399,7 @@ def _run_gaps(
     cells = gap_targets(rows)
     out.mkdir(parents=True, exist_ok=True)
     files = {"md": out / "gaps.md", "csv": out / "gaps.csv"}
-    write_atomic(files["csv"], _csv(rows))
+    write_atomic(files["csv"], csv_bytes(rows, CSV_COLUMNS))
     meta = {
         "command": command,
         "source": source,
@@ -497,28 +497,6 @@ CSV_COLUMNS = (
     "fps",
     "n_test",
 )
-
-
-def _fmt(v: Any) -> str:
-    if isinstance(v, (bool, np.bool_)):
-        return str(bool(v))
-    if isinstance(v, (float, np.floating)):
-        return "" if not np.isfinite(v) else f"{float(v):.6g}"
-    return str(v)
-
-
-def _csv(rows: list[dict[str, Any]]) -> bytes:
-    import csv
-    import io
-
-    buf = io.StringIO()
-    w = csv.DictWriter(
-        buf, fieldnames=list(CSV_COLUMNS), extrasaction="ignore", lineterminator="\n"
-    )
-    w.writeheader()
-    for r in rows:
-        w.writerow({c: _fmt(r.get(c, "")) for c in CSV_COLUMNS})
-    return buf.getvalue().encode()
 
 
 def _g(v: Any, nd: int = 3) -> str:

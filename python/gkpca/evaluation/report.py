@@ -157,15 +157,16 @@ def _fmt(v: Any) -> str:
     return str(v)
 
 
-def csv_bytes(rows: list[dict[str, Any]]) -> bytes:
-    """``results.csv``: one row per (case, level, method), every metric (long form)."""
+def csv_bytes(
+    rows: list[dict[str, Any]], columns: tuple[str, ...] | list[str] = CSV_COLUMNS
+) -> bytes:
+    """``results.csv``: one row per (case, level, method), every metric (long form); the
+    ``columns`` in that order (``gaps.csv`` has its own)."""
     buf = io.StringIO()
-    w = csv.DictWriter(
-        buf, fieldnames=list(CSV_COLUMNS), extrasaction="ignore", lineterminator="\n"
-    )
+    w = csv.DictWriter(buf, fieldnames=list(columns), extrasaction="ignore", lineterminator="\n")
     w.writeheader()
     for r in rows:
-        w.writerow({c: _fmt(r.get(c, "")) for c in CSV_COLUMNS})
+        w.writerow({c: _fmt(r.get(c, "")) for c in columns})
     return buf.getvalue().encode()
 
 

@@ -43,8 +43,26 @@ from .exceptions import InputError
 THRESHOLD = 4.0
 
 
+class _MaskCounts:
+    """``n_filled`` and ``n_outliers`` of an info type with the masks ``filled`` and
+    ``outliers`` (either may be None: 0)."""
+
+    filled: Any
+    outliers: Any
+
+    @property
+    def n_filled(self) -> int:
+        """Values filled."""
+        return int(np.count_nonzero(self.filled)) if self.filled is not None else 0
+
+    @property
+    def n_outliers(self) -> int:
+        """Values flagged as outliers."""
+        return int(np.count_nonzero(self.outliers)) if self.outliers is not None else 0
+
+
 @dataclass(frozen=True, repr=False)
-class GapInfo:
+class GapInfo(_MaskCounts):
     """What the gap filling and the spike detection of the last ``denoise`` did.
 
     Attributes
@@ -66,16 +84,6 @@ class GapInfo:
     filled: NDArray[np.bool_]
     outliers: NDArray[np.bool_]
     n_outer: int = 0
-
-    @property
-    def n_filled(self) -> int:
-        """Values filled."""
-        return int(np.count_nonzero(self.filled))
-
-    @property
-    def n_outliers(self) -> int:
-        """Values flagged as outliers."""
-        return int(np.count_nonzero(self.outliers))
 
     @property
     def filled_frames(self) -> NDArray[np.bool_]:
@@ -101,21 +109,11 @@ class GapInfo:
 
 
 @dataclass(frozen=True, repr=False)
-class GapDenoiseInfo(DenoiseInfo):
+class GapDenoiseInfo(DenoiseInfo, _MaskCounts):
     """:class:`DenoiseInfo` with the masks of :class:`GapInfo` (``filled``, ``outliers``)."""
 
     filled: NDArray[np.bool_] | None = None
     outliers: NDArray[np.bool_] | None = None
-
-    @property
-    def n_filled(self) -> int:
-        """Values filled."""
-        return int(np.count_nonzero(self.filled)) if self.filled is not None else 0
-
-    @property
-    def n_outliers(self) -> int:
-        """Values flagged as outliers."""
-        return int(np.count_nonzero(self.outliers)) if self.outliers is not None else 0
 
     def __repr__(self) -> str:
         base = DenoiseInfo.__repr__(self)
@@ -372,21 +370,11 @@ def motion_finish(
         base = type(info)
 
         @dataclass(frozen=True, repr=False)
-        class MotionGapInfo(base):  # type: ignore[valid-type,misc]
+        class MotionGapInfo(base, _MaskCounts):  # type: ignore[valid-type,misc]
             """:class:`MotionDenoiseInfo` with the masks ``filled`` and ``outliers``."""
 
             filled: NDArray[np.bool_] | None = None
             outliers: NDArray[np.bool_] | None = None
-
-            @property
-            def n_filled(self) -> int:
-                """Values filled."""
-                return int(np.count_nonzero(self.filled)) if self.filled is not None else 0
-
-            @property
-            def n_outliers(self) -> int:
-                """Values flagged as outliers."""
-                return int(np.count_nonzero(self.outliers)) if self.outliers is not None else 0
 
         _MOTION_INFO["cls"] = MotionGapInfo
     gaps = extra.gaps if extra is not None else None

@@ -495,11 +495,9 @@ mod tests {
         out
     }
 
-    #[test]
-    fn fixed_point_matches_a_plain_loop_for_every_start_lambda_and_model() {
-        let x = spiral(150, 0.0);
-        let noisy = spiral(150, 0.15);
-        let m = kpca(&x, 12, 0.9);
+    /// The KPCA (12 axes) and greedy KPCA (8 axes) models of `x`, sigma 0.9.
+    fn both_models(x: &Array2<f64>) -> (KernelPca, GreedyKpca) {
+        let m = kpca(x, 12, 0.9);
         let g = GreedyKpca::fit(
             x.view(),
             KernelSpec::gaussian(0.9).unwrap(),
@@ -509,15 +507,33 @@ mod tests {
             },
         )
         .unwrap();
-        let tol = 1e-5 * rms_spread(m.basis());
+        (m, g)
+    }
+
+    /// Both starts, λ = 0 and 0.05, 60 iterations.
+    fn option_grid() -> Vec<PreimageOptions> {
+        let mut out = Vec::new();
         for init in [Start::Input, Start::Nearest] {
             for lambda in [0.0, 0.05] {
-                let o = PreimageOptions {
+                out.push(PreimageOptions {
                     max_iter: 60,
                     init,
                     lambda,
                     ..Default::default()
-                };
+                });
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn fixed_point_matches_a_plain_loop_for_every_start_lambda_and_model() {
+        let x = spiral(150, 0.0);
+        let noisy = spiral(150, 0.15);
+        let (m, g) = both_models(&x);
+        let tol = 1e-5 * rms_spread(m.basis());
+        for o in option_grid() {
+            {
                 for (got, want) in [
                     (run(&m, &noisy, o).poses, oracle(&m, &noisy, 0.9, &o)),
                     (run(&g, &noisy, o).poses, oracle(&g, &noisy, 0.9, &o)),
@@ -525,7 +541,9 @@ mod tests {
                     let err = (&got - &want).mapv(f64::abs).fold(0.0f64, |a, &v| a.max(v));
                     assert!(
                         err <= tol,
-                        "{init:?}, λ = {lambda}: differs from the plain loop by {err} (tol {tol})"
+                        "{:?}, λ = {}: differs from the plain loop by {err} (tol {tol})",
+                        o.init,
+                        o.lambda
                     );
                     // the iteration moved the poses: the oracle is not the identity
                     let moved = (&want - &noisy)
@@ -603,25 +621,10 @@ mod tests {
     fn from_expansion_matches_a_plain_loop_on_a_corrupted_expansion() {
         let x = spiral(150, 0.0);
         let start = spiral(150, 0.1);
-        let m = kpca(&x, 12, 0.9);
-        let g = GreedyKpca::fit(
-            x.view(),
-            KernelSpec::gaussian(0.9).unwrap(),
-            GreedyOptions {
-                n_components: 8,
-                ..Default::default()
-            },
-        )
-        .unwrap();
+        let (m, g) = both_models(&x);
         let tol = 1e-5 * rms_spread(m.basis());
-        for init in [Start::Input, Start::Nearest] {
-            for lambda in [0.0, 0.05] {
-                let o = PreimageOptions {
-                    max_iter: 60,
-                    init,
-                    lambda,
-                    ..Default::default()
-                };
+        for o in option_grid() {
+            {
                 let v = o.validate().unwrap();
                 for (model, gm) in [
                     (&m as &dyn Projector, corrupted_gamma(&m, &start, 0.05)),
@@ -634,7 +637,9 @@ mod tests {
                         .fold(0.0f64, |a, &v| a.max(v));
                     assert!(
                         err <= tol,
-                        "{init:?}, λ = {lambda}: {err} from the plain loop"
+                        "{:?}, λ = {}: {err} from the plain loop",
+                        o.init,
+                        o.lambda
                     );
                     // the corruption matters: the result is not the projection's pre-image
                     let plain = denoise(model, start.view(), &v, None).unwrap();

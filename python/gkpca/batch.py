@@ -37,6 +37,7 @@ from pathlib import Path
 from typing import IO, Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from ._progress import Progress
 
@@ -464,12 +465,7 @@ def denoise_file(
         return _denoise_take(est, src, dst, model_name=model_name, report=say, t0=t0)
     motion = mocap.load(src, skeleton=asf, drop_reference_frame=drop_reference_frame)
     X = motion.poses
-    expected = getattr(est, "n_features_in_", X.shape[1])
-    if expected != X.shape[1]:
-        raise ValueError(
-            f"{model_name} was trained on {expected}-value poses, "
-            f"{src} gives {X.shape[1]} (a different skeleton?)"
-        )
+    _check_width(est, X, model_name, src, "a different skeleton?")
     order = None
     if check_skeleton:
         from ._skeleton_check import match_skeleton
@@ -484,14 +480,7 @@ def denoise_file(
     Z = est.denoise(X)
     if order is not None:
         Z = Z[:, np.argsort(order)]
-    info = getattr(est, "denoise_info_", None)
-    if hasattr(info, "summary"):
-        say(info.summary())
-    from ._missing import gap_line
-
-    if gap := gap_line(info):  # values filled (NaN) and spikes flagged
-        say(gap)
-    noise, fb, filled = _info_values(est)
+    info = _report_info(est, say)
     dst.parent.mkdir(parents=True, exist_ok=True)
     if dst.suffix.lower() == ".npz":  # keep the de-noiser's record of what it filled
         from .mocap.npz import take_of
@@ -500,6 +489,39 @@ def denoise_file(
     else:
         save_motion(motion.with_poses(Z, twist=twist), dst)
     say(f"reference frame: {motion.reference_frame_summary()}")
+    return _done(est, src, dst, X, t0)
+
+
+def _check_width(est: Any, X: NDArray[np.float64], model_name: str, src: Path, hint: str) -> None:
+    """The pose width the de-noiser was trained on against the file's."""
+    expected = getattr(est, "n_features_in_", X.shape[1])
+    if expected != X.shape[1]:
+        raise ValueError(
+            f"{model_name} was trained on {expected}-value poses, {src} gives {X.shape[1]} ({hint})"
+        )
+
+
+def _report_info(est: Any, say: Callable[[str], None]) -> Any:
+    """Say what the last ``denoise`` did (its summary, then the values filled and the spikes
+    flagged); returns its ``denoise_info_``."""
+    from ._missing import gap_line
+
+    info = getattr(est, "denoise_info_", None)
+    if hasattr(info, "summary"):
+        say(info.summary())
+    if gap := gap_line(info):
+        say(gap)
+    return info
+
+
+def _done(
+    est: Any, src: Path, dst: Path, X: NDArray[np.float64], t0: float, count_gaps: bool = False
+) -> FileResult:
+    """The ``ok`` result of one file, with what the de-noiser reports; ``count_gaps``: a
+    de-noiser that reports no ``n_filled`` gets the frames holding a NaN."""
+    noise, fb, filled = _info_values(est)
+    if filled is None and count_gaps:
+        filled = int(np.isnan(X).any(axis=1).sum())
     return FileResult(
         input=str(src),
         output=str(dst),
@@ -943,37 +965,17 @@ def _denoise_take(
         )
     take = load_npz(src)
     X = take.poses
-    expected = getattr(est, "n_features_in_", X.shape[1])
-    if expected != X.shape[1]:
-        raise ValueError(
-            f"{model_name} was trained on {expected}-value poses, {src} gives {X.shape[1]} "
-            "(a different skeleton or marker set?)"
-        )
+    _check_width(est, X, model_name, src, "a different skeleton or marker set?")
     Z = np.asarray(est.denoise(X), dtype=np.float64)
     if np.isnan(Z).any():
         raise ValueError(f"{model_name} left NaN in the de-noised {src} (it cannot fill gaps)")
-    info = getattr(est, "denoise_info_", None)
-    if hasattr(info, "summary"):
-        say(info.summary())
+    info = _report_info(est, say)
     masks = _masks(info, Z.shape)
     if not masks["mask"].any():
         masks["mask"] = take.mask.copy()  # at least: what was missing is what got filled
     meta = dict(take.meta)
     meta["denoised"] = {"model": model_name, "input": str(src)}
-    noise_v, fb, filled = _info_values(est)
     dst.parent.mkdir(parents=True, exist_ok=True)
     # the output's outliers are the de-noiser's flags (if any), not the input's record
     save_motion(replace(take, outliers=None).with_poses(Z, meta=meta, **masks), dst)
-    n_missing = int(np.isnan(X).sum())
-    if n_missing:
-        say(f"filled {n_missing} missing coordinates ({int(np.isnan(X).any(axis=1).sum())} frames)")
-    return FileResult(
-        input=str(src),
-        output=str(dst),
-        status="ok",
-        frames=int(X.shape[0]),
-        noise_std=noise_v,
-        n_fallback=fb,
-        n_filled=filled if filled is not None else int(np.isnan(X).any(axis=1).sum()),
-        seconds=time.perf_counter() - t0,
-    )
+    return _done(est, src, dst, X, t0, count_gaps=True)

@@ -245,11 +245,11 @@ def test_thirty_fps_motion_is_denoised_and_not_made_worse():
 @settings(derandomize=True, max_examples=40, deadline=None)
 @given(seed=st.integers(0, 2**31 - 1), m=st.integers(2, 3))
 def test_simplex_combination_is_the_exact_optimum(seed, m):
-    """``_simplex_faces`` against a brute-force grid over ``{a >= 0, sum a <= 1}``: the best
-    face point is feasible and no grid point has a lower ``a' g a + 2 a' v``."""
+    """``_simplex_min`` against a brute-force grid over ``{a >= 0, sum a <= 1}``: its point
+    is feasible and no grid point has a lower ``a' g a + 2 a' v``."""
     from itertools import product
 
-    from gkpca._motion_denoiser import _simplex_faces
+    from gkpca._motion_denoiser import _simplex_min
 
     rng = np.random.default_rng(seed)
     B = rng.normal(size=(m + 2, m))
@@ -262,18 +262,13 @@ def test_simplex_combination_is_the_exact_optimum(seed, m):
     grid = np.linspace(0.0, 1.0, 41)
     pts = [np.array(p) for p in product(grid, repeat=m) if sum(p) <= 1.0 + 1e-12]
     brute = min(f(a) for a in pts)
-    # the exact optimum: the best over every face (subsets of coordinates), as _sure_mix does
-    from itertools import combinations
-
+    found = _simplex_min(g, v, 1, m)
     best = 0.0  # a = 0
-    for k in range(1, m + 1):
-        for idx in combinations(range(m), k):
-            ix = list(idx)
-            for a in _simplex_faces(g[np.ix_(ix, ix)], v[ix]):
-                assert np.all(a > 0) and a.sum() <= 1.0 + 1e-12
-                full = np.zeros(m)
-                full[ix] = a
-                best = min(best, f(full))
+    if found is not None:
+        val, a = found
+        assert np.all(a >= 0) and a.sum() <= 1.0 + 1e-12
+        assert val == pytest.approx(f(a), rel=1e-12, abs=1e-12)
+        best = min(best, val)
     assert best <= brute + 1e-9
     assert best >= brute - 0.05 * (abs(brute) + 1.0)  # the grid is within 1/40 of it
 

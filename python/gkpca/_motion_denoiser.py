@@ -56,6 +56,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from itertools import combinations
 from typing import Any
 
 import numpy as np
@@ -528,10 +529,8 @@ class MotionDenoiser(_Persistent):
         Z = A + alpha * (f0[:, None] * c0)
         mix = _sure_mix(results, S) if self.combine else None
         if mix is not None and mix[0] < risk:
-            risk, weights, picked = mix
-            Z = A + sum(
-                w * (st[4][0][:, None] * st[4][1]) for w, st in zip(weights, picked, strict=True)
-            )
+            risk, weights, picked, correction = mix
+            Z = A + correction
             first = int(np.argmax(weights))
             (stage, spec), proj, tau = picked[first][0], picked[first][1], picked[first][2]
             alpha = float(weights[first])
@@ -649,16 +648,16 @@ class MotionDenoiser(_Persistent):
 
 def _sure_mix(
     results: list[tuple[float, Any]], S: float
-) -> tuple[float, NDArray[np.float64], list[Any]] | None:
+) -> tuple[float, NDArray[np.float64], list[Any], NDArray[np.float64]] | None:
     """The SURE-best combination ``x + sum_i a_i h_i`` of the guarded corrections ``h_i`` of
     the :data:`MIX_CANDIDATES` best settings (distinct candidates), at most
     :data:`MIX_TERMS` of them, with ``a_i >= 0`` and ``sum a_i <= 1`` (so every frame's
-    correction stays inside the guard radius of its terms): ``(SURE, weights, settings)``.
+    correction stays inside the guard radius of its terms): ``(SURE, weights, settings,
+    combined correction)``.
 
     ``SURE(a) = a' G a + 2 a' V + S`` with ``G`` the corrections' inner products and ``V_i``
-    each correction's noise-weighted divergence (the probe's estimate), so the optimum over
-    the simplex is exact: every face (subset, with or without ``sum a = 1``) is solved in
-    closed form and the best feasible point kept.
+    each correction's noise-weighted divergence (the probe's estimate), minimised exactly by
+    :func:`_simplex_min`.
     """
     seen: set[Any] = set()
     top: list[tuple[float, Any]] = []
@@ -674,21 +673,35 @@ def _sure_mix(
     H = [st[4][0][:, None] * st[4][1] for _, st in top]
     G = np.array([[float(np.sum(a * b)) for b in H] for a in H])
     V = np.array([float(st[5]) for _, st in top])
-    best: tuple[float, Any] | None = None
-    from itertools import combinations
+    found = _simplex_min(G, V, 2, MIX_TERMS)
+    if found is None:
+        return None
+    val, a = found
+    ix = np.flatnonzero(a > 0)
+    correction = sum(a[i] * H[i] for i in ix)
+    return val + S, a[ix], [top[i][1] for i in ix], np.asarray(correction)
 
-    for m in range(2, MIX_TERMS + 1):
-        for idx in combinations(range(len(top)), m):
+
+def _simplex_min(
+    G: NDArray[np.float64], V: NDArray[np.float64], min_terms: int, max_terms: int
+) -> tuple[float, NDArray[np.float64]] | None:
+    """The minimum of ``a' G a + 2 a' V`` over ``{a >= 0, sum a <= 1}`` among points with
+    ``min_terms`` to ``max_terms`` positive entries: ``(value, a)``, or None when no face
+    of those sizes has a feasible stationary point. Exact: the optimum lies in the relative
+    interior of one face (a subset of coordinates, with or without ``sum a = 1``), and each
+    face is solved in closed form (:func:`_simplex_faces`)."""
+    best: tuple[float, NDArray[np.float64]] | None = None
+    for m in range(min_terms, min(max_terms, len(V)) + 1):
+        for idx in combinations(range(len(V)), m):
             ix = list(idx)
             g, v = G[np.ix_(ix, ix)], V[ix]
             for a in _simplex_faces(g, v):
-                val = float(a @ g @ a + 2.0 * a @ v) + S
+                val = float(a @ g @ a + 2.0 * a @ v)
                 if best is None or val < best[0]:
-                    best = (val, (a, ix))
-    if best is None:
-        return None
-    a, ix = best[1]
-    return best[0], a, [top[i][1] for i in ix]
+                    full = np.zeros(len(V))
+                    full[ix] = a
+                    best = (val, full)
+    return best
 
 
 def _simplex_faces(g: NDArray[np.float64], v: NDArray[np.float64]) -> list[NDArray[np.float64]]:

@@ -29,7 +29,7 @@ the noise along each bone is gone and the rest reaches the joints through the ro
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -258,9 +258,7 @@ def with_noise_models(cases: list[Case], config: Config) -> list[Case]:
     >>> [c.name for c in cs][1:3]
     ['procedural boxing, other trial', 'procedural walking, other trial, noise on the skeleton']
     """
-    from dataclasses import replace
-
-    out = [c for c in cases] if "pose" in config.noise_models else []
+    out = list(cases) if "pose" in config.noise_models else []
     if "skeleton" in config.noise_models:
         out += [
             replace(

@@ -28,7 +28,7 @@ __all__ = [
     "estimate_noise",
     "raw_noise",
     "noise_floor_ratio",
-    "estimate_excess_noise",
+    "noise_and_excess",
     "SelectShard",
     "combine_stats",
     "select_count_limit",
@@ -414,9 +414,9 @@ def raw_noise(x: _F64, n_jobs: int | None = None) -> NDArray[np.float64]: ...
 def noise_floor_ratio(
     clean: _F64, fps: float, n_jobs: int | None = None
 ) -> NDArray[np.float64]: ...
-def estimate_excess_noise(
+def noise_and_excess(
     x: _F64, fps: float, ratio: NDArray[np.float64], n_jobs: int | None = None
-) -> NDArray[np.float64]: ...
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]: ...
 
 # ---- distributed selection (gkpca.distributed) ------------------------------------------------
 

@@ -72,7 +72,7 @@ from ._motion_grid import (
     LEVELS,
     _lowpass,
 )
-from ._noise import estimate_noise, excess_noise, noise_floor_ratio
+from ._noise import excess_noise, noise_floor_ratio
 from ._registry import register_estimator
 from ._windows import window_counts
 from .exceptions import InputError
@@ -398,11 +398,9 @@ class MotionDenoiser(_Persistent):
             )
         p = self._check_params()
         fps = self.fps_
-        sig_raw = np.asarray(estimate_noise(A, fps=fps), dtype=np.float64).reshape(d)
-        if self.noise_floor_ is None:  # a model file from before the noise floor
-            sig = sig_raw
-        else:
-            sig = excess_noise(A, fps, self.noise_floor_, p["n_jobs"])
+        # a model file from before the noise floor: the plain estimate (a zero floor)
+        floor = np.zeros(d) if self.noise_floor_ is None else self.noise_floor_
+        sig_raw, sig = excess_noise(A, fps, floor, p["n_jobs"])
         sig = np.maximum(sig, 0.0)
         level = float(np.sqrt(np.mean(sig**2)))
         rung = self._rung(level)

@@ -85,15 +85,15 @@ def estimate_noise(
         raise InputError(
             f"clean has {ratio.size} coordinates per frame, X has {A.shape[1]} (shape {A.shape})"
         )
-    return excess_noise(A, fps, ratio, jobs)
+    return excess_noise(A, fps, ratio, jobs)[1]
 
 
 def excess_noise(
     A: NDArray[np.float64], fps: float, ratio: NDArray[np.float64], n_jobs: int | None
-) -> NDArray[np.float64]:
-    """:func:`estimate_noise` of the checked motion ``A`` (at least 16 frames) beyond the
-    noise floor ``ratio`` of :func:`noise_floor_ratio`."""
-    return _core.estimate_excess_noise(A, fps, ratio, n_jobs)
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """:func:`estimate_noise` of the checked motion ``A`` (at least 16 frames), plain and
+    beyond the noise floor ``ratio`` of :func:`noise_floor_ratio`, in that order."""
+    return _core.noise_and_excess(A, fps, ratio, n_jobs)
 
 
 def noise_floor_ratio(

@@ -170,21 +170,25 @@ fn noise_floor_ratio<'py>(
     per_coordinate(py, &clean, n_jobs, |x| gkpca::noise::floor_ratio(x, fps))
 }
 
-/// Per-coordinate noise std beyond the high frequencies of clean motion of the same kind
-/// (`gkpca::noise::estimate_excess_noise`).
+/// A NumPy vector returned to Python.
+type Vector<'py> = Bound<'py, PyArray1<f64>>;
+
+/// Per-coordinate noise std of `x`, plain and beyond the high frequencies of clean motion
+/// of the same kind (`gkpca::noise::noise_and_excess`), in that order.
 #[pyfunction]
 #[pyo3(signature = (x, fps, ratio, n_jobs=None))]
-fn estimate_excess_noise<'py>(
+fn noise_and_excess<'py>(
     py: Python<'py>,
     x: PyReadonlyArray2<'py, f64>,
     fps: f64,
     ratio: PyReadonlyArray1<'py, f64>,
     n_jobs: Option<usize>,
-) -> PyRes<Bound<'py, PyArray1<f64>>> {
-    let ratio = owned1(&ratio);
-    per_coordinate(py, &x, n_jobs, |x| {
-        gkpca::noise::estimate_excess_noise(x, fps, ratio.view())
-    })
+) -> PyRes<(Vector<'py>, Vector<'py>)> {
+    let (x, ratio) = (owned2(&x), owned1(&ratio));
+    let (plain, excess) = compute(py, n_jobs, || {
+        gkpca::noise::noise_and_excess(x.view(), fps, ratio.view())
+    })?;
+    Ok((plain.into_pyarray(py), excess.into_pyarray(py)))
 }
 
 pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
@@ -197,6 +201,6 @@ pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(estimate_noise, m)?)?;
     m.add_function(wrap_pyfunction!(raw_noise, m)?)?;
     m.add_function(wrap_pyfunction!(noise_floor_ratio, m)?)?;
-    m.add_function(wrap_pyfunction!(estimate_excess_noise, m)?)?;
+    m.add_function(wrap_pyfunction!(noise_and_excess, m)?)?;
     Ok(())
 }

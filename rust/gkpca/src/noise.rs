@@ -257,6 +257,11 @@ pub fn estimate_excess_noise(
     fps: f64,
     ratio: ArrayView1<'_, f64>,
 ) -> Result<Array1<f64>> {
+    Ok(noise_and_excess(x, fps, ratio)?.1)
+}
+
+/// `ratio` holds one value in [0, 1] per coordinate of `x`.
+fn check_ratio(x: ArrayView2<'_, f64>, ratio: ArrayView1<'_, f64>) -> Result<()> {
     if ratio.len() != x.ncols() {
         return Err(invalid(
             "ratio",
@@ -273,19 +278,45 @@ pub fn estimate_excess_noise(
             format!("value {j} is {}, expected a number in [0, 1]", ratio[j]),
         ));
     }
+    Ok(())
+}
+
+/// [`estimate_noise`] of `x` and [`estimate_excess_noise`] beyond `ratio`, in that order,
+/// from one pass of the plain estimate (a caller that reports both pays for it once).
+///
+/// # Errors
+/// As [`estimate_excess_noise`].
+///
+/// # Example
+/// ```
+/// use ndarray::{Array1, Array2};
+/// let x = Array2::from_shape_fn((300, 2), |(i, j)| (i as f64 * 0.3).sin() * (1 + j) as f64);
+/// let rho = Array1::from_elem(2, 0.5);
+/// let (plain, excess) = gkpca::noise::noise_and_excess(x.view(), 120.0, rho.view())?;
+/// assert_eq!(plain, gkpca::noise::estimate_noise(x.view(), 120.0)?);
+/// assert!(excess.iter().zip(&plain).all(|(e, p)| e <= p));
+/// # Ok::<(), gkpca::GkpcaError>(())
+/// ```
+pub fn noise_and_excess(
+    x: ArrayView2<'_, f64>,
+    fps: f64,
+    ratio: ArrayView1<'_, f64>,
+) -> Result<(Array1<f64>, Array1<f64>)> {
+    check_ratio(x, ratio)?;
     let one = estimate_noise(x, fps)?;
     if ratio.iter().all(|r| *r == 0.0) {
-        return Ok(one);
+        return Ok((one.clone(), one));
     }
     let two = coarse_noise(x, fps)?;
-    Ok(Zip::from(&one)
+    let excess = Zip::from(&one)
         .and(&two)
         .and(&ratio)
         .map_collect(|s, c, r| {
             let motion = (c * c - s * s).max(0.0).sqrt();
             let floor = r * motion;
             (s * s - floor * floor).max(0.0).sqrt()
-        }))
+        });
+    Ok((one, excess))
 }
 
 #[cfg(test)]

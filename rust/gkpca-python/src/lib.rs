@@ -14,6 +14,7 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
 mod greedy;
+mod model_file;
 mod preimages;
 mod robust;
 mod shard;
@@ -484,5 +485,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     shard::register(m)?;
     windows::register(m)?;
     robust::register(m)?;
+    model_file::register(m)?;
     Ok(())
 }

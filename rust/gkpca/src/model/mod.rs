@@ -1,5 +1,14 @@
-//! Model files shared with the Python package: [`Model`] reads and writes exactly the files that
-//! `est.save(path)` / `gkpca.load(path)` use.
+//! Model files: the engine is the only reader and writer of the format, for Rust and Python
+//! alike (`gkpca.save` / `gkpca.load` call [`format::ModelFile`] through `gkpca._core`).
+//!
+//! - [`format`]: the container, generic over the estimator ([`format::ModelFile`]: the
+//!   header and named `<f8` / `<i8` arrays; every load-time check; [`write_atomic`],
+//!   [`crc32`]);
+//! - `params`: an estimator's stored parameters ([`Params`]) and the mapping of kernels and
+//!   pre-image options to and from them;
+//! - this module: [`Model`], the three estimators the engine de-noises with (PCA, kernel PCA,
+//!   greedy kernel PCA) mapped to and from a [`format::ModelFile`];
+//! - `windows`: the temporal windows.
 //!
 //! # The format (version 2)
 //!
@@ -44,26 +53,24 @@
 //! header keys and arrays they do not know; anything that changes the meaning of a file bumps
 //! the version, and a reader refuses a version newer than its own.
 //!
-//! Loading checks the magic, the version, the header length, the JSON, every dtype, shape and
-//! bound, the checksum, the finiteness of every float array and scalar, and the consistency of
-//! the model's parts; any failure is a [`GkpcaError::Format`] that says what is wrong.
+//! Loading ([`format::ModelFile::from_bytes`]) checks the magic, the version, the header
+//! length, both checksums, the JSON and its fields, every dtype, shape and bound, the tiling,
+//! the finiteness of every float array, the `motion` entry, the scalars the format names
+//! (`window`, `kernel_params`, ...) and the learned pre-image's parameter; [`Model`] adds the
+//! consistency of its parts. Any failure is a [`GkpcaError::Format`] that names the field or
+//! array (and, from a path, the file).
 //!
 //! The temporal windows (`windows`: [`stack_windows`], [`window_counts`],
-//! [`denoise_windowed`]) and the file helpers ([`write_atomic`], [`crc32`]) are here too:
-//! the engine is their one owner, and Python's `_windows.py` calls them through `_core`.
+//! [`denoise_windowed`]) are here too: the engine is their one owner, and Python's
+//! `_windows.py` calls them through `_core`.
 
-use std::fs;
-use std::io::Write;
 use std::path::Path;
-use std::sync::atomic::{AtomicU64, Ordering};
 
-use ndarray::{Array1, Array2, ArrayView2};
+use ndarray::ArrayView2;
 use serde_json::{Map, Value};
 
-use crate::eigen::EigenSolver;
 use crate::error::{GkpcaError, Result};
 use crate::greedy::{Basis, GreedyKpca, GreedyOptions, SelectionRecord};
-use crate::kernel::{Kernel, KernelSpec};
 use crate::kpca::KernelPca;
 use crate::parallel::with_threads;
 use crate::pca::Pca;
@@ -73,71 +80,20 @@ use crate::preimage::{
 use crate::select::{Selection, StopReason};
 use crate::validate::check_matrix;
 
-/// The eight bytes every model file starts with.
-pub const MAGIC: [u8; 8] = *b"GKPCAMDL";
-/// The format version this crate writes, and the newest it reads (version 1 files, without
-/// the header checksum, are still read).
-pub const FORMAT_VERSION: u32 = 2;
-/// The largest JSON header accepted, in bytes (64 MiB).
-pub const MAX_HEADER_LEN: u64 = 64 << 20;
-/// Length of the fixed prefix common to every version: magic, version, header length.
-pub const PREFIX_LEN: usize = 20;
-
-/// Where the JSON header starts in a file of format `version`: after the common prefix, and
-/// from version 2 on after the header's CRC-32 too.
-///
-/// # Example
-/// ```
-/// assert_eq!(gkpca::model::header_offset(1), 20);
-/// assert_eq!(gkpca::model::header_offset(2), 24);
-/// ```
-pub fn header_offset(version: u32) -> usize {
-    if version >= 2 {
-        PREFIX_LEN + 4
-    } else {
-        PREFIX_LEN
-    }
-}
-
-/// A JSON value, as stored in a model file's header (re-exported from `serde_json`).
-pub use serde_json::Value as JsonValue;
-
+pub mod format;
+mod params;
 mod windows;
+
+pub use format::{
+    FORMAT_VERSION, MAGIC, MAX_HEADER_LEN, PREFIX_LEN, crc32, header_offset, write_atomic,
+};
+use format::{ModelFile, check_motion, fmt_err, name_source};
+pub use params::{JsonValue, Params};
+use params::{
+    kernel_from_scalars, kernel_model_params, kernel_params_json, nonneg_number, positive_int,
+    scalar_f64, scalar_str,
+};
 pub use windows::{WINDOW_CHUNK, denoise_windowed, stack_windows, window_counts};
-
-/// An estimator's constructor parameters as stored in a model file (Python's `get_params()`):
-/// an ordered map of names to JSON values. Parameters read from a file are kept verbatim, so a
-/// file loaded and saved again in Rust loads in Python with the same parameters.
-///
-/// # Example
-/// ```
-/// use gkpca::model::{JsonValue, Params};
-/// let mut p = Params::new();
-/// p.set("n_jobs", 2);
-/// assert_eq!(p.get("n_jobs"), Some(&JsonValue::from(2)));
-/// assert_eq!(p.get("tol"), None);
-/// ```
-#[derive(Debug, Clone, Default, PartialEq)]
-pub struct Params(Map<String, Value>);
-
-impl Params {
-    /// No parameters (the estimator's defaults apply).
-    pub fn new() -> Self {
-        Params(Map::new())
-    }
-    /// The value of parameter `name`, if stored.
-    pub fn get(&self, name: &str) -> Option<&JsonValue> {
-        self.0.get(name)
-    }
-    /// Stores `value` under `name`, returning the previous value.
-    pub fn set(&mut self, name: &str, value: impl Into<JsonValue>) -> Option<JsonValue> {
-        self.0.insert(name.to_owned(), value.into())
-    }
-    /// The parameters in name order.
-    pub fn iter(&self) -> impl Iterator<Item = (&str, &JsonValue)> {
-        self.0.iter().map(|(k, v)| (k.as_str(), v))
-    }
-}
 
 /// A fitted model of any kind, as stored in a model file, with the estimator parameters that
 /// go with it (the pre-image settings among them).
@@ -201,110 +157,6 @@ pub enum Model {
 }
 
 /// Checks a header `motion` entry: an object whose `joint_names` is a list of strings, `fps` a
-/// finite number > 0 and `units` a string (each optional).
-fn check_motion(m: &Value) -> Result<()> {
-    let Value::Object(o) = m else {
-        return Err(fmt_err("header field \"motion\" is not an object"));
-    };
-    if let Some(n) = o.get("joint_names")
-        && !n.as_array().is_some_and(|a| a.iter().all(Value::is_string))
-    {
-        return Err(fmt_err("motion.joint_names is not a list of strings"));
-    }
-    if let Some(f) = o.get("fps")
-        && !f.as_f64().is_some_and(|v| v.is_finite() && v > 0.0)
-    {
-        return Err(fmt_err(format!(
-            "motion.fps must be a finite number > 0, got {f}"
-        )));
-    }
-    if let Some(u) = o.get("units")
-        && !u.is_string()
-    {
-        return Err(fmt_err(format!("motion.units is not a string: {u}")));
-    }
-    Ok(())
-}
-
-fn fmt_err(msg: impl Into<String>) -> GkpcaError {
-    GkpcaError::Format(msg.into())
-}
-
-/// A stored integer `>= 1` (`what` names it in the error), or `default` when absent or null.
-fn positive_int(v: Option<&Value>, what: &str, default: usize) -> Result<usize> {
-    match v {
-        None | Some(Value::Null) => Ok(default),
-        Some(v) => v
-            .as_u64()
-            .filter(|&n| n >= 1)
-            .and_then(|n| usize::try_from(n).ok())
-            .ok_or_else(|| fmt_err(format!("{what} must be an integer >= 1, got {v}"))),
-    }
-}
-
-/// A stored finite number `>= 0` (`what` names it in the error), or `default` when absent or
-/// null.
-fn nonneg_number(v: Option<&Value>, what: &str, default: f64) -> Result<f64> {
-    match v {
-        None | Some(Value::Null) => Ok(default),
-        Some(v) => v
-            .as_f64()
-            .filter(|x| x.is_finite() && *x >= 0.0)
-            .ok_or_else(|| fmt_err(format!("{what} must be a finite number >= 0, got {v}"))),
-    }
-}
-
-fn solver_name(s: EigenSolver) -> &'static str {
-    match s {
-        EigenSolver::Auto => "auto",
-        EigenSolver::Dense => "dense",
-        EigenSolver::Lanczos => "lanczos",
-        EigenSolver::Block => "block",
-    }
-}
-
-/// `(name, sigma, degree, gamma, coef0)`; parameters the kernel does not use get Python's
-/// defaults.
-fn kernel_fields(k: &KernelSpec) -> (&'static str, f64, u32, f64, f64) {
-    match *k {
-        KernelSpec::Gaussian { sigma } => ("gaussian", sigma, 3, 1.0, 1.0),
-        KernelSpec::Polynomial {
-            degree,
-            gamma,
-            coef0,
-        } => ("polynomial", 1.0, degree, gamma, coef0),
-        _ => (k.name(), 1.0, 3, 1.0, 1.0),
-    }
-}
-
-fn kernel_params_json(k: &KernelSpec) -> Value {
-    let (name, sigma, degree, gamma, coef0) = kernel_fields(k);
-    serde_json::json!({
-        "kernel": name, "sigma": sigma, "degree": degree, "gamma": gamma, "coef0": coef0,
-    })
-}
-
-/// `preimage_lambda` and `n_neighbors` where they differ from Python's defaults (the
-/// parameters files saved before them did not have).
-fn set_method_params(p: &mut Params, o: &PreimageOptions) {
-    let d = PreimageOptions::default();
-    if o.lambda != d.lambda {
-        p.set("preimage_lambda", o.lambda);
-    }
-    if o.n_neighbors != d.n_neighbors {
-        p.set("n_neighbors", o.n_neighbors);
-    }
-}
-
-fn set_kernel_params(p: &mut Params, k: &KernelSpec) {
-    let (name, sigma, degree, gamma, coef0) = kernel_fields(k);
-    p.set("kernel", name);
-    p.set("sigma", sigma);
-    p.set("degree", degree);
-    p.set("gamma", gamma);
-    p.set("coef0", coef0);
-}
-
 impl Model {
     /// Wraps a fitted PCA (parameters: `n_components`).
     ///
@@ -345,15 +197,13 @@ impl Model {
         opts: &crate::KpcaOptions,
         preimage: &PreimageOptions,
     ) -> Model {
-        let mut params = Params::new();
-        params.set("n_components", opts.n_components);
-        set_kernel_params(&mut params, model.kernel());
-        params.set("max_iter", preimage.max_iter);
-        params.set("tol", preimage.tol);
-        params.set("init", preimage.init.name());
-        set_method_params(&mut params, preimage);
-        params.set("eigen_solver", solver_name(opts.eigen_solver));
-        params.set("n_jobs", Value::Null);
+        let params = kernel_model_params(
+            opts.n_components,
+            model.kernel(),
+            opts.eigen_solver,
+            preimage,
+            "tol",
+        );
         Model::KernelPca {
             model,
             params,
@@ -384,10 +234,14 @@ impl Model {
         opts: &GreedyOptions,
         preimage: &PreimageOptions,
     ) -> Model {
-        let mut params = Params::new();
         let s = &opts.select;
-        params.set("n_components", opts.n_components);
-        set_kernel_params(&mut params, model.kernel());
+        let mut params = kernel_model_params(
+            opts.n_components,
+            model.kernel(),
+            opts.eigen_solver,
+            preimage,
+            "preimage_tol",
+        );
         params.set("fraction", s.fraction);
         params.set("n_basis", s.n_basis);
         params.set("tol", s.tol_max);
@@ -400,12 +254,6 @@ impl Model {
         params.set("lookahead", depth);
         params.set("basis", opts.basis.name());
         params.set("random_state", s.seed);
-        params.set("max_iter", preimage.max_iter);
-        params.set("preimage_tol", preimage.tol);
-        params.set("init", preimage.init.name());
-        set_method_params(&mut params, preimage);
-        params.set("eigen_solver", solver_name(opts.eigen_solver));
-        params.set("n_jobs", Value::Null);
         Model::GreedyKpca {
             model,
             params,
@@ -920,14 +768,8 @@ impl Model {
     /// ```
     pub fn load(path: impl AsRef<Path>) -> Result<Model> {
         let path = path.as_ref();
-        let bytes = fs::read(path).map_err(|e| GkpcaError::Io {
-            path: path.display().to_string(),
-            reason: format!("cannot read model file: {e}"),
-        })?;
-        Model::from_bytes(&bytes).map_err(|e| match e {
-            GkpcaError::Format(msg) => GkpcaError::Format(format!("{}: {msg}", path.display())),
-            other => GkpcaError::Format(format!("{}: {other}", path.display())),
-        })
+        let file = ModelFile::read(path)?;
+        Model::from_file(file).map_err(|e| name_source(&path.display().to_string(), e))
     }
 
     /// Writes the model to `path` atomically (a temporary file in the same folder, then a
@@ -946,7 +788,7 @@ impl Model {
     /// # std::fs::remove_dir_all(&dir).unwrap();
     /// ```
     pub fn save(&self, path: impl AsRef<Path>) -> Result<()> {
-        write_atomic(path.as_ref(), &self.to_bytes()?)
+        self.to_file()?.write(path)
     }
 
     /// The bytes of the model file.
@@ -962,23 +804,43 @@ impl Model {
     /// assert_eq!(&m.to_bytes().unwrap()[..8], b"GKPCAMDL");
     /// ```
     pub fn to_bytes(&self) -> Result<Vec<u8>> {
-        let mut w = DataWriter::default();
+        self.to_file()?.to_bytes()
+    }
+
+    /// The model as a [`ModelFile`]: the estimator's name, parameters, scalars, arrays and
+    /// `motion`.
+    ///
+    /// # Errors
+    /// A greedy model without its selection record (see [`GreedyKpca::from_parts`]).
+    ///
+    /// # Example
+    /// ```
+    /// use ndarray::array;
+    /// let x = array![[0.0, 0.0], [1.0, 1.0], [2.0, 2.1]];
+    /// let m = gkpca::Model::pca(gkpca::Pca::fit(x.view(), 1).unwrap());
+    /// let f = m.to_file().unwrap();
+    /// assert_eq!(f.arrays()[0].0, "mean");
+    /// assert_eq!(f.scalars()["window"], 1);
+    /// ```
+    pub fn to_file(&self) -> Result<ModelFile> {
+        let mut f = ModelFile::new(self.estimator());
+        *f.params_mut() = self.params().0.clone();
         let scalars = match self {
             Model::Pca { model, .. } => {
-                w.f64_1("mean", &model.mean().to_vec());
-                w.f64_2("components", model.components());
-                w.f64_1("explained_variance", &model.explained_variance().to_vec());
-                Value::Object(Map::new())
+                f.push("mean", model.mean().to_owned())?;
+                f.push("components", model.components().to_owned())?;
+                f.push("explained_variance", model.explained_variance().to_owned())?;
+                Map::new()
             }
             Model::KernelPca { model, .. } => {
-                w.f64_2("x_train", model.x_train());
-                w.f64_2("alpha", model.alpha());
-                w.f64_1("eigenvalues", &model.eigenvalues().to_vec());
-                w.f64_1("col_mean", &model.col_mean().to_vec());
-                serde_json::json!({
-                    "k_mean": model.k_mean(),
-                    "kernel_params": kernel_params_json(model.kernel()),
-                })
+                f.push("x_train", model.x_train().to_owned())?;
+                f.push("alpha", model.alpha().to_owned())?;
+                f.push("eigenvalues", model.eigenvalues().to_owned())?;
+                f.push("col_mean", model.col_mean().to_owned())?;
+                let mut m = Map::new();
+                m.insert("k_mean".into(), model.k_mean().into());
+                m.insert("kernel_params".into(), kernel_params_json(model.kernel()));
+                m
             }
             Model::GreedyKpca { model, seed, .. } => {
                 let rec = model.selection().ok_or_else(|| {
@@ -987,57 +849,42 @@ impl Model {
                          (basis indices and residual curves)",
                     )
                 })?;
-                w.f64_2("x_basis", model.basis_x());
-                w.f64_2("alpha", model.alpha());
-                w.f64_1("eigenvalues", &model.eigenvalues().to_vec());
-                w.f64_1("mean_coef", &model.mean_coef().to_vec());
+                f.push("x_basis", model.basis_x().to_owned())?;
+                f.push("alpha", model.alpha().to_owned())?;
+                f.push("eigenvalues", model.eigenvalues().to_owned())?;
+                f.push("mean_coef", model.mean_coef().to_owned())?;
                 let idx: Vec<i64> = rec.indices.iter().map(|&i| i as i64).collect();
-                w.i64_1("basis_indices", &idx);
-                w.f64_1("residual_mean", &rec.residual_mean);
-                w.f64_1("residual_max", &rec.residual_max);
-                serde_json::json!({
-                    "kernel_params": kernel_params_json(model.kernel()),
-                    "basis": model.basis_kind().name(),
-                    "stop": rec.stop.name(),
-                    "seed": seed,
-                })
+                f.push("basis_indices", idx)?;
+                f.push(
+                    "residual_mean",
+                    ndarray::Array1::from(rec.residual_mean.clone()),
+                )?;
+                f.push(
+                    "residual_max",
+                    ndarray::Array1::from(rec.residual_max.clone()),
+                )?;
+                let mut m = Map::new();
+                m.insert("kernel_params".into(), kernel_params_json(model.kernel()));
+                m.insert("basis".into(), model.basis_kind().name().into());
+                m.insert("stop".into(), rec.stop.name().into());
+                m.insert("seed".into(), (*seed).into());
+                m
             }
         };
-        let mut scalars = scalars;
-        if let Value::Object(map) = &mut scalars {
-            map.insert("window".into(), Value::from(self.window()));
-            if let Some(l) = self.learned_preimage() {
-                w.f64_2("preimage_beta", l.beta());
-                w.f64_2("preimage_coef", l.coef());
-                w.f64_1("preimage_mean", &l.mean().to_vec());
-                map.insert("preimage_sigma".into(), Value::from(l.sigma()));
-                map.insert("preimage_alpha".into(), Value::from(l.alpha()));
-            }
+        *f.scalars_mut() = scalars;
+        f.scalars_mut()
+            .insert("window".into(), Value::from(self.window()));
+        if let Some(l) = self.learned_preimage() {
+            f.push("preimage_beta", l.beta().to_owned())?;
+            f.push("preimage_coef", l.coef().to_owned())?;
+            f.push("preimage_mean", l.mean().to_owned())?;
+            f.scalars_mut()
+                .insert("preimage_sigma".into(), Value::from(l.sigma()));
+            f.scalars_mut()
+                .insert("preimage_alpha".into(), Value::from(l.alpha()));
         }
-        let crc = crc32(&w.data);
-        let mut header = serde_json::json!({
-            "format": "gkpca-model",
-            "gkpca_version": env!("CARGO_PKG_VERSION"),
-            "estimator": self.estimator(),
-            "params": Value::Object(self.params().0.clone()),
-            "scalars": scalars,
-            "arrays": Value::Object(w.meta),
-            "data_nbytes": w.data.len(),
-            "data_crc32": crc,
-        });
-        if let (Some(m), Value::Object(h)) = (self.motion(), &mut header) {
-            h.insert("motion".into(), m.clone());
-        }
-        let hb = serde_json::to_vec(&header)
-            .map_err(|e| fmt_err(format!("cannot encode the header: {e}")))?;
-        let mut out = Vec::with_capacity(header_offset(FORMAT_VERSION) + hb.len() + w.data.len());
-        out.extend_from_slice(&MAGIC);
-        out.extend_from_slice(&FORMAT_VERSION.to_le_bytes());
-        out.extend_from_slice(&(hb.len() as u64).to_le_bytes());
-        out.extend_from_slice(&crc32(&hb).to_le_bytes());
-        out.extend_from_slice(&hb);
-        out.extend_from_slice(&w.data);
-        Ok(out)
+        f.set_motion(self.motion().cloned())?;
+        Ok(f)
     }
 
     /// Parses the bytes of a model file, with every check listed in the [module
@@ -1053,50 +900,50 @@ impl Model {
     /// assert!(err.to_string().contains("newer"));
     /// ```
     pub fn from_bytes(bytes: &[u8]) -> Result<Model> {
-        let file = RawFile::parse(bytes)?;
+        Model::from_file(ModelFile::from_bytes(bytes)?)
+    }
+
+    /// The model stored in a checked [`ModelFile`] (any of the three estimators), with the
+    /// model's own checks (shapes that agree, a window that divides the samples, settings that
+    /// parse).
+    ///
+    /// # Example
+    /// ```
+    /// use ndarray::array;
+    /// let x = array![[0.0, 0.0], [1.0, 1.0], [2.0, 2.1]];
+    /// let f = gkpca::Model::pca(gkpca::Pca::fit(x.view(), 1).unwrap()).to_file().unwrap();
+    /// assert_eq!(gkpca::Model::from_file(f).unwrap().n_features(), 2);
+    /// let other = gkpca::model::format::ModelFile::new("MotionDenoiser");
+    /// assert!(gkpca::Model::from_file(other).is_err());
+    /// ```
+    pub fn from_file(file: ModelFile) -> Result<Model> {
         let inconsistent = |e: GkpcaError| match e {
             GkpcaError::Format(m) => fmt_err(format!("inconsistent contents: {m}")),
             other => fmt_err(format!("inconsistent contents: {other}")),
         };
-        let window = positive_int(file.scalars.get("window"), "scalar window", 1)?;
-        let motion = file.motion.clone();
-        if file.params.get("n_components").is_none() {
+        let scalars = file.scalars();
+        let window = positive_int(scalars.get("window"), "scalar window", 1)?;
+        let motion = file.motion().cloned();
+        let params = Params(file.params().clone());
+        if params.get("n_components").is_none() {
             return Err(fmt_err("parameter n_components is missing"));
         }
-        let has_learned = ["preimage_beta", "preimage_coef", "preimage_mean"]
-            .iter()
-            .filter(|k| file.arrays.contains_key(**k))
-            .count();
-        let says_learned = file.params.get("preimage") == Some(&Value::from("learned"));
-        if has_learned > 0 && !says_learned {
-            return Err(fmt_err(
-                "parameter preimage is missing or not \"learned\", but the file holds a learned \
-                 pre-image",
-            ));
-        }
-        if says_learned && has_learned < 3 {
-            return Err(fmt_err(
-                "parameter preimage is \"learned\", but the learned pre-image's arrays are \
-                 missing",
-            ));
-        }
-        let learned = if file.arrays.contains_key("preimage_coef") {
+        // the container checked that these arrays come with preimage="learned", and only then
+        let learned = if file.array("preimage_coef").is_some() {
             Some(
                 LearnedPreimage::from_parts(
                     file.f64_2("preimage_beta")?,
                     file.f64_2("preimage_coef")?,
                     file.f64_1("preimage_mean")?,
-                    file.scalar_f64("preimage_sigma")?,
-                    file.scalar_f64("preimage_alpha")?,
+                    scalar_f64(scalars, "preimage_sigma")?,
+                    scalar_f64(scalars, "preimage_alpha")?,
                 )
                 .map_err(inconsistent)?,
             )
         } else {
             None
         };
-        // reported after the model's own checks, which name a wrong shape more precisely
-        let tiling = file.check_tiling();
-        let model = match file.estimator.as_str() {
+        let model = match file.estimator() {
             "PCADenoiser" => {
                 let model = Pca::from_parts(
                     file.f64_1("mean")?,
@@ -1106,14 +953,14 @@ impl Model {
                 .map_err(inconsistent)?;
                 Model::Pca {
                     model,
-                    params: file.params,
+                    params,
                     window,
                     motion,
                 }
             }
             "KernelPCADenoiser" => {
-                let kernel = file.kernel()?;
-                let k_mean = file.scalar_f64("k_mean")?;
+                let kernel = kernel_from_scalars(scalars)?;
+                let k_mean = scalar_f64(scalars, "k_mean")?;
                 let model = KernelPca::from_parts(
                     kernel,
                     file.f64_2("x_train")?,
@@ -1125,25 +972,21 @@ impl Model {
                 .map_err(inconsistent)?;
                 Model::KernelPca {
                     model,
-                    params: file.params,
+                    params,
                     window,
                     learned,
                     motion,
                 }
             }
             "GreedyKernelPCADenoiser" => {
-                let kernel = file.kernel()?;
-                let basis = Basis::parse(file.scalar_str("basis")?)
+                let kernel = kernel_from_scalars(scalars)?;
+                let basis = Basis::parse(scalar_str(scalars, "basis")?)
                     .map_err(|e| fmt_err(format!("scalar basis: {e}")))?;
-                let stop = StopReason::parse(file.scalar_str("stop")?)
+                let stop = StopReason::parse(scalar_str(scalars, "stop")?)
                     .map_err(|e| fmt_err(format!("scalar stop: {e}")))?;
-                let seed = file
-                    .scalars
-                    .get("seed")
-                    .and_then(Value::as_u64)
-                    .ok_or_else(|| {
-                        fmt_err("scalar seed is missing or not an integer in 0..2^64")
-                    })?;
+                let seed = scalars.get("seed").and_then(Value::as_u64).ok_or_else(|| {
+                    fmt_err("scalar seed is missing or not an integer in 0..2^64")
+                })?;
                 let raw_idx = file.i64_1("basis_indices")?;
                 let indices = raw_idx
                     .iter()
@@ -1168,7 +1011,7 @@ impl Model {
                 .map_err(inconsistent)?;
                 Model::GreedyKpca {
                     model,
-                    params: file.params,
+                    params,
                     seed,
                     window,
                     learned,
@@ -1203,472 +1046,8 @@ impl Model {
             // de-noising, not here: the model itself is valid.
             model.iteration_params()?;
         }
-        tiling?;
         Ok(model)
     }
-}
-
-/// Accumulates the data section and the `arrays` header entry.
-#[derive(Default)]
-struct DataWriter {
-    data: Vec<u8>,
-    meta: Map<String, Value>,
-}
-
-impl DataWriter {
-    fn push(
-        &mut self,
-        name: &str,
-        dtype: &str,
-        shape: &[usize],
-        bytes: impl Iterator<Item = [u8; 8]>,
-    ) {
-        let offset = self.data.len();
-        for b in bytes {
-            self.data.extend_from_slice(&b);
-        }
-        self.meta.insert(
-            name.to_owned(),
-            serde_json::json!({ "dtype": dtype, "shape": shape, "offset": offset }),
-        );
-    }
-    fn f64_1(&mut self, name: &str, v: &[f64]) {
-        self.push(name, "<f8", &[v.len()], v.iter().map(|x| x.to_le_bytes()));
-    }
-    fn f64_2(&mut self, name: &str, a: ArrayView2<'_, f64>) {
-        // `iter` walks in logical (C) order whatever the memory layout.
-        self.push(name, "<f8", a.shape(), a.iter().map(|x| x.to_le_bytes()));
-    }
-    fn i64_1(&mut self, name: &str, v: &[i64]) {
-        self.push(name, "<i8", &[v.len()], v.iter().map(|x| x.to_le_bytes()));
-    }
-}
-
-/// One array's description in the header.
-struct ArrayDesc {
-    dtype: &'static str,
-    shape: Vec<usize>,
-    offset: usize,
-}
-
-/// A parsed and checked file, before its parts are assembled into a model.
-struct RawFile<'a> {
-    motion: Option<Value>,
-    estimator: String,
-    params: Params,
-    scalars: Map<String, Value>,
-    arrays: Map<String, Value>,
-    data: &'a [u8],
-}
-
-impl<'a> RawFile<'a> {
-    fn parse(bytes: &'a [u8]) -> Result<Self> {
-        if bytes.len() < PREFIX_LEN {
-            return Err(fmt_err(format!(
-                "truncated ({} bytes; the fixed prefix alone is {PREFIX_LEN})",
-                bytes.len()
-            )));
-        }
-        if bytes[..8] != MAGIC {
-            return Err(fmt_err("wrong magic bytes (not a gkpca model file)"));
-        }
-        let version = u32::from_le_bytes(bytes[8..12].try_into().expect("4 bytes"));
-        if version > FORMAT_VERSION {
-            return Err(fmt_err(format!(
-                "format version {version} is newer than this gkpca supports ({FORMAT_VERSION}); \
-                 upgrade gkpca"
-            )));
-        }
-        if version < 1 {
-            return Err(fmt_err(format!("unknown format version {version}")));
-        }
-        let hlen = u64::from_le_bytes(bytes[12..20].try_into().expect("8 bytes"));
-        let rest = (bytes.len() - PREFIX_LEN) as u64;
-        if hlen > MAX_HEADER_LEN || hlen > rest {
-            return Err(fmt_err(format!(
-                "truncated or corrupt header (length {hlen}, file {} bytes)",
-                bytes.len()
-            )));
-        }
-        let start = header_offset(version);
-        if bytes.len() < start {
-            return Err(fmt_err(format!(
-                "truncated ({} bytes; the fixed prefix alone is {start})",
-                bytes.len()
-            )));
-        }
-        let rest = (bytes.len() - start) as u64;
-        if hlen > rest {
-            return Err(fmt_err(format!(
-                "truncated or corrupt header (length {hlen}, file {} bytes)",
-                bytes.len()
-            )));
-        }
-        let hend = start + hlen as usize;
-        if version >= 2 {
-            let stored = u32::from_le_bytes(bytes[20..24].try_into().expect("4 bytes"));
-            if crc32(&bytes[start..hend]) != stored {
-                return Err(fmt_err(
-                    "header checksum mismatch (file corrupted or tampered with)",
-                ));
-            }
-        }
-        let header: Value = serde_json::from_slice(&bytes[start..hend])
-            .map_err(|e| fmt_err(format!("header is not valid JSON ({e})")))?;
-        let Value::Object(mut header) = header else {
-            return Err(fmt_err("header is not a JSON object"));
-        };
-        let mut take_obj = |key: &str| -> Result<Map<String, Value>> {
-            match header.remove(key) {
-                Some(Value::Object(m)) => Ok(m),
-                Some(_) => Err(fmt_err(format!("header field {key:?} is not an object"))),
-                None => Err(fmt_err(format!("header misses the field {key:?}"))),
-            }
-        };
-        let params = Params(take_obj("params")?);
-        let scalars = take_obj("scalars")?;
-        let arrays = take_obj("arrays")?;
-        match header.get("format") {
-            Some(Value::String(s)) if s == "gkpca-model" => {}
-            Some(v) => {
-                return Err(fmt_err(format!(
-                    "header field \"format\" is {v}, not \"gkpca-model\""
-                )));
-            }
-            None => return Err(fmt_err("header misses the field \"format\"")),
-        }
-        let estimator = match header.get("estimator") {
-            Some(Value::String(s)) => s.clone(),
-            _ => {
-                return Err(fmt_err(
-                    "header field \"estimator\" is missing or not a string",
-                ));
-            }
-        };
-        let int = |key: &str| -> Result<u64> {
-            header.get(key).and_then(Value::as_u64).ok_or_else(|| {
-                fmt_err(format!(
-                    "header field {key:?} is missing or not a non-negative integer"
-                ))
-            })
-        };
-        let nbytes = int("data_nbytes")?;
-        let crc = int("data_crc32")?;
-        let data = &bytes[hend..];
-        if data.len() as u64 != nbytes {
-            return Err(fmt_err(format!(
-                "data section has {} bytes, header says {nbytes} (truncated?)",
-                data.len()
-            )));
-        }
-        if u64::from(crc32(data)) != crc {
-            return Err(fmt_err(
-                "data checksum mismatch (file corrupted or tampered with)",
-            ));
-        }
-        let motion = match header.get("motion") {
-            None => None,
-            Some(m) => {
-                check_motion(m)?;
-                Some(m.clone())
-            }
-        };
-        let file = RawFile {
-            motion,
-            estimator,
-            params,
-            scalars,
-            arrays,
-            data,
-        };
-        // Every described array must be well-formed and finite, known to this reader or not
-        // (that they tile the data section is checked once the model is assembled, so that a
-        // wrong shape is reported as such first).
-        for name in file.arrays.keys() {
-            let d = file.desc(name)?;
-            if d.dtype == "<f8" {
-                file.decode_f64(name, &d)?;
-            }
-        }
-        Ok(file)
-    }
-
-    /// The arrays, in the order of their offsets, tile the data section: each starts where
-    /// the previous one ends, with no gap or overlap.
-    fn check_tiling(&self) -> Result<()> {
-        let mut sections = Vec::with_capacity(self.arrays.len());
-        for name in self.arrays.keys() {
-            let d = self.desc(name)?;
-            sections.push((
-                d.offset,
-                8 * d.shape.iter().product::<usize>(),
-                name.clone(),
-            ));
-        }
-        sections.sort();
-        let mut end = 0usize;
-        for (offset, size, name) in &sections {
-            if *offset != end {
-                let what = if *offset < end {
-                    "overlaps the previous array"
-                } else {
-                    "leaves a gap before it"
-                };
-                return Err(fmt_err(format!(
-                    "array {name:?} at offset {offset} {what} (expected offset {end})"
-                )));
-            }
-            end = offset + size;
-        }
-        if end != self.data.len() {
-            return Err(fmt_err(format!(
-                "the arrays end at byte {end} of the {}-byte data section",
-                self.data.len()
-            )));
-        }
-        Ok(())
-    }
-
-    fn desc(&self, name: &str) -> Result<ArrayDesc> {
-        let m = self
-            .arrays
-            .get(name)
-            .ok_or_else(|| fmt_err(format!("array {name:?} is missing")))?;
-        let bad = || fmt_err(format!("array {name:?} has a malformed description {m}"));
-        let dtype = match m.get("dtype").and_then(Value::as_str) {
-            Some("<f8") => "<f8",
-            Some("<i8") => "<i8",
-            Some(other) => {
-                return Err(fmt_err(format!(
-                    "array {name:?} has dtype {other:?}; expected \"<f8\" or \"<i8\""
-                )));
-            }
-            None => return Err(bad()),
-        };
-        let shape = m
-            .get("shape")
-            .and_then(Value::as_array)
-            .ok_or_else(bad)?
-            .iter()
-            .map(|s| s.as_u64().and_then(|s| usize::try_from(s).ok()))
-            .collect::<Option<Vec<usize>>>()
-            .ok_or_else(|| fmt_err(format!("array {name:?}: bad shape in {m}")))?;
-        let offset = m
-            .get("offset")
-            .and_then(Value::as_u64)
-            .and_then(|o| usize::try_from(o).ok())
-            .ok_or_else(|| fmt_err(format!("array {name:?}: bad offset in {m}")))?;
-        if offset % 8 != 0 {
-            return Err(fmt_err(format!(
-                "array {name:?}: offset {offset} is not a multiple of 8"
-            )));
-        }
-        let nbytes = shape
-            .iter()
-            .try_fold(8usize, |acc, &s| acc.checked_mul(s))
-            .ok_or_else(|| fmt_err(format!("array {name:?}: shape {shape:?} is too large")))?;
-        if offset
-            .checked_add(nbytes)
-            .is_none_or(|end| end > self.data.len())
-        {
-            return Err(fmt_err(format!(
-                "array {name:?} (shape {shape:?}, offset {offset}) runs past the end of the data \
-                 section ({} bytes)",
-                self.data.len()
-            )));
-        }
-        Ok(ArrayDesc {
-            dtype,
-            shape,
-            offset,
-        })
-    }
-
-    fn words(&self, d: &ArrayDesc) -> impl Iterator<Item = [u8; 8]> + '_ {
-        let n: usize = d.shape.iter().product();
-        self.data[d.offset..d.offset + 8 * n]
-            .chunks_exact(8)
-            .map(|c| c.try_into().expect("8 bytes"))
-    }
-
-    fn decode_f64(&self, name: &str, d: &ArrayDesc) -> Result<Vec<f64>> {
-        let v: Vec<f64> = self.words(d).map(f64::from_le_bytes).collect();
-        if let Some(i) = v.iter().position(|x| !x.is_finite()) {
-            return Err(fmt_err(format!(
-                "array {name:?} holds a non-finite value ({}) at flat index {i}",
-                v[i]
-            )));
-        }
-        Ok(v)
-    }
-
-    fn typed(&self, name: &str, dtype: &str, ndim: usize) -> Result<ArrayDesc> {
-        let d = self.desc(name)?;
-        if d.dtype != dtype {
-            return Err(fmt_err(format!(
-                "array {name:?} has dtype {:?}; expected {dtype:?}",
-                d.dtype
-            )));
-        }
-        if d.shape.len() != ndim {
-            return Err(fmt_err(format!(
-                "array {name:?} has shape {:?}; expected {ndim} dimension(s)",
-                d.shape
-            )));
-        }
-        Ok(d)
-    }
-
-    fn f64_1(&self, name: &str) -> Result<Array1<f64>> {
-        let d = self.typed(name, "<f8", 1)?;
-        Ok(Array1::from(self.decode_f64(name, &d)?))
-    }
-
-    fn f64_2(&self, name: &str) -> Result<Array2<f64>> {
-        let d = self.typed(name, "<f8", 2)?;
-        let v = self.decode_f64(name, &d)?;
-        Ok(Array2::from_shape_vec((d.shape[0], d.shape[1]), v).expect("size checked"))
-    }
-
-    fn i64_1(&self, name: &str) -> Result<Vec<i64>> {
-        let d = self.typed(name, "<i8", 1)?;
-        Ok(self.words(&d).map(i64::from_le_bytes).collect())
-    }
-
-    fn scalar_f64(&self, name: &str) -> Result<f64> {
-        self.scalars
-            .get(name)
-            .and_then(Value::as_f64)
-            .filter(|v| v.is_finite())
-            .ok_or_else(|| fmt_err(format!("scalar {name} is missing or not a finite number")))
-    }
-
-    fn scalar_str(&self, name: &str) -> Result<&str> {
-        self.scalars
-            .get(name)
-            .and_then(Value::as_str)
-            .ok_or_else(|| fmt_err(format!("scalar {name} is missing or not a string")))
-    }
-
-    fn kernel(&self) -> Result<KernelSpec> {
-        let kp = self
-            .scalars
-            .get("kernel_params")
-            .and_then(Value::as_object)
-            .ok_or_else(|| fmt_err("scalar kernel_params is missing or not an object"))?;
-        let name = kp
-            .get("kernel")
-            .and_then(Value::as_str)
-            .ok_or_else(|| fmt_err("kernel_params.kernel is missing or not a string"))?;
-        let num = |key: &str, default: f64| -> Result<f64> {
-            match kp.get(key) {
-                None => Ok(default),
-                Some(v) => v.as_f64().filter(|x| x.is_finite()).ok_or_else(|| {
-                    fmt_err(format!("kernel_params.{key} is not a finite number: {v}"))
-                }),
-            }
-        };
-        let degree = match kp.get("degree") {
-            None => 3,
-            Some(v) => v
-                .as_u64()
-                .and_then(|d| u32::try_from(d).ok())
-                .ok_or_else(|| fmt_err(format!("kernel_params.degree is not an integer: {v}")))?,
-        };
-        KernelSpec::from_name(
-            name,
-            num("sigma", 1.0)?,
-            degree,
-            num("gamma", 1.0)?,
-            num("coef0", 1.0)?,
-        )
-        .map_err(|e| fmt_err(format!("kernel_params: {e}")))
-    }
-}
-
-/// Writes `data` to `path` through a new temporary file in the same folder and a rename, so
-/// readers never see a partial file; the temporary file is removed on failure.
-///
-/// # Example
-/// ```
-/// let dir = std::env::temp_dir().join(format!("gkpca-doc-atomic-{}", std::process::id()));
-/// std::fs::create_dir_all(&dir).unwrap();
-/// gkpca::model::write_atomic(&dir.join("x.bin"), b"abc").unwrap();
-/// assert_eq!(std::fs::read(dir.join("x.bin")).unwrap(), b"abc");
-/// # std::fs::remove_dir_all(&dir).unwrap();
-/// ```
-pub fn write_atomic(path: &Path, data: &[u8]) -> Result<()> {
-    static COUNTER: AtomicU64 = AtomicU64::new(0);
-    let io = |e: std::io::Error, what: &str| GkpcaError::Io {
-        path: path.display().to_string(),
-        reason: format!("{what}: {e}"),
-    };
-    let name = path
-        .file_name()
-        .ok_or_else(|| GkpcaError::Io {
-            path: path.display().to_string(),
-            reason: "not a file path".into(),
-        })?
-        .to_string_lossy();
-    let dir = match path.parent() {
-        Some(p) if !p.as_os_str().is_empty() => p,
-        _ => Path::new("."),
-    };
-    let tmp = dir.join(format!(
-        ".{name}.{}.{}.tmp",
-        std::process::id(),
-        COUNTER.fetch_add(1, Ordering::Relaxed)
-    ));
-    let result = (|| {
-        let mut f = fs::OpenOptions::new()
-            .write(true)
-            .create_new(true)
-            .open(&tmp)
-            .map_err(|e| io(e, "cannot create a temporary file"))?;
-        f.write_all(data).map_err(|e| io(e, "cannot write"))?;
-        f.sync_all().map_err(|e| io(e, "cannot sync"))?;
-        drop(f);
-        fs::rename(&tmp, path).map_err(|e| io(e, "cannot rename the temporary file"))
-    })();
-    if result.is_err() {
-        let _ = fs::remove_file(&tmp);
-    }
-    result
-}
-
-/// CRC-32 of `data` (the IEEE polynomial, reflected: the checksum of zlib, PNG and Python's
-/// `zlib.crc32`), table-driven.
-///
-/// # Example
-/// ```
-/// assert_eq!(gkpca::model::crc32(b"123456789"), 0xCBF4_3926);
-/// assert_eq!(gkpca::model::crc32(b""), 0);
-/// ```
-pub fn crc32(data: &[u8]) -> u32 {
-    const TABLE: [u32; 256] = {
-        let mut t = [0u32; 256];
-        let mut i = 0;
-        while i < 256 {
-            let mut c = i as u32;
-            let mut k = 0;
-            while k < 8 {
-                c = if c & 1 != 0 {
-                    0xEDB8_8320 ^ (c >> 1)
-                } else {
-                    c >> 1
-                };
-                k += 1;
-            }
-            t[i] = c;
-            i += 1;
-        }
-        t
-    };
-    let mut c = !0u32;
-    for &b in data {
-        c = TABLE[((c ^ u32::from(b)) & 0xFF) as usize] ^ (c >> 8);
-    }
-    !c
 }
 
 #[cfg(test)]

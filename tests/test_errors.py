@@ -7,6 +7,8 @@ import json
 import os
 import pickle
 import struct
+import subprocess
+import sys
 import zlib
 from pathlib import Path
 
@@ -404,7 +406,7 @@ def _listing(folder: Path) -> list[str]:
     return sorted(os.listdir(folder))
 
 
-def test_save_is_atomic_and_leaves_no_temp_files(tmp_path, monkeypatch):
+def test_save_is_atomic_and_leaves_no_temp_files(tmp_path):
     est = fitted()
     path = tmp_path / "m.gkpca"
     est.save(path)
@@ -412,16 +414,21 @@ def test_save_is_atomic_and_leaves_no_temp_files(tmp_path, monkeypatch):
     assert _listing(tmp_path) == ["m.gkpca"]
     before = path.read_bytes()
 
-    # a failure while writing: the old file is intact and no temporary file remains
-    import gkpca._io as io
-
-    def boom(fd):
-        raise OSError("disk full")
-
-    monkeypatch.setattr(io.os, "fsync", boom)
-    with pytest.raises(OSError, match="disk full"):
-        PCADenoiser(n_components=1).fit(X).save(path)
-    monkeypatch.undo()
+    # a failure while writing (the file size limit, as a full disk would): the old file is
+    # intact and no temporary file remains
+    code = f"""
+import resource, signal, numpy as np, gkpca
+signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+est = gkpca.KernelPCADenoiser(n_components=2).fit(np.random.default_rng(0).normal(size=(300, 4)))
+resource.setrlimit(resource.RLIMIT_FSIZE, (4096, resource.RLIM_INFINITY))
+try:
+    est.save({str(path)!r})
+except OSError as e:
+    print("refused:", e)
+"""
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0 and "refused:" in r.stdout and "cannot write" in r.stdout, r
+    assert str(path) in r.stdout
     assert path.read_bytes() == before
     assert _listing(tmp_path) == ["m.gkpca"]
     assert type(gkpca.load(path)) is KernelPCADenoiser

@@ -1,5 +1,6 @@
 """Type stubs of the Rust extension ``gkpca._core`` (engine bindings)."""
 
+import os
 from collections.abc import Callable
 from typing import Any, final
 
@@ -43,6 +44,10 @@ __all__ = [
     "denoise_windowed",
     "fill_gaps",
     "interpolate_gaps",
+    "read_model_file",
+    "decode_model_file",
+    "write_model_file",
+    "encode_model_file",
 ]
 
 class InputError(ValueError): ...
@@ -480,3 +485,19 @@ def fill_gaps(
     n_jobs: int | None = None,
 ) -> tuple[_F64, NDArray[np.bool_], NDArray[np.bool_], _F64, int]: ...
 def interpolate_gaps(x: _F64, n_jobs: int | None = None) -> _F64: ...
+
+# ---- model files (rust/gkpca-python/src/model_file.rs) --------------------------------------
+def read_model_file(
+    path: str | os.PathLike[str],
+) -> tuple[str, dict[str, NDArray[np.float64] | NDArray[np.int64]]]: ...
+def decode_model_file(
+    blob: bytes, source: str = "<bytes>"
+) -> tuple[str, dict[str, NDArray[np.float64] | NDArray[np.int64]]]: ...
+def write_model_file(
+    path: str | os.PathLike[str],
+    header_json: str,
+    arrays: dict[str, NDArray[np.float64] | NDArray[np.int64]],
+) -> None: ...
+def encode_model_file(
+    header_json: str, arrays: dict[str, NDArray[np.float64] | NDArray[np.int64]]
+) -> bytes: ...

@@ -14,7 +14,8 @@
 //! - [`temporal`]: zero-lag Butterworth (Winter's cutoff), Savitzky–Golay, Gaussian and RTS
 //!   smoothing along frames; [`noise`]: the noise level of a motion from its high frequencies.
 //! - [`memory`]: size guards before the large allocations, against the memory available.
-//! - [`model`]: model files shared with the Python package ([`Model`]); [`npy`]: `.npy` matrices.
+//! - [`model`]: model files, the format's one reader and writer for Rust and Python
+//!   ([`model::format::ModelFile`]) and [`Model`]; [`npy`]: `.npy` matrices.
 //!
 //! # Example
 //! ```

@@ -437,7 +437,7 @@ fn header_tampering_is_named() {
                 .map(drop)
                 .unwrap()
         }),
-        "col_mean",
+        "after array \"eigenvalues\"",
     );
     fails(&edit(&|h| h["scalars"]["k_mean"] = "x".into()), "k_mean");
     fails(
@@ -520,7 +520,10 @@ fn greedy_record_damage_is_named() {
     fails(&join(v, h, &data), "seed");
     let mut h = header.clone();
     h["arrays"]["residual_max"]["shape"] = serde_json::json!([3]);
-    fails(&join(v, h, &data), "inconsistent");
+    fails(
+        &join(v, h, &data),
+        "after array \"residual_max\" (shape [3])",
+    );
 }
 
 #[test]

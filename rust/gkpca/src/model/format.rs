@@ -482,6 +482,7 @@ impl ModelFile {
         descs.sort_by_key(|(d, _)| d.offset);
         let mut arrays = Vec::with_capacity(descs.len());
         let mut end = 0usize;
+        let mut last: Option<(String, Vec<usize>)> = None;
         for (d, name) in descs {
             if d.offset != end {
                 let what = if d.offset < end {
@@ -510,12 +511,19 @@ impl ModelFile {
                 let v: Vec<i64> = words.map(i64::from_le_bytes).collect();
                 ArrayData::I64(ArrayD::from_shape_vec(shape, v).expect("size checked"))
             };
+            last = Some((name.clone(), d.shape));
             arrays.push((name, a));
         }
         if end != data.len() {
+            let after = match last {
+                Some((name, shape)) => format!(" after array {name:?} (shape {shape:?})"),
+                None => String::new(),
+            };
             return Err(fmt_err(format!(
-                "the arrays end at byte {end} of the {}-byte data section",
-                data.len()
+                "the arrays end at byte {end} of the {}-byte data section: the {} bytes{after} \
+                 are unexplained (an array missing, or a shape too small)",
+                data.len(),
+                data.len() - end
             )));
         }
         check_learned(&header, |n| meta.contains_key(n))?;
@@ -698,8 +706,8 @@ fn check_learned(h: &Map<String, Value>, has: impl Fn(&str) -> bool) -> Result<(
     }
     if says && n < LEARNED_ARRAYS.len() {
         return Err(fmt_err(
-            "header field params.preimage is \"learned\", but the learned pre-image's arrays \
-             (preimage_beta, preimage_coef, preimage_mean) are missing",
+            "header field params.preimage is \"learned\", but the learned pre-image's arrays are \
+             missing (preimage_beta, preimage_coef, preimage_mean)",
         ));
     }
     Ok(())

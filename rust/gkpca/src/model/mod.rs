@@ -628,7 +628,7 @@ impl Model {
             Model::Pca { .. } => (Method::FixedPoint, self.preimage_options()?),
             _ => self.preimage_method()?,
         };
-        self.run(x, method, &opts, self.n_jobs()?)
+        self.denoise_method(x, method, &opts, self.n_jobs()?)
     }
 
     /// [`Model::denoise`] with the fixed point and explicit settings and thread count
@@ -648,7 +648,7 @@ impl Model {
         opts: &Valid<PreimageOptions>,
         n_jobs: Option<usize>,
     ) -> Result<Denoised> {
-        self.run(x, Method::FixedPoint, opts, n_jobs)
+        self.denoise_method(x, Method::FixedPoint, opts, n_jobs)
     }
 
     /// [`Model::denoise`] with an explicit method, settings and thread count.
@@ -669,16 +669,6 @@ impl Model {
     /// # Errors
     /// As [`Model::denoise`]; [`Method::Learned`] on a model without a learned pre-image.
     pub fn denoise_method(
-        &self,
-        x: ArrayView2<'_, f64>,
-        method: Method,
-        opts: &Valid<PreimageOptions>,
-        n_jobs: Option<usize>,
-    ) -> Result<Denoised> {
-        self.run(x, method, opts, n_jobs)
-    }
-
-    fn run(
         &self,
         x: ArrayView2<'_, f64>,
         method: Method,
@@ -1053,15 +1043,6 @@ impl Model {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn crc32_matches_zlib() {
-        // zlib.crc32(b"The quick brown fox jumps over the lazy dog") == 0x414FA339
-        assert_eq!(
-            crc32(b"The quick brown fox jumps over the lazy dog"),
-            0x414F_A339
-        );
-    }
 
     #[test]
     fn params_from_json_are_checked() {

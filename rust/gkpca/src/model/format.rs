@@ -479,7 +479,8 @@ impl ModelFile {
         for (name, m) in &meta {
             descs.push((describe(name, m, data.len())?, name.clone()));
         }
-        descs.sort_by_key(|(d, _)| d.offset);
+        // by offset, an empty array before a full one at the same offset
+        descs.sort_by_key(|(d, _)| (d.offset, d.nbytes));
         let mut arrays = Vec::with_capacity(descs.len());
         let mut end = 0usize;
         let mut last: Option<(String, Vec<usize>)> = None;

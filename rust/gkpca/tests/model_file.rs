@@ -418,7 +418,7 @@ fn header_tampering_is_named() {
     );
     fails(
         &edit(&|h| arr(h, "alpha", "shape", serde_json::json!([160]))),
-        "dimension",
+        "where array \"alpha\" (shape [160]) ends",
     );
     fails(
         &edit(&|h| arr(h, "alpha", "shape", serde_json::json!([-1, 6]))),

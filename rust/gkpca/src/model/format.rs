@@ -491,8 +491,12 @@ impl ModelFile {
                 } else {
                     "leaves a gap before it"
                 };
+                let after = match &last {
+                    Some((prev, shape)) => format!(", where array {prev:?} (shape {shape:?}) ends"),
+                    None => String::new(),
+                };
                 return Err(fmt_err(format!(
-                    "array {name:?} at offset {} {what} (expected offset {end})",
+                    "array {name:?} at offset {} {what} (expected offset {end}{after})",
                     d.offset
                 )));
             }

@@ -1043,6 +1043,8 @@ impl Model {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::eigen::EigenSolver;
+    use crate::kernel::KernelSpec;
 
     #[test]
     fn params_from_json_are_checked() {

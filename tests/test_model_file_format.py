@@ -103,7 +103,9 @@ def test_any_array_set_round_trips_bit_for_bit(arrays, params):
 def test_write_and_read_a_file_through_the_engine(tmp_path):
     arrays = {"b": np.arange(6.0).reshape(2, 3), "a": np.array([-1, 2**62], dtype=np.int64)}
     p = tmp_path / "m.gkpca"
-    _core.write_model_file(str(p), json.dumps({"estimator": "X", "params": {}, "scalars": {}}), arrays)
+    _core.write_model_file(
+        str(p), json.dumps({"estimator": "X", "params": {}, "scalars": {}}), arrays
+    )
     assert sorted(x.name for x in tmp_path.iterdir()) == ["m.gkpca"]  # no temporary file left
     h, back = _core.read_model_file(str(p))
     assert list(back) == ["b", "a"] and all(_same(back[k], arrays[k]) for k in arrays)
@@ -120,7 +122,9 @@ def _edit(blob: bytes, change) -> bytes:
     header, arrays = read_independently(blob)
     data = bytearray(blob[PREFIX.size + PREFIX.unpack_from(blob)[2] :])
     change(header, data)
-    hb = json.dumps(dict(header, data_nbytes=len(data), data_crc32=zlib.crc32(bytes(data)))).encode()
+    hb = json.dumps(
+        dict(header, data_nbytes=len(data), data_crc32=zlib.crc32(bytes(data)))
+    ).encode()
     return PREFIX.pack(b"GKPCAMDL", 2, len(hb), zlib.crc32(hb)) + hb + bytes(data)
 
 
@@ -196,7 +200,9 @@ def test_each_damage_is_an_input_error_naming_the_file_and_field(tmp_path, blob,
             call()
         msg = str(exc.value)
         assert f"{p}: not a valid gkpca model file" in msg and phrase in msg, msg
-    with pytest.raises(InputError, match=f"src.gkpca: not a valid gkpca model file: .*{phrase[:12]}"):
+    with pytest.raises(
+        InputError, match=f"src.gkpca: not a valid gkpca model file: .*{phrase[:12]}"
+    ):
         _core.decode_model_file(spoil(blob), "src.gkpca")
 
 

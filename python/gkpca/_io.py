@@ -36,6 +36,7 @@ from . import _core
 from ._registry import estimator_classes
 from .exceptions import InputError
 
+
 def _registry() -> dict[str, type]:
     """The estimator classes a file may name: ``gkpca._registry``, which the estimator modules
     fill when they are imported (this module never imports them)."""
@@ -70,7 +71,9 @@ def _file_parts(est: Any) -> tuple[str, dict[str, NDArray[Any]]]:
     arrays: dict[str, NDArray[Any]] = {}
     for key, arr in est._state_arrays().items():
         a = np.asarray(arr)
-        arrays[key] = np.ascontiguousarray(a, dtype=np.int64 if a.dtype.kind in "iub" else np.float64)
+        arrays[key] = np.ascontiguousarray(
+            a, dtype=np.int64 if a.dtype.kind in "iub" else np.float64
+        )
     from . import __version__
 
     header: dict[str, Any] = {

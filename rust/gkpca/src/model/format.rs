@@ -658,7 +658,7 @@ fn check_fields(h: &Map<String, Value>) -> Result<()> {
 /// `coef0` numbers; `k_mean`, `preimage_sigma`, `preimage_alpha` numbers (each optional).
 fn check_scalars(s: &Map<String, Value>) -> Result<()> {
     if let Some(w) = s.get("window")
-        && !w.as_u64().is_some_and(|n| n >= 1)
+        && w.as_u64().is_none_or(|n| n < 1)
     {
         return Err(fmt_err(format!(
             "header field scalars.window must be an integer >= 1, got {w}"

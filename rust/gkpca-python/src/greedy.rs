@@ -3,7 +3,7 @@
 
 use gkpca::EigenSolver;
 use gkpca::greedy::{Basis, GreedyKpca, SelectionRecord};
-use gkpca::select::{SelectOptions, Selection, StopReason, select, select_blocking};
+use gkpca::select::{Blocking, SelectOptions, Selection, StopReason, select};
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
@@ -27,6 +27,7 @@ fn select_options(
         tol_max: tol,
         tol_mean,
         seed,
+        blocking: Blocking::Auto,
     })
 }
 
@@ -66,11 +67,16 @@ fn greedy_select<'py>(
     blocked: bool,
 ) -> PyResult<Bound<'py, PyDict>> {
     let spec = kernel_spec(kernel, sigma, degree, gamma, coef0)?;
-    let opts = select_options(selection, lookahead, n_basis, fraction, tol, tol_mean, seed)?;
+    let opts = SelectOptions {
+        blocking: if blocked {
+            Blocking::Auto
+        } else {
+            Blocking::Off
+        },
+        ..select_options(selection, lookahead, n_basis, fraction, tol, tol_mean, seed)?
+    };
     let x = owned2(&x);
-    let s = compute(py, n_jobs, || {
-        select_blocking(x.view(), &spec, &opts, blocked)
-    })?;
+    let s = compute(py, n_jobs, || select(x.view(), &spec, &opts))?;
     let out = PyDict::new(py);
     let idx: Vec<i64> = s.indices.iter().map(|&i| i as i64).collect();
     out.set_item("indices", idx.into_pyarray(py))?;

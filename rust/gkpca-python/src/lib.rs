@@ -55,13 +55,27 @@ impl From<PyGkpcaErr> for PyErr {
 
 pub(crate) type PyRes<T> = Result<T, PyGkpcaErr>;
 
-/// Runs engine work with the GIL released, on `n_jobs` threads.
+/// Runs engine work with the GIL released, on `n_jobs` threads, under the memory ceiling of
+/// `GKPCA_MEMORY_LIMIT`.
 pub(crate) fn compute<T: Send>(
     py: Python<'_>,
     n_jobs: Option<usize>,
     f: impl FnOnce() -> gkpca::Result<T> + Send,
 ) -> PyRes<T> {
+    gkpca::memory::set_limit(memory_limit_from_env());
     Ok(py.detach(|| with_threads(n_jobs, f))??)
+}
+
+/// `GKPCA_MEMORY_LIMIT` (bytes; a number ≥ 0), the ceiling that replaces the measured
+/// available memory in the engine's size guards (`gkpca::memory`); read here, at the
+/// boundary, before every engine call (the engine reads no environment). `None` when unset or
+/// not a number.
+fn memory_limit_from_env() -> Option<u64> {
+    std::env::var("GKPCA_MEMORY_LIMIT")
+        .ok()
+        .and_then(|s| s.trim().parse::<f64>().ok())
+        .filter(|v| v.is_finite() && *v >= 0.0)
+        .map(|v| (v as u64).max(1))
 }
 
 pub(crate) fn owned2(x: &PyReadonlyArray2<'_, f64>) -> Array2<f64> {

@@ -4,7 +4,7 @@
 //! `cargo bench -p gkpca --bench engine` (add `-- <filter>` to run a subset).
 
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
-use gkpca::select::{SelectOptions, select_blocking};
+use gkpca::select::{Blocking, SelectOptions, select};
 use gkpca::{EigenSolver, KernelPca, KernelSpec, KpcaOptions, PreimageOptions};
 use ndarray::Array2;
 use std::hint::black_box;
@@ -42,12 +42,12 @@ fn selection(c: &mut Criterion) {
         };
         // Time per run of m steps; Throughput counts steps.
         g.throughput(Throughput::Elements(m as u64));
-        for blocked in [true, false] {
-            let name = if blocked { "blocked" } else { "step-by-step" };
+        for (name, blocking) in [("blocked", Blocking::Auto), ("step-by-step", Blocking::Off)] {
+            let o = SelectOptions { blocking, ..o };
             g.bench_with_input(
                 BenchmarkId::new(name, format!("N={n} M={m}")),
                 &x,
-                |b, x| b.iter(|| select_blocking(black_box(x.view()), &k, &o, blocked).unwrap()),
+                |b, x| b.iter(|| select(black_box(x.view()), &k, &o).unwrap()),
             );
         }
     }

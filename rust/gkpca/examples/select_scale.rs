@@ -6,7 +6,7 @@
 use std::time::Instant;
 
 use gkpca::KernelSpec;
-use gkpca::select::{SelectOptions, select_blocking};
+use gkpca::select::{Blocking, SelectOptions, select};
 
 #[path = "common/motion.rs"]
 mod common;
@@ -43,20 +43,20 @@ fn main() {
         ..Default::default()
     };
     // One selection, with its wall and CPU seconds.
-    let timed = |blocked: bool| {
+    let timed = |blocking: Blocking| {
         let t0 = Instant::now();
         let c0 = cpu_seconds();
-        let sel = select_blocking(x.view(), &k, &opts, blocked).unwrap();
+        let sel = select(x.view(), &k, &SelectOptions { blocking, ..opts }).unwrap();
         (sel, t0.elapsed().as_secs_f64(), cpu_seconds() - c0)
     };
-    let (a, ta, ca) = timed(true);
+    let (a, ta, ca) = timed(Blocking::Auto);
     println!(
         "blocked: {ta:.3} s ({ca:.2} CPU s), {} frames, max residual {:.3e}",
         a.indices.len(),
         a.residual_max.last().unwrap()
     );
     if plain {
-        let (b, tb, cb) = timed(false);
+        let (b, tb, cb) = timed(Blocking::Off);
         println!(
             "step-by-step: {tb:.3} s ({cb:.2} CPU s); identical: {}",
             a.indices == b.indices && a.factor == b.factor && a.residuals == b.residuals

@@ -1,6 +1,7 @@
 //! Top-k eigenpairs of symmetric matrices with faer: a dense self-adjoint eigendecomposition,
 //! a thick-restart block Krylov solver built on GEMM (the default when k is much smaller than
-//! n), or faer's partial single-vector Krylov–Schur (Lanczos) solver.
+//! n), or faer's partial single-vector Krylov–Schur (Lanczos) solver. The iterative solvers
+//! log their matrix-product counts at the `debug` level of the `log` crate.
 
 mod block;
 
@@ -282,23 +283,16 @@ fn lanczos(m: MatRef<'_, f64>, k: usize) -> Option<(Array1<f64>, Array2<f64>)> {
         MemStack::new(&mut buf),
         params,
     );
-    if debug() {
-        eprintln!(
-            "lanczos: n={n} k={k} products={}",
-            op.count.load(std::sync::atomic::Ordering::Relaxed)
-        );
-    }
+    log::debug!(
+        "lanczos: n={n} k={k} products={}",
+        op.count.load(std::sync::atomic::Ordering::Relaxed)
+    );
     if info.n_converged_eigen < k || vals.iter().any(|v| !v.is_finite()) {
         return None;
     }
     let vals = Array1::from(vals);
     let vecs = Array2::from_shape_fn((n, k), |(r, c)| vecs[(r, c)]);
     Some((vals, vecs))
-}
-
-/// Whether `GKPCA_DEBUG_EIGEN` asks for the iterative solvers' product counts on stderr.
-fn debug() -> bool {
-    std::env::var_os("GKPCA_DEBUG_EIGEN").is_some()
 }
 
 /// Flips each column so that its largest-magnitude entry (first on ties) is positive.

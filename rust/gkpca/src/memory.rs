@@ -4,9 +4,10 @@
 //! [`check`] compares the bytes an allocation needs with the memory actually available: the
 //! smaller of `MemAvailable` in `/proc/meminfo` and the head-room under the address-space
 //! limit (`RLIMIT_AS`, read from `/proc/self/limits`, minus the current `VmSize`). Where
-//! neither can be read (not Linux), only sizes beyond the address space are refused. The
-//! environment variable `GKPCA_MEMORY_LIMIT` (bytes) or [`set_limit`] replace the measured
-//! figure, for tests and for users who want a lower ceiling.
+//! neither can be read (not Linux), only sizes beyond the address space are refused.
+//! [`set_limit`] replaces the measured figure, for tests and for users who want a lower
+//! ceiling; the engine reads no environment variable (the Python bindings set the limit from
+//! `GKPCA_MEMORY_LIMIT` before every engine call).
 
 use std::sync::atomic::{AtomicU64, Ordering};
 
@@ -16,7 +17,8 @@ use crate::error::{GkpcaError, Result};
 static LIMIT: AtomicU64 = AtomicU64::new(0);
 
 /// Replaces the measured available memory by `bytes` for every later [`check`] in the process
-/// (`None`: measure again). Meant for tests; `GKPCA_MEMORY_LIMIT` does the same from outside.
+/// (`None`: measure again). Meant for tests and for programs that want a lower ceiling (the
+/// Python bindings pass `GKPCA_MEMORY_LIMIT` here).
 ///
 /// # Example
 /// ```
@@ -63,13 +65,6 @@ pub fn available() -> Option<(u64, &'static str)> {
     let set = LIMIT.load(Ordering::SeqCst);
     if set > 0 {
         return Some((set, "the limit set for the engine"));
-    }
-    if let Some(v) = std::env::var("GKPCA_MEMORY_LIMIT")
-        .ok()
-        .and_then(|s| s.trim().parse::<f64>().ok())
-        .filter(|v| v.is_finite() && *v >= 0.0)
-    {
-        return Some((v as u64, "GKPCA_MEMORY_LIMIT"));
     }
     let mem = read_kb("/proc/meminfo", "MemAvailable:").map(|b| (b, "MemAvailable"));
     let aspace = address_space_limit().map(|lim| {

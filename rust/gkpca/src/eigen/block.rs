@@ -231,14 +231,12 @@ pub(super) fn block_krylov(m: MatRef<'_, f64>, k: usize) -> Option<(Array1<f64>,
         let open: Vec<usize> = (0..k)
             .filter(|&j| (0..n).map(|r| residual(j, r).powi(2)).sum::<f64>().sqrt() > TOL * scale)
             .collect();
-        if super::debug() {
-            eprintln!(
-                "block krylov: n={n} k={k} b={b} s={s} cycle={cycle} products={products} open={} \
-                 elapsed={:?}",
-                open.len(),
-                started.elapsed()
-            );
-        }
+        log::debug!(
+            "block krylov: n={n} k={k} b={b} s={s} cycle={cycle} products={products} open={} \
+             elapsed={:?}",
+            open.len(),
+            started.elapsed()
+        );
         if open.is_empty() || scale == 0.0 {
             let vals = Array1::from_iter(theta[..k].iter().copied());
             let vecs = Array2::from_shape_fn((n, k), |(r, c)| u[(r, c)]);

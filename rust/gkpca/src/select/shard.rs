@@ -25,7 +25,8 @@
 use ndarray::{Array2, ArrayView2, ShapeBuilder};
 use rayon::prelude::*;
 
-use super::{CHUNK, Stats, finish_column};
+use super::CHUNK;
+use super::plain::{Stats, finish_column, kernel_column_chunk};
 use crate::error::{GkpcaError, Result, invalid};
 use crate::kernel::{self, Kernel, KernelSpec};
 use crate::validate::check_matrix;
@@ -399,7 +400,7 @@ impl Shard {
             .map(|(c, (o, dc))| {
                 let r0 = c * CHUNK;
                 let len = o.len();
-                super::kernel_column_chunk(
+                kernel_column_chunk(
                     kern,
                     x,
                     sq,
@@ -476,13 +477,13 @@ mod tests {
     }
 
     proptest! {
-        #![proptest_config(ProptestConfig { cases: 24, ..ProptestConfig::default() })]
+        #![proptest_config(ProptestConfig { cases: 24, rng_seed: proptest::test_runner::RngSeed::Fixed(0x5a4d), ..ProptestConfig::default() })]
         /// Shards cut anywhere pick exactly what the single-machine greedy picks; cut at
         /// multiples of the chunk, the mean-residual curve is bit-identical too.
         #[test]
         fn shards_pick_what_select_picks(n in 5usize..60, seed in 0u64..1000, m in 1usize..20,
                                           cut in 1usize..4, sigma in 0.3f64..3.0) {
-            let mut rng = super::super::SplitMix64::new(seed);
+            let mut rng = super::super::pivot::SplitMix64::new(seed);
             let x = Array2::from_shape_fn((n, 3), |_| (rng.next_f64() * 4.0).round() / 2.0);
             let k = KernelSpec::gaussian(sigma).unwrap();
             let m = m.min(n);
@@ -498,7 +499,7 @@ mod tests {
     #[test]
     fn chunk_aligned_shards_give_the_same_factor_and_curves() {
         let n = 2 * CHUNK + 300;
-        let mut rng = super::super::SplitMix64::new(5);
+        let mut rng = super::super::pivot::SplitMix64::new(5);
         let x = Array2::from_shape_fn((n, 4), |_| rng.next_f64());
         let k = KernelSpec::gaussian(0.4).unwrap();
         let m = 30;

@@ -25,9 +25,9 @@ use rayon::prelude::*;
 use crate::eigen::{EigenSolver, top_eigenpairs};
 use crate::error::{GkpcaError, Result, invalid};
 use crate::kernel::{self, Kernel, KernelSpec, Rows, TILE};
-use crate::kpca::{EIGEN_RTOL, KernelPca, KpcaOptions};
+use crate::kpca::{EIGEN_RTOL, KernelPca, KpcaOptions, mul_seq};
 use crate::parallel::concat;
-use crate::preimage::{Expansion, Projector, feature_residual};
+use crate::preimage::{Expansion, feature_residual, resolve_k};
 use crate::select::{SelectOptions, Selected, StopReason, select};
 use crate::validate::{check_features, check_matrix};
 
@@ -228,32 +228,17 @@ impl GreedyKpca {
                 ),
             });
         }
-        if n_components < 1 || n_components > m {
-            return Err(invalid(
-                "n_components",
-                format!(
-                    "must be in 1..={m} (the number of selected basis frames), got {n_components}"
-                ),
-            ));
-        }
+        check_components(n_components, m)?;
         let record = SelectionRecord::from(&sel);
         let xb = x.select(Axis(0), &sel.indices);
-        let (alpha, eigenvalues, mean_coef) = match basis {
+        let axes = match basis {
             Basis::Subset => {
                 drop(sel);
                 subset_axes(xb.view(), kernel, n_components, eigen_solver)?
             }
             Basis::Nystrom => nystrom_axes(sel, n_components, eigen_solver)?,
         };
-        Self::assemble(
-            kernel,
-            basis,
-            xb,
-            alpha,
-            eigenvalues,
-            mean_coef,
-            Some(record),
-        )
+        Self::assemble(kernel, basis, xb, axes, Some(record))
     }
 
     /// Fits the axes of the subset basis from the selected frames alone (`xb`: the M frames
@@ -303,26 +288,10 @@ impl GreedyKpca {
                 ),
             });
         }
-        if n_components < 1 || n_components > m {
-            return Err(invalid(
-                "n_components",
-                format!(
-                    "must be in 1..={m} (the number of selected basis frames), got {n_components}"
-                ),
-            ));
-        }
+        check_components(n_components, m)?;
         let xb = xb.to_owned();
-        let (alpha, eigenvalues, mean_coef) =
-            subset_axes(xb.view(), kernel, n_components, eigen_solver)?;
-        Self::assemble(
-            kernel,
-            Basis::Subset,
-            xb,
-            alpha,
-            eigenvalues,
-            mean_coef,
-            Some(record),
-        )
+        let axes = subset_axes(xb.view(), kernel, n_components, eigen_solver)?;
+        Self::assemble(kernel, Basis::Subset, xb, axes, Some(record))
     }
 
     /// Rebuilds a model from its parts (as stored in a model file), checking their consistency.
@@ -397,27 +366,28 @@ impl GreedyKpca {
                 "model arrays hold non-finite values".into(),
             ));
         }
-        let basis = basis.as_standard_layout().into_owned();
-        Self::assemble(
-            kernel,
-            basis_kind,
-            basis,
+        let axes = Axes {
             alpha,
             eigenvalues,
             mean_coef,
-            record,
-        )
+        };
+        Self::assemble(kernel, basis_kind, basis, axes, record)
     }
 
+    /// Completes a model from its basis and axes with the offsets `o = Aᵀ K_B c` and
+    /// `|μ|² = cᵀ K_B c`.
     fn assemble(
         kernel: KernelSpec,
         basis_kind: Basis,
         basis: Array2<f64>,
-        alpha: Array2<f64>,
-        eigenvalues: Array1<f64>,
-        mean_coef: Array1<f64>,
+        axes: Axes,
         record: Option<SelectionRecord>,
     ) -> Result<Self> {
+        let Axes {
+            alpha,
+            eigenvalues,
+            mean_coef,
+        } = axes;
         let basis = basis.as_standard_layout().into_owned();
         let sq = kernel::row_sq_norms(basis.view());
         let kb = kernel::gram_rows(
@@ -483,20 +453,6 @@ impl GreedyKpca {
         self.basis.ncols()
     }
 
-    fn check_k(&self, k: Option<usize>) -> Result<usize> {
-        match k {
-            None => Ok(self.n_components()),
-            Some(k) if k <= self.n_components() => Ok(k),
-            Some(k) => Err(invalid(
-                "n_components",
-                format!(
-                    "must be in 0..={} (the axes kept at fit; 0 projects onto the mean), got {k}",
-                    self.n_components()
-                ),
-            )),
-        }
-    }
-
     /// Expansions of every row of `x` in parallel batches, with `k` axes.
     fn expand_all(
         &self,
@@ -512,32 +468,19 @@ impl GreedyKpca {
             .map(|t| {
                 let (r0, r1) = (t * TILE, ((t + 1) * TILE).min(x.nrows()));
                 let xb = x.slice(s![r0..r1, ..]);
-                let (e, beta) = self.expand_beta(xb, sq.slice(s![r0..r1]), k);
+                let sqb = sq.slice(s![r0..r1]);
+                let (e, beta) =
+                    self.expand_beta(kernel::rows(&xb, sqb.as_slice().expect("contiguous")), k);
                 (e, beta)
             })
             .collect())
     }
 
-    pub(crate) fn expand_beta(
-        &self,
-        x: ArrayView2<'_, f64>,
-        sq: ArrayView1<'_, f64>,
-        k: usize,
-    ) -> (Expansion, Array2<f64>) {
-        let b = x.nrows();
+    /// The expansion of the poses `a` (standard layout) with `k` axes, and their coordinates.
+    pub(crate) fn expand_beta(&self, a: Rows<'_>, k: usize) -> (Expansion, Array2<f64>) {
+        let b = a.n;
         let m = self.n_basis();
-        let a = Rows {
-            data: x.as_slice().expect("standard layout"),
-            n: b,
-            d: x.ncols(),
-            sq: sq.as_slice().expect("contiguous"),
-        };
-        let brows = Rows {
-            data: self.basis.as_slice().expect("standard layout"),
-            n: m,
-            d: self.basis.ncols(),
-            sq: self.sq.as_slice().expect("contiguous"),
-        };
+        let brows = kernel::rows(&self.basis, self.sq.as_slice().expect("contiguous"));
         let mut kx = Array2::<f64>::zeros((b, m));
         kernel::block_seq(
             &self.kernel,
@@ -549,32 +492,15 @@ impl GreedyKpca {
         let alpha = alpha.as_standard_layout();
         let a_ref = MatRef::from_row_major_slice(alpha.as_slice().expect("contiguous"), m, k);
         // β = kx A - o
-        let mut beta = Array2::<f64>::zeros((b, k));
-        {
-            let dst =
-                MatMut::from_row_major_slice_mut(beta.as_slice_mut().expect("contiguous"), b, k);
-            let kx_ref = MatRef::from_row_major_slice(kx.as_slice().expect("contiguous"), b, m);
-            matmul(dst, Accum::Replace, kx_ref, a_ref, 1.0, Par::Seq);
-        }
+        let kx_ref = MatRef::from_row_major_slice(kx.as_slice().expect("contiguous"), b, m);
+        let mut beta = mul_seq(kx_ref, a_ref);
         let off = self.offset.slice(s![..k]);
         for mut row in beta.rows_mut() {
             row -= &off;
         }
         // γ = c + β Aᵀ
-        let mut gamma = Array2::<f64>::zeros((b, m));
-        {
-            let dst =
-                MatMut::from_row_major_slice_mut(gamma.as_slice_mut().expect("contiguous"), b, m);
-            let beta_ref = MatRef::from_row_major_slice(beta.as_slice().expect("contiguous"), b, k);
-            matmul(
-                dst,
-                Accum::Replace,
-                beta_ref,
-                a_ref.transpose(),
-                1.0,
-                Par::Seq,
-            );
-        }
+        let beta_ref = MatRef::from_row_major_slice(beta.as_slice().expect("contiguous"), b, k);
+        let mut gamma = mul_seq(beta_ref, a_ref.transpose());
         for mut row in gamma.rows_mut() {
             row += &self.mean_coef;
         }
@@ -612,7 +538,7 @@ impl GreedyKpca {
 
     /// [`GreedyKpca::transform`] with the first `k` axes (`None`: all kept).
     pub fn transform_k(&self, x: ArrayView2<'_, f64>, k: Option<usize>) -> Result<Array2<f64>> {
-        let k = self.check_k(k)?;
+        let k = resolve_k(self, k)?;
         let parts = self.expand_all(x, k)?;
         Ok(concat(parts.iter().map(|p| p.1.view()), k))
     }
@@ -620,7 +546,7 @@ impl GreedyKpca {
     /// The expansion γ (`b × M`, over the basis frames in selection order) of each projected
     /// point `PΦ(x) = Σ_s γ_s Φ(b_s)`, with the first `k` axes.
     pub fn gamma(&self, x: ArrayView2<'_, f64>, k: Option<usize>) -> Result<Array2<f64>> {
-        let k = self.check_k(k)?;
+        let k = resolve_k(self, k)?;
         let parts = self.expand_all(x, k)?;
         Ok(concat(
             parts.iter().map(|p| p.0.gamma.view()),
@@ -645,8 +571,7 @@ impl GreedyKpca {
         x: ArrayView2<'_, f64>,
         k: Option<usize>,
     ) -> Result<Array1<f64>> {
-        let k = self.check_k(k)?;
-        let parts = self.expand_all(x, k)?;
+        let parts = self.expand_all(x, resolve_k(self, k)?)?;
         let xs = x.as_standard_layout();
         let mut out = Vec::with_capacity(x.nrows());
         for (e, _) in &parts {
@@ -666,27 +591,24 @@ impl GreedyKpca {
     }
 }
 
-impl Projector for GreedyKpca {
-    fn kernel(&self) -> &KernelSpec {
-        &self.kernel
+crate::kpca::impl_projector!(GreedyKpca, basis, expand_beta);
+
+/// The axes over the basis images: `A` (M × k), their eigenvalues and the mean's expansion `c`.
+struct Axes {
+    alpha: Array2<f64>,
+    eigenvalues: Array1<f64>,
+    mean_coef: Array1<f64>,
+}
+
+/// `n_components` in `1..=m`, the number of selected basis frames.
+fn check_components(n_components: usize, m: usize) -> Result<()> {
+    if n_components < 1 || n_components > m {
+        return Err(invalid(
+            "n_components",
+            format!("must be in 1..={m} (the number of selected basis frames), got {n_components}"),
+        ));
     }
-    fn basis(&self) -> ArrayView2<'_, f64> {
-        self.basis.view()
-    }
-    fn basis_sq_norms(&self) -> ArrayView1<'_, f64> {
-        self.sq.view()
-    }
-    fn max_components(&self) -> usize {
-        self.n_components()
-    }
-    fn expand_coords(
-        &self,
-        x: ArrayView2<'_, f64>,
-        sq: ArrayView1<'_, f64>,
-        k: usize,
-    ) -> (Expansion, Array2<f64>) {
-        self.expand_beta(x, sq, k)
-    }
+    Ok(())
 }
 
 /// Kernel PCA of the basis frames alone, rewritten as `β = Aᵀ k - o`, `γ = c + A β`:
@@ -696,7 +618,7 @@ fn subset_axes(
     kernel: KernelSpec,
     n_components: usize,
     eigen_solver: EigenSolver,
-) -> Result<(Array2<f64>, Array1<f64>, Array1<f64>)> {
+) -> Result<Axes> {
     let m = xb.nrows();
     let kp = KernelPca::fit(
         xb,
@@ -714,11 +636,11 @@ fn subset_axes(
         let s = col.sum() / m as f64;
         col -= s;
     }
-    Ok((
+    Ok(Axes {
         alpha,
-        kp.eigenvalues().to_owned(),
-        Array1::from_elem(m, 1.0 / m as f64),
-    ))
+        eigenvalues: kp.eigenvalues().to_owned(),
+        mean_coef: Array1::from_elem(m, 1.0 / m as f64),
+    })
 }
 
 fn degenerate() -> GkpcaError {
@@ -735,11 +657,7 @@ fn degenerate() -> GkpcaError {
 const COV_TILE: usize = 128;
 
 /// Nyström axes from the pivoted Cholesky factor (see the module documentation).
-fn nystrom_axes(
-    sel: Selected,
-    n_components: usize,
-    eigen_solver: EigenSolver,
-) -> Result<(Array2<f64>, Array1<f64>, Array1<f64>)> {
+fn nystrom_axes(sel: Selected, n_components: usize, eigen_solver: EigenSolver) -> Result<Axes> {
     let Selected {
         indices, factor, ..
     } = sel;
@@ -777,7 +695,11 @@ fn nystrom_axes(
     let v = vecs.slice(s![.., ..keep]).to_owned();
     let alpha = solve_upper_lt(&l, v);
     let mean_coef = solve_upper_lt(&l, mu.insert_axis(Axis(1))).remove_axis(Axis(1));
-    Ok((alpha, vals.slice(s![..keep]).to_owned(), mean_coef))
+    Ok(Axes {
+        alpha,
+        eigenvalues: vals.slice(s![..keep]).to_owned(),
+        mean_coef,
+    })
 }
 
 /// `C = Gc Gcᵀ` for the centred factor stored as `m` rows of length `n` (row-major), in

@@ -2,14 +2,14 @@
 //! projected point as an expansion over the training images (the input of the pre-image).
 
 use faer::{Accum, MatMut, MatRef, Par, linalg::matmul::matmul};
-use ndarray::{Array1, Array2, ArrayView1, ArrayView2, Axis};
+use ndarray::{Array1, Array2, ArrayView2, Axis};
 use rayon::prelude::*;
 
 use crate::eigen::{EigenSolver, top_eigenpairs};
 use crate::error::{Result, invalid};
 use crate::kernel::{self, Kernel, KernelSpec, Rows};
 use crate::parallel::concat;
-use crate::preimage::{Expansion, Projector};
+use crate::preimage::{Expansion, resolve_k};
 use crate::validate::{check_features, check_matrix};
 
 /// Relative threshold below which an eigenvalue of the centred kernel matrix counts as zero.
@@ -171,15 +171,8 @@ impl KernelPca {
         for (mut col, &l) in alpha.columns_mut().into_iter().zip(eigenvalues.iter()) {
             col.mapv_inplace(|v| v / l.sqrt());
         }
-        Ok(Self::assemble(
-            kernel,
-            x,
-            sq,
-            alpha,
-            eigenvalues,
-            col_mean,
-            k_mean,
-        ))
+        let model = Self::assemble(kernel, x, sq, alpha, eigenvalues, col_mean, k_mean);
+        Ok(model)
     }
 
     /// Rebuilds a model from its parts (as stored in a model file), checking their consistency.
@@ -245,15 +238,8 @@ impl KernelPca {
         }
         let x = x.as_standard_layout().into_owned();
         let sq = kernel::row_sq_norms(x.view());
-        Ok(Self::assemble(
-            kernel,
-            x,
-            sq,
-            alpha,
-            eigenvalues,
-            col_mean,
-            k_mean,
-        ))
+        let model = Self::assemble(kernel, x, sq, alpha, eigenvalues, col_mean, k_mean);
+        Ok(model)
     }
 
     /// Completes a model from its stored parts with the derived sums `s = Σ_i α_i` and
@@ -333,12 +319,7 @@ impl KernelPca {
         let alpha = alpha.as_standard_layout();
         let a_ref = MatRef::from_row_major_slice(alpha.as_slice().expect("contiguous"), n, k);
         let kx_ref = MatRef::from_row_major_slice(kx.as_slice().expect("contiguous"), b, n);
-        let mut beta = Array2::<f64>::zeros((b, k));
-        if k > 0 {
-            let dst =
-                MatMut::from_row_major_slice_mut(beta.as_slice_mut().expect("contiguous"), b, k);
-            matmul(dst, Accum::Replace, kx_ref, a_ref, 1.0, Par::Seq);
-        }
+        let mut beta = mul_seq(kx_ref, a_ref);
         let s = self.alpha_sum.slice(ndarray::s![..k]);
         let c = self.alpha_m.slice(ndarray::s![..k]);
         for (mut row, kr) in beta.rows_mut().into_iter().zip(kx.rows()) {
@@ -348,20 +329,8 @@ impl KernelPca {
             }
         }
         // γ = β αᵀ + (1 - β·s)/N
-        let mut gamma = Array2::<f64>::zeros((b, n));
-        if k > 0 {
-            let dst =
-                MatMut::from_row_major_slice_mut(gamma.as_slice_mut().expect("contiguous"), b, n);
-            let beta_ref = MatRef::from_row_major_slice(beta.as_slice().expect("contiguous"), b, k);
-            matmul(
-                dst,
-                Accum::Replace,
-                beta_ref,
-                a_ref.transpose(),
-                1.0,
-                Par::Seq,
-            );
-        }
+        let beta_ref = MatRef::from_row_major_slice(beta.as_slice().expect("contiguous"), b, k);
+        let mut gamma = mul_seq(beta_ref, a_ref.transpose());
         for (mut g, br) in gamma.rows_mut().into_iter().zip(beta.rows()) {
             let shift = (1.0 - br.dot(&s)) / n as f64;
             g.mapv_inplace(|v| v + shift);
@@ -402,20 +371,6 @@ impl KernelPca {
             .collect())
     }
 
-    fn check_k(&self, k: Option<usize>) -> Result<usize> {
-        match k {
-            None => Ok(self.n_components()),
-            Some(k) if k <= self.n_components() => Ok(k),
-            Some(k) => Err(invalid(
-                "n_components",
-                format!(
-                    "at most {} axes were kept at fit, got {k}",
-                    self.n_components()
-                ),
-            )),
-        }
-    }
-
     /// Coordinates β of each row of `x` on the first `k` principal axes (the seed's eq. 4);
     /// `k = None` uses every kept axis.
     ///
@@ -434,7 +389,7 @@ impl KernelPca {
 
     /// [`KernelPca::transform`] with the first `k` axes.
     pub fn transform_k(&self, x: ArrayView2<'_, f64>, k: Option<usize>) -> Result<Array2<f64>> {
-        let k = self.check_k(k)?;
+        let k = resolve_k(self, k)?;
         let parts = self.project_batches(x, k)?;
         Ok(concat(parts.iter().map(|p| p.beta.view()), k))
     }
@@ -453,7 +408,7 @@ impl KernelPca {
     /// assert_eq!(g.shape(), &[3, 3]);
     /// ```
     pub fn gamma(&self, x: ArrayView2<'_, f64>, k: Option<usize>) -> Result<Array2<f64>> {
-        let k = self.check_k(k)?;
+        let k = resolve_k(self, k)?;
         let n = self.x.nrows();
         let parts = self.project_batches(x, k)?;
         Ok(concat(parts.iter().map(|p| p.gamma.view()), n))
@@ -489,7 +444,7 @@ impl KernelPca {
         x: ArrayView2<'_, f64>,
         k: Option<usize>,
     ) -> Result<Array1<f64>> {
-        let k = self.check_k(k)?;
+        let k = resolve_k(self, k)?;
         let n = self.x.nrows() as f64;
         let parts = self.project_batches(x, k)?;
         let xs = x.as_standard_layout();
@@ -509,27 +464,45 @@ impl KernelPca {
     }
 }
 
-/// The pre-images run over the training images: `PΦ(x) = Σ_i γ_i Φ(x_i)`.
-impl Projector for KernelPca {
-    fn kernel(&self) -> &KernelSpec {
-        &self.kernel
-    }
-    fn basis(&self) -> ArrayView2<'_, f64> {
-        self.x.view()
-    }
-    fn basis_sq_norms(&self) -> ArrayView1<'_, f64> {
-        self.sq.view()
-    }
-    fn max_components(&self) -> usize {
-        self.n_components()
-    }
-    fn expand_coords(
-        &self,
-        x: ArrayView2<'_, f64>,
-        sq: ArrayView1<'_, f64>,
-        k: usize,
-    ) -> (Expansion, Array2<f64>) {
-        let rows = kernel::rows(&x, sq.as_slice().expect("contiguous"));
+/// Implements [`Projector`] for a model with the fields `kernel`, `sq` (the squared norms of
+/// the basis rows) and the basis `$basis`, and an inherent `$expand(rows, k)` that returns
+/// the expansion of the poses `rows` with `k` axes and their coordinates.
+macro_rules! impl_projector {
+    ($model:ty, $basis:ident, $expand:ident) => {
+        impl $crate::preimage::Projector for $model {
+            fn kernel(&self) -> &$crate::kernel::KernelSpec {
+                &self.kernel
+            }
+            fn basis(&self) -> ndarray::ArrayView2<'_, f64> {
+                self.$basis.view()
+            }
+            fn basis_sq_norms(&self) -> ndarray::ArrayView1<'_, f64> {
+                self.sq.view()
+            }
+            fn max_components(&self) -> usize {
+                self.n_components()
+            }
+            fn expand_coords(
+                &self,
+                x: ndarray::ArrayView2<'_, f64>,
+                sq: ndarray::ArrayView1<'_, f64>,
+                k: usize,
+            ) -> ($crate::preimage::Expansion, ndarray::Array2<f64>) {
+                let rows = $crate::kernel::rows(&x, sq.as_slice().expect("contiguous"));
+                self.$expand(rows, k)
+            }
+        }
+    };
+}
+pub(crate) use impl_projector;
+
+// The pre-images run over the training images: `PΦ(x) = Σ_i γ_i Φ(x_i)`.
+impl_projector!(KernelPca, x, expand_rows);
+
+impl KernelPca {
+    /// The expansion over the training images of the poses `rows` with `k` axes, and their
+    /// coordinates.
+    fn expand_rows(&self, rows: Rows<'_>, k: usize) -> (Expansion, Array2<f64>) {
         let p = self.project_kx(self.kernel_rows(rows), k);
         let proj_sq_norm = p
             .beta
@@ -546,6 +519,18 @@ impl Projector for KernelPca {
             p.beta,
         )
     }
+}
+
+/// `l · r` (sequential) as a new standard-layout matrix; zeros when the inner dimension is 0.
+pub(crate) fn mul_seq(l: MatRef<'_, f64>, r: MatRef<'_, f64>) -> Array2<f64> {
+    let (rows, cols) = (l.nrows(), r.ncols());
+    let mut out = Array2::<f64>::zeros((rows, cols));
+    if l.ncols() > 0 && rows > 0 && cols > 0 {
+        let dst =
+            MatMut::from_row_major_slice_mut(out.as_slice_mut().expect("contiguous"), rows, cols);
+        matmul(dst, Accum::Replace, l, r, 1.0, Par::Seq);
+    }
+    out
 }
 
 /// Centres a symmetric kernel matrix in place; returns its column means and overall mean.

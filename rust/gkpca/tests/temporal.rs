@@ -53,7 +53,7 @@ fn rough(n: usize, d: usize, seed: u64) -> Array2<f64> {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 24, ..ProptestConfig::default() })]
+    #![proptest_config(ProptestConfig { cases: 24, rng_seed: proptest::test_runner::RngSeed::Fixed(0x7e3a), ..ProptestConfig::default() })]
 
     #[test]
     fn constant_signals_pass_unchanged(c in -1e3f64..1e3, n in 40usize..200, d in 1usize..4) {

@@ -44,8 +44,8 @@ use ndarray::ArrayView2;
 
 use crate::error::{Result, invalid};
 
-pub(crate) use common::feature_residual;
 pub use common::{Denoised, Expansion, Projector};
+pub(crate) use common::{feature_residual, resolve_k};
 pub use coordinates::BasisCoordinates;
 pub use fixed_point::COLLAPSE_RTOL;
 pub use learned::{LearnedOptions, LearnedPreimage};

@@ -137,12 +137,19 @@ fn eq9_case(
     let s = run(&x, &k, o, 5);
     check_invariants(&x, &s);
     let kk = gram(&k, x.view()).unwrap();
-    // The oracle's own round-off grows like n·ε/p_min, p_min the smallest pivot
-    // (Schur complement) so far: K_J's conditioning. The tolerance follows it.
+    // The oracle's own round-off grows like n·ε·λ_max/λ_min(K_J): K_J's conditioning, which
+    // the smallest pivot (Schur complement) only bounds from one side (λ_min ≤ p_min). The
+    // tolerance follows both; λ_min is computed to about m·ε·λ_max, its floor.
     let mut p_min = f64::INFINITY;
     for t in 0..s.indices.len() {
         p_min = p_min.min(s.factor[[s.indices[t], t]].powi(2));
-        let tol = 1e-8 + 16.0 * n as f64 * f64::EPSILON / p_min;
+        let j = &s.indices[..=t];
+        let kj = kk.select(ndarray::Axis(0), j).select(ndarray::Axis(1), j);
+        let (lam, _) =
+            crate::eigen::top_eigenpairs(kj.view(), j.len(), crate::EigenSolver::Dense).unwrap();
+        let lmax = lam[0].max(f64::MIN_POSITIVE);
+        let lmin = lam[j.len() - 1].max(j.len() as f64 * f64::EPSILON * lmax);
+        let tol = 1e-8 + 16.0 * n as f64 * f64::EPSILON * lmax / p_min.min(lmin);
         let r = exact_residuals(&kk, &s.indices[..=t]);
         let eps_ms = r.iter().sum::<f64>() / n as f64;
         prop_assert!(
@@ -171,13 +178,15 @@ fn eq9_case(
 }
 
 /// A fresh clone's run once failed here: K_J ill-conditioned (1-D data, wide kernel), so
-/// the oracle itself is inexact; the tolerance follows the smallest pivot.
+/// the oracle itself is inexact; the tolerance follows K_J's conditioning.
 #[test]
 fn eq9_ill_conditioned_regression() {
     // With the old fixed 1e-8 tolerance, 1.5167 and most widths near it failed.
     for i in 0..200 {
         eq9_case(18, 1, 835, 1.5167 + i as f64 * 1e-6, 1).unwrap();
     }
+    // A lookahead pivot just above the rank tolerance: λ_min(K_J) far below the pivots.
+    eq9_case(23, 1, 196, 0.9689438145262088, 1).unwrap();
 }
 
 proptest! {

@@ -32,6 +32,7 @@ __all__ = [
     "SelectShard",
     "combine_stats",
     "select_count_limit",
+    "select_stop",
     "SHARD_CHUNK",
     "RANK_RTOL",
     "preimage_methods",
@@ -459,6 +460,16 @@ def combine_stats(
 def select_count_limit(
     n: int, n_basis: int | None = None, fraction: float | None = None
 ) -> int: ...
+def select_stop(
+    n: int,
+    steps: int,
+    residual_max: float,
+    residual_mean: float,
+    n_basis: int | None = None,
+    fraction: float | None = None,
+    tol: float | None = None,
+    tol_mean: float | None = None,
+) -> str | None: ...
 def fill_gaps(
     model: KernelPcaModel | GreedyKpcaModel | PcaModel,
     x: _F64,

@@ -269,10 +269,8 @@ def greedy_select_distributed(
     maxes: list[float] = []
     xs: list[NDArray[np.float64]] = []
     stop = "exhausted"
+    rules = {k: skw[k] for k in ("n_basis", "fraction", "tol", "tol_mean")}
     while True:
-        if len(indices) == m_cap:
-            stop = "count"
-            break
         mx, am, _, _ = _combine(reports)
         if not mx > rank_tol:
             stop = "exhausted"
@@ -285,11 +283,9 @@ def greedy_select_distributed(
         xs.append(np.asarray(pivot["x"]))
         means.append(mean)
         maxes.append(mx)
-        if skw["tol"] is not None and mx <= skw["tol"]:
-            stop = "tol"
-            break
-        if skw["tol_mean"] is not None and mean <= skw["tol_mean"]:
-            stop = "tol_mean"
+        rule = _core.select_stop(n, len(indices), mx, mean, **rules)
+        if rule is not None:
+            stop = rule
             break
     residuals = np.concatenate([f.result() for f in [a.residuals() for a in actors]])
     memory = [f.result() for f in [a.memory() for a in actors]] if return_memory else None

@@ -41,6 +41,27 @@ pub fn select_count_limit(n: usize, n_basis: Option<usize>, fraction: Option<f64
     Ok(o.count_limit(n)?)
 }
 
+/// The engine's stopping rule after the `steps`-th step of a greedy selection over `n`
+/// frames (`ValidSelectOptions::stop_after`): "tol", "tol_mean", "count" or None to go on.
+/// Python's distributed selection asks here instead of re-deriving the rules.
+#[pyfunction]
+#[pyo3(signature = (n, steps, residual_max, residual_mean, n_basis=None, fraction=None, tol=None, tol_mean=None))]
+#[allow(clippy::too_many_arguments)]
+pub fn select_stop(
+    n: usize,
+    steps: usize,
+    residual_max: f64,
+    residual_mean: f64,
+    n_basis: Option<usize>,
+    fraction: Option<f64>,
+    tol: Option<f64>,
+    tol_mean: Option<f64>,
+) -> PyRes<Option<&'static str>> {
+    let o = select_options("greedy", 10, n_basis, fraction, tol, tol_mean, 0)?.validate(n)?;
+    Ok(o.stop_after(steps, residual_max, residual_mean)
+        .map(|r| r.name()))
+}
+
 /// Reduced-set selection; returns a dict with `indices` (selection order), `residual_mean`,
 /// `residual_max` (per step), `residuals` (final, per frame), `stop` and, if asked, `factor`.
 /// `blocked=False` runs greedy step by step (the reference; bit-identical, slower).
@@ -290,5 +311,6 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyGreedyKpca>()?;
     m.add_function(wrap_pyfunction!(greedy_select, m)?)?;
     m.add_function(wrap_pyfunction!(select_count_limit, m)?)?;
+    m.add_function(wrap_pyfunction!(select_stop, m)?)?;
     Ok(())
 }

@@ -48,47 +48,66 @@ impl StopReason {
     }
 }
 
+impl ValidSelectOptions {
+    /// The rule that stops the selection after a step (the `steps`-th), given the largest
+    /// and the mean residual of all frames after it: the largest residual (`tol_max`), the
+    /// mean residual (`tol_mean`), the count, in that order; `None` to go on. Every path of
+    /// [`select`](super::select) stops here, and so does a driver of the distributed
+    /// [`shard`](super::shard)s (Python's `distributed.py`).
+    ///
+    /// # Example
+    /// ```
+    /// use gkpca::select::{SelectOptions, StopReason};
+    /// let v = SelectOptions { n_basis: Some(3), tol_max: Some(0.1), ..Default::default() }
+    ///     .validate(10)
+    ///     .unwrap();
+    /// assert_eq!(v.stop_after(1, 0.5, 0.2), None);
+    /// assert_eq!(v.stop_after(2, 0.05, 0.01), Some(StopReason::TolMax));
+    /// assert_eq!(v.stop_after(3, 0.5, 0.2), Some(StopReason::Count));
+    /// ```
+    pub fn stop_after(&self, steps: usize, max: f64, mean: f64) -> Option<StopReason> {
+        if self.tol_max.is_some_and(|t| max <= t) {
+            Some(StopReason::TolMax)
+        } else if self.tol_mean.is_some_and(|t| mean <= t) {
+            Some(StopReason::TolMean)
+        } else if steps >= self.count_limit() {
+            Some(StopReason::Count)
+        } else {
+            None
+        }
+    }
+}
+
 /// The stopping rules of one selection over `n` frames.
 #[derive(Debug, Clone, Copy)]
 pub(super) struct Rules {
+    opts: ValidSelectOptions,
     /// The largest number of frames to select (≥ 1).
     pub(super) count: usize,
-    tol_max: Option<f64>,
-    tol_mean: Option<f64>,
     n: usize,
 }
 
 impl Rules {
     pub(super) fn new(opts: &ValidSelectOptions, n: usize) -> Rules {
         Rules {
+            opts: *opts,
             count: opts.count_limit(),
-            tol_max: opts.tol_max,
-            tol_mean: opts.tol_mean,
             n,
         }
     }
 
     /// Whether a largest residual `max` meets the `tol_max` rule.
     pub(super) fn max_met(&self, max: f64) -> bool {
-        self.tol_max.is_some_and(|t| max <= t)
+        self.opts.tol_max.is_some_and(|t| max <= t)
     }
 
     /// Appends the mean and largest residual after a step (`total`: the statistics of all
     /// rows; the step's pivot is already in `out.indices`) and returns the rule that stops the
-    /// selection there, if any: the largest residual, the mean residual, the count, in that
-    /// order.
+    /// selection there ([`ValidSelectOptions::stop_after`]), if any.
     pub(super) fn after_step(&self, out: &mut Selected, total: Stats) -> Option<StopReason> {
         let mean = total.sum / self.n as f64;
         out.residual_mean.push(mean);
         out.residual_max.push(total.max);
-        if self.max_met(total.max) {
-            Some(StopReason::TolMax)
-        } else if self.tol_mean.is_some_and(|t| mean <= t) {
-            Some(StopReason::TolMean)
-        } else if out.indices.len() == self.count {
-            Some(StopReason::Count)
-        } else {
-            None
-        }
+        self.opts.stop_after(out.indices.len(), total.max, mean)
     }
 }

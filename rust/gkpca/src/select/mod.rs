@@ -17,9 +17,8 @@
 //! - `options`: [`Selection`], [`SelectOptions`] and [`Blocking`], checked once into a
 //!   [`ValidSelectOptions`];
 //! - `stop`: [`StopReason`] and the stopping rules, applied after every step by every path;
-//! - `plain`: the factor's state and one step over all rows (shared by every path), and the
-//!   step-by-step loop;
-//! - `pivot`: the rules that choose each step's frame;
+//! - `plain`: the factor's state and one step over all rows (shared by every path);
+//! - `pivot`: the rules that choose each step's frame, and the step-by-step loop;
 //! - `blocked`: greedy in blocks of steps (the default for [`Selection::Greedy`]; the same
 //!   bits, faster), with its register-tiled catch-up kernels in `fill`;
 //! - [`shard`]: the per-row half of a greedy step for rows held by several processes.
@@ -135,7 +134,7 @@ fn select_chunked(
         }
         (selection, _) => {
             let mut pivots = pivot::Pivots::new(selection, n, opts.seed);
-            plain::run(&prob, &mut st, &mut pivots, &rules, &mut out);
+            pivot::run(&prob, &mut st, &mut pivots, &rules, &mut out);
         }
     }
     let m = st.t;

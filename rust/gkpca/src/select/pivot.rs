@@ -1,13 +1,38 @@
 //! The selection rules: which frame each step adds ([`Pivots::next`]). Greedy takes the
 //! largest residual, the lookahead scores frames by Franc's `greedyappx` criterion,
 //! RPCholesky samples in proportion to the residual and the uniform rule walks a seeded
-//! permutation; all read the [`State`] of the factor without changing it.
+//! permutation; all read the [`State`] of the factor without changing it. [`run`] is the
+//! step-by-step selection that applies a rule.
 
 use rayon::prelude::*;
 
-use super::Selection;
 use super::plain::{Problem, State, Stats, new_column};
+use super::stop::Rules;
+use super::{Selected, Selection, StopReason};
 use crate::kernel;
+
+/// Step-by-step selection from the initial state `st` with the pivot rule `pivots`: fills
+/// `out` (indices, curves, stop reason) and leaves the factor and residuals in `st`.
+pub(super) fn run(
+    prob: &Problem<'_>,
+    st: &mut State,
+    pivots: &mut Pivots,
+    rules: &Rules,
+    out: &mut Selected,
+) {
+    loop {
+        let Some(p) = pivots.next(prob, st) else {
+            out.stop = StopReason::Exhausted;
+            return;
+        };
+        st.commit(prob, p);
+        out.indices.push(p);
+        if let Some(reason) = rules.after_step(out, st.total()) {
+            out.stop = reason;
+            return;
+        }
+    }
+}
 
 /// A selection rule with its random state.
 pub(super) enum Pivots {

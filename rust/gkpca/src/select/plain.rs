@@ -1,5 +1,4 @@
-//! The incremental pivoted Cholesky factor every selection rule builds, and the step-by-step
-//! selection loop.
+//! The incremental pivoted Cholesky factor every selection rule builds.
 //!
 //! [`State`] holds the factor columns (column-major, one per selected frame), the residuals
 //! `d_i` and the residual statistics of every row chunk. One step with pivot `p`
@@ -13,34 +12,9 @@
 
 use rayon::prelude::*;
 
-use super::pivot::Pivots;
-use super::stop::Rules;
-use super::{RANK_RTOL, Selected, StopReason};
+use super::RANK_RTOL;
 use crate::error::{GkpcaError, Result};
 use crate::kernel::{self, Kernel, KernelSpec, Rows};
-
-/// Step-by-step selection from the initial state `st` with the pivot rule `pivots`: fills
-/// `out` (indices, curves, stop reason) and leaves the factor and residuals in `st`.
-pub(super) fn run(
-    prob: &Problem<'_>,
-    st: &mut State,
-    pivots: &mut Pivots,
-    rules: &Rules,
-    out: &mut Selected,
-) {
-    loop {
-        let Some(p) = pivots.next(prob, st) else {
-            out.stop = StopReason::Exhausted;
-            return;
-        };
-        st.commit(prob, p);
-        out.indices.push(p);
-        if let Some(reason) = rules.after_step(out, st.total()) {
-            out.stop = reason;
-            return;
-        }
-    }
-}
 
 /// The frames and kernel of one selection.
 pub(super) struct Problem<'a> {

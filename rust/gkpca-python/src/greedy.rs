@@ -3,7 +3,7 @@
 
 use gkpca::EigenSolver;
 use gkpca::greedy::{Basis, GreedyKpca, SelectionRecord};
-use gkpca::select::{SelectOptions, Selection, StopReason, select, select_blocking};
+use gkpca::select::{Blocking, SelectOptions, Selection, StopReason, select};
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
@@ -27,6 +27,7 @@ fn select_options(
         tol_max: tol,
         tol_mean,
         seed,
+        blocking: Blocking::Auto,
     })
 }
 
@@ -38,6 +39,27 @@ fn select_options(
 pub fn select_count_limit(n: usize, n_basis: Option<usize>, fraction: Option<f64>) -> PyRes<usize> {
     let o = select_options("greedy", 10, n_basis, fraction, None, None, 0)?;
     Ok(o.count_limit(n)?)
+}
+
+/// The engine's stopping rule after the `steps`-th step of a greedy selection over `n`
+/// frames (`ValidSelectOptions::stop_after`): "tol", "tol_mean", "count" or None to go on.
+/// Python's distributed selection asks here instead of re-deriving the rules.
+#[pyfunction]
+#[pyo3(signature = (n, steps, residual_max, residual_mean, n_basis=None, fraction=None, tol=None, tol_mean=None))]
+#[allow(clippy::too_many_arguments)]
+pub fn select_stop(
+    n: usize,
+    steps: usize,
+    residual_max: f64,
+    residual_mean: f64,
+    n_basis: Option<usize>,
+    fraction: Option<f64>,
+    tol: Option<f64>,
+    tol_mean: Option<f64>,
+) -> PyRes<Option<&'static str>> {
+    let o = select_options("greedy", 10, n_basis, fraction, tol, tol_mean, 0)?.validate(n)?;
+    Ok(o.stop_after(steps, residual_max, residual_mean)
+        .map(|r| r.name()))
 }
 
 /// Reduced-set selection; returns a dict with `indices` (selection order), `residual_mean`,
@@ -66,11 +88,16 @@ fn greedy_select<'py>(
     blocked: bool,
 ) -> PyResult<Bound<'py, PyDict>> {
     let spec = kernel_spec(kernel, sigma, degree, gamma, coef0)?;
-    let opts = select_options(selection, lookahead, n_basis, fraction, tol, tol_mean, seed)?;
+    let opts = SelectOptions {
+        blocking: if blocked {
+            Blocking::Auto
+        } else {
+            Blocking::Off
+        },
+        ..select_options(selection, lookahead, n_basis, fraction, tol, tol_mean, seed)?
+    };
     let x = owned2(&x);
-    let s = compute(py, n_jobs, || {
-        select_blocking(x.view(), &spec, &opts, blocked)
-    })?;
+    let s = compute(py, n_jobs, || select(x.view(), &spec, &opts))?;
     let out = PyDict::new(py);
     let idx: Vec<i64> = s.indices.iter().map(|&i| i as i64).collect();
     out.set_item("indices", idx.into_pyarray(py))?;
@@ -284,5 +311,6 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyGreedyKpca>()?;
     m.add_function(wrap_pyfunction!(greedy_select, m)?)?;
     m.add_function(wrap_pyfunction!(select_count_limit, m)?)?;
+    m.add_function(wrap_pyfunction!(select_stop, m)?)?;
     Ok(())
 }

@@ -478,5 +478,14 @@ def fill_gaps(
     group: int | None = None,
     half_width: int = 3,
     n_jobs: int | None = None,
-) -> tuple[_F64, NDArray[np.bool_], NDArray[np.bool_], _F64, int]: ...
+    choose: bool = False,
+    candidates: list[str] | None = None,
+) -> tuple[
+    _F64,
+    NDArray[np.bool_],
+    NDArray[np.bool_],
+    _F64,
+    int,
+    list[tuple[int, int, int, int, bool, str, list[float], int, float, list[float]]],
+]: ...
 def interpolate_gaps(x: _F64, n_jobs: int | None = None) -> _F64: ...

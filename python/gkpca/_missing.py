@@ -29,6 +29,9 @@ True
 
 from __future__ import annotations
 
+import contextlib
+import contextvars
+from collections.abc import Iterator
 from dataclasses import dataclass, fields
 from typing import Any
 
@@ -41,6 +44,85 @@ from .exceptions import InputError
 
 #: Outlier threshold, in noise radii of a joint ``sqrt(sum_j sigma_j^2)``.
 THRESHOLD = 4.0
+
+#: The gap-fill choice of ``denoise`` (True: by cross-validation on the take among every
+#: candidate; a tuple of names: among those; False: the model's fill alone).
+_CHOICE: contextvars.ContextVar[bool | tuple[str, ...]] = contextvars.ContextVar(
+    "gkpca_fill_choice", default=True
+)
+
+
+@contextlib.contextmanager
+def fill_choice(choose: bool | tuple[str, ...]) -> Iterator[None]:
+    """Within the block, ``denoise`` chooses the gap fill as ``choose`` says (the
+    evaluation's per-candidate rows and the tests; the default is True).
+
+    Examples
+    --------
+    >>> with fill_choice(("spline",)):
+    ...     _CHOICE.get()
+    ('spline',)
+    """
+    token = _CHOICE.set(choose)
+    try:
+        yield
+    finally:
+        _CHOICE.reset(token)
+
+
+@dataclass(frozen=True)
+class GapFill:
+    """How one gap was filled (the engine's choice by cross-validation on the take,
+    ``gkpca::robust::complete_chosen``).
+
+    Attributes
+    ----------
+    cols, frames : tuple of int
+        The gap's values (columns) and frames, ``[start, end)``.
+    whole : bool
+        Whether the gap removes whole frames.
+    method : str
+        ``model`` (the masked-kernel fill), ``spline``, ``linear``, ``take_pca`` (PCA from the
+        take's own components), ``train_pca`` (from the take's and the training poses'), or
+        ``mix`` (a convex combination, see ``weights``).
+    weights : tuple of float
+        Weight of each candidate in the order above (non-negative, summing to 1).
+    n_hidden : int
+        Observed runs of the same joint and length hidden to choose (0: the fallback).
+    hidden_rmse : float
+        RMSE of the chosen fill on those hidden runs (NaN: none).
+    candidate_rmse : tuple of float
+        RMSE of each candidate alone on them (NaN: not run).
+    """
+
+    cols: tuple[int, int]
+    frames: tuple[int, int]
+    whole: bool
+    method: str
+    weights: tuple[float, ...]
+    n_hidden: int
+    hidden_rmse: float
+    candidate_rmse: tuple[float, ...]
+
+    @property
+    def spline_hidden_rmse(self) -> float:
+        """RMSE of the spline alone on the hidden runs."""
+        return self.candidate_rmse[1]
+
+
+def fill_counts(fills: Any) -> dict[str, int]:
+    """Gaps per fill method of a tuple of :class:`GapFill` (most used first)."""
+    counts: dict[str, int] = {}
+    for f in fills or ():
+        counts[f.method] = counts.get(f.method, 0) + 1
+    return dict(sorted(counts.items(), key=lambda kv: (-kv[1], kv[0])))
+
+
+def _fill_text(fills: Any) -> str:
+    counts = fill_counts(fills)
+    if not counts:
+        return ""
+    return ", fill: " + ", ".join(f"{m} {c}" for m, c in counts.items())
 
 
 class _MaskCounts:
@@ -73,6 +155,8 @@ class GapInfo(_MaskCounts):
         Observed values flagged as outliers (``robust=True``) and replaced by the fill.
     n_outer : int
         Refill passes of the engine (0: nothing was missing or flagged).
+    fill_methods : tuple of GapFill
+        How every gap was filled (empty when nothing was missing).
 
     Examples
     --------
@@ -84,6 +168,7 @@ class GapInfo(_MaskCounts):
     filled: NDArray[np.bool_]
     outliers: NDArray[np.bool_]
     n_outer: int = 0
+    fill_methods: tuple[GapFill, ...] = ()
 
     @property
     def filled_frames(self) -> NDArray[np.bool_]:
@@ -100,6 +185,7 @@ class GapInfo(_MaskCounts):
         return (
             f"filled={self.n_filled} values in {int(self.filled_frames.sum())} frames, "
             f"outliers={self.n_outliers} values in {int(self.outlier_frames.sum())} frames"
+            f"{_fill_text(self.fill_methods)}"
         )
 
     def __repr__(self) -> str:
@@ -114,6 +200,7 @@ class GapDenoiseInfo(DenoiseInfo, _MaskCounts):
 
     filled: NDArray[np.bool_] | None = None
     outliers: NDArray[np.bool_] | None = None
+    fill_methods: tuple[GapFill, ...] = ()
 
     def __repr__(self) -> str:
         base = DenoiseInfo.__repr__(self)
@@ -131,7 +218,8 @@ def gap_line(info: Any) -> str:
     outliers = getattr(info, "outliers", None)
     if filled is None or outliers is None or not (np.any(filled) or np.any(outliers)):
         return ""
-    return GapInfo(np.asarray(filled), np.asarray(outliers)).summary()
+    fills = tuple(getattr(info, "fill_methods", ()) or ())
+    return GapInfo(np.asarray(filled), np.asarray(outliers), 0, fills).summary()
 
 
 def as_motion(X: ArrayLike, n_features: int, name: str = "X") -> NDArray[np.float64]:
@@ -206,23 +294,33 @@ def complete(
     noise_std: Any = None,
     fps: float = 120.0,
     n_jobs: int | None = None,
+    choose: bool | tuple[str, ...] = True,
 ) -> tuple[NDArray[np.float64], GapInfo]:
-    """Complete ``A`` (``NaN`` = missing) with the engine model ``model`` (a ``_core`` model)."""
+    """Complete ``A`` (``NaN`` = missing) with the engine model ``model`` (a ``_core`` model);
+    ``choose``: every gap's fill chosen by cross-validation on the take (the engine's), among
+    the named candidates when a tuple (``GapFill.method`` names; one name forces it), not at
+    all when False (the model's fill)."""
     kw: dict[str, Any] = {}
     if robust:
         kw["noise_std"] = noise_of(A, noise_std, fps)
         kw["threshold"] = THRESHOLD
         kw["group"] = 3 if A.shape[1] % 3 == 0 else 1
-    poses, filled, outliers, _, n_outer = _core.fill_gaps(
+    poses, filled, outliers, _, n_outer, choices = _core.fill_gaps(
         model,
         np.ascontiguousarray(A),
         n_components=n_components,
         window=window,
         lam=lam,
         n_jobs=n_jobs,
+        choose=bool(choose),
+        candidates=list(choose) if isinstance(choose, (list, tuple)) else None,
         **kw,
     )
-    return poses, GapInfo(np.asarray(filled), np.asarray(outliers), int(n_outer))
+    fills = tuple(
+        GapFill((c0, c1), (a, b), bool(wh), str(m), tuple(w), int(h), float(r), tuple(rs))
+        for c0, c1, a, b, wh, m, w, h, r, rs in choices
+    )
+    return poses, GapInfo(np.asarray(filled), np.asarray(outliers), int(n_outer), fills)
 
 
 def _kernel_lambda(est: Any) -> float:
@@ -255,6 +353,7 @@ def estimator_fill(
         robust=robust,
         noise_std=noise_std,
         n_jobs=getattr(est, "n_jobs", None),
+        choose=_CHOICE.get(),
     )
 
 
@@ -268,7 +367,9 @@ def attach(est: Any, info: Any, gaps: GapInfo | None, shape: tuple[int, ...]) ->
         out: Any = gaps
     else:
         vals = {f.name: getattr(info, f.name) for f in fields(info)}
-        out = GapDenoiseInfo(**vals, filled=gaps.filled, outliers=gaps.outliers)
+        out = GapDenoiseInfo(
+            **vals, filled=gaps.filled, outliers=gaps.outliers, fill_methods=gaps.fill_methods
+        )
     est.denoise_info_ = out
     return out
 
@@ -349,6 +450,7 @@ def motion_fill(
         noise_std=sig * scale_cols,
         fps=fps,
         n_jobs=est.n_jobs,
+        choose=_CHOICE.get(),
     )
     filled = filled / scale_cols
     if lengths is not None:
@@ -375,6 +477,7 @@ def motion_finish(
 
             filled: NDArray[np.bool_] | None = None
             outliers: NDArray[np.bool_] | None = None
+            fill_methods: tuple[GapFill, ...] = ()
 
         _MOTION_INFO["cls"] = MotionGapInfo
     gaps = extra.gaps if extra is not None else None
@@ -382,6 +485,8 @@ def motion_finish(
         none = np.zeros(Z.shape, dtype=bool)
         gaps = GapInfo(none, none.copy(), 0)
     vals = {f.name: getattr(info, f.name) for f in fields(info)}
-    out = _MOTION_INFO["cls"](**vals, filled=gaps.filled, outliers=gaps.outliers)
+    out = _MOTION_INFO["cls"](
+        **vals, filled=gaps.filled, outliers=gaps.outliers, fill_methods=gaps.fill_methods
+    )
     est.denoise_info_ = out
     return Z, out

@@ -1,12 +1,30 @@
 //! Bindings of the gap filling and spike detection (`gkpca::robust`): conversion, GIL release
 //! through `compute`, errors only.
 
-use gkpca::robust::{self, CompleteOptions, KernelFill, Loss, PcaFill, RobustOptions};
+use gkpca::robust::{
+    self, ChooseOptions, CompleteOptions, KernelFill, Loss, PcaFill, RobustOptions,
+};
 use numpy::{IntoPyArray, PyArray2, PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::prelude::*;
 
 use crate::greedy::PyGreedyKpca;
 use crate::{PyKernelPca, PyPca, PyRes, compute, owned2};
+
+/// One gap's choice: (first column, end column, first frame, end frame, whole frames,
+/// method, weights per candidate, hidden runs, chosen hidden RMSE, hidden RMSE per
+/// candidate).
+type Choice = (
+    usize,
+    usize,
+    usize,
+    usize,
+    bool,
+    &'static str,
+    Vec<f64>,
+    usize,
+    f64,
+    Vec<f64>,
+);
 
 type Filled<'py> = (
     Bound<'py, PyArray2<f64>>,
@@ -14,13 +32,16 @@ type Filled<'py> = (
     Bound<'py, PyArray2<bool>>,
     Bound<'py, PyArray2<f64>>,
     usize,
+    Vec<Choice>,
 );
 
 /// Completes a motion with NaN for missing values: (poses, filled, outliers, weights,
-/// n_outer). `model` is a KernelPcaModel, GreedyKpcaModel or PcaModel; `noise_std` turns the
-/// spike detection on.
+/// n_outer, choices). `model` is a KernelPcaModel, GreedyKpcaModel or PcaModel; `noise_std`
+/// turns the spike detection on; `choose` picks every gap's fill by cross-validation on the
+/// take (`gkpca::robust::complete_chosen`; `choices` is empty without it), among
+/// `candidates` (names; given: implies `choose`).
 #[pyfunction]
-#[pyo3(signature = (model, x, n_components=None, window=1, lam=1.0, max_iter=200, tol=1e-7, max_outer=3, outer_tol=1e-4, fill_weight=0.0, margin=3, smooth=2.0, noise_std=None, loss="tukey", threshold=4.0, group=None, half_width=3, n_jobs=None))]
+#[pyo3(signature = (model, x, n_components=None, window=1, lam=1.0, max_iter=200, tol=1e-7, max_outer=3, outer_tol=1e-4, fill_weight=0.0, margin=3, smooth=2.0, noise_std=None, loss="tukey", threshold=4.0, group=None, half_width=3, n_jobs=None, choose=false, candidates=None))]
 #[allow(clippy::too_many_arguments)]
 fn fill_gaps<'py>(
     py: Python<'py>,
@@ -42,7 +63,22 @@ fn fill_gaps<'py>(
     group: Option<usize>,
     half_width: usize,
     n_jobs: Option<usize>,
+    choose: bool,
+    candidates: Option<Vec<String>>,
 ) -> PyResult<Filled<'py>> {
+    let copts = match candidates {
+        None => choose.then(ChooseOptions::default),
+        Some(names) => Some(ChooseOptions {
+            candidates: Some(
+                names
+                    .iter()
+                    .map(|n| robust::Candidate::parse(n))
+                    .collect::<gkpca::Result<Vec<_>>>()
+                    .map_err(crate::PyGkpcaErr::from)?,
+            ),
+            ..ChooseOptions::default()
+        }),
+    };
     let x = owned2(&x);
     let robust = match noise_std {
         None => None,
@@ -66,36 +102,64 @@ fn fill_gaps<'py>(
         smooth,
         robust,
     };
-    let out: PyRes<robust::Completed> = if let Ok(m) = model.cast::<PyKernelPca>() {
+    let run = |f: &dyn robust::RowFill| match &copts {
+        Some(c) => robust::complete_chosen(f, x.view(), &opts, c),
+        None => robust::complete(f, x.view(), &opts).map(|completed| robust::Chosen {
+            completed,
+            choices: Vec::new(),
+        }),
+    };
+    let out: PyRes<robust::Chosen> = if let Ok(m) = model.cast::<PyKernelPca>() {
         let m = &m.get().inner;
         compute(py, n_jobs, || {
             let f = KernelFill::kpca(m, n_components, lam, max_iter, tol)?;
-            robust::complete(&f, x.view(), &opts)
+            run(&f)
         })
     } else if let Ok(m) = model.cast::<PyGreedyKpca>() {
         let m = &m.get().inner;
         compute(py, n_jobs, || {
             let f = KernelFill::greedy(m, n_components, lam, max_iter, tol)?;
-            robust::complete(&f, x.view(), &opts)
+            run(&f)
         })
     } else if let Ok(m) = model.cast::<PyPca>() {
         let m = &m.get().inner;
         compute(py, n_jobs, || {
             let f = PcaFill::new(m, n_components)?;
-            robust::complete(&f, x.view(), &opts)
+            run(&f)
         })
     } else {
         return Err(pyo3::exceptions::PyTypeError::new_err(
             "model must be a KernelPcaModel, GreedyKpcaModel or PcaModel",
         ));
     };
-    let c = out?;
+    let robust::Chosen {
+        completed: c,
+        choices,
+    } = out?;
+    let choices = choices
+        .iter()
+        .map(|g| {
+            (
+                g.cols.0,
+                g.cols.1,
+                g.frames.0,
+                g.frames.1,
+                g.whole,
+                g.method(),
+                g.weights.clone(),
+                g.n_hidden,
+                g.chosen_rmse,
+                g.cv_rmse.clone(),
+            )
+        })
+        .collect();
     Ok((
         c.poses.into_pyarray(py),
         c.filled.into_pyarray(py),
         c.outliers.into_pyarray(py),
         c.weights.into_pyarray(py),
         c.n_outer,
+        choices,
     ))
 }
 

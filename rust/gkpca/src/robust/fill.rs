@@ -19,6 +19,11 @@ pub trait RowFill: Sync {
     fn width(&self) -> usize;
     /// The model's mean row (what a row with nothing observed tends to).
     fn mean_row(&self) -> Array1<f64>;
+    /// The model's training rows (the kernel models' basis), if it has them: the
+    /// training motion the gap-fill choice ([`super::complete_chosen`]) may stack under a take.
+    fn basis_rows(&self) -> Option<ArrayView2<'_, f64>> {
+        None
+    }
     /// Completes a batch (sequential; [`super::complete`] runs batches in parallel).
     fn fill_rows(
         &self,
@@ -104,6 +109,20 @@ fn resolve_k<P: Projector + ?Sized>(model: &P, k: Option<usize>) -> Result<usize
     }
 }
 
+/// The checks both kernel constructors share: the Gaussian kernel's `sigma`, the options and
+/// the axes `k` to use.
+fn checked<P: Projector + ?Sized>(
+    model: &P,
+    k: Option<usize>,
+    lambda: f64,
+    max_iter: usize,
+    tol: f64,
+) -> Result<(f64, usize)> {
+    let sigma = gaussian_sigma(model.kernel())?;
+    check_fill_options(lambda, max_iter, tol)?;
+    Ok((sigma, resolve_k(model, k)?))
+}
+
 /// Root mean squared distance of the rows to their mean (1 when it is 0): the scale of the
 /// step tolerance, as in the pre-images.
 fn rms_spread(b: ArrayView2<'_, f64>) -> f64 {
@@ -131,9 +150,7 @@ impl<'a> KernelFill<'a, KernelPca> {
         max_iter: usize,
         tol: f64,
     ) -> Result<Self> {
-        let sigma = gaussian_sigma(model.kernel())?;
-        check_fill_options(lambda, max_iter, tol)?;
-        let k = resolve_k(model, k)?;
+        let (sigma, k) = checked(model, k, lambda, max_iter, tol)?;
         let n = model.x_train().nrows();
         let alpha = model.alpha().slice(s![.., ..k]).to_owned();
         let s = alpha.sum_axis(Axis(0));
@@ -159,9 +176,7 @@ impl<'a> KernelFill<'a, GreedyKpca> {
         max_iter: usize,
         tol: f64,
     ) -> Result<Self> {
-        let sigma = gaussian_sigma(model.kernel())?;
-        check_fill_options(lambda, max_iter, tol)?;
-        let k = resolve_k(model, k)?;
+        let (sigma, k) = checked(model, k, lambda, max_iter, tol)?;
         let a = model.alpha().slice(s![.., ..k]).to_owned();
         // β = k(x, B) A - o: the offset o from the first basis frame's own projection
         let b0 = model.basis().slice(s![0..1, ..]).to_owned();
@@ -242,6 +257,10 @@ impl<'a, P: Projector + ?Sized> KernelFill<'a, P> {
 impl<P: Projector + ?Sized> RowFill for KernelFill<'_, P> {
     fn width(&self) -> usize {
         self.model.basis().ncols()
+    }
+
+    fn basis_rows(&self) -> Option<ArrayView2<'_, f64>> {
+        Some(self.model.basis())
     }
 
     fn mean_row(&self) -> Array1<f64> {

@@ -51,9 +51,11 @@
 //! assert!((out.poses[[55, 1]] - x[[55, 1]]).abs() < 0.2);
 //! ```
 
+mod choose;
 mod fill;
 mod frames;
 
+pub use choose::{Candidate, ChooseOptions, Chosen, GapChoice, complete_chosen};
 pub use fill::{KernelFill, PcaFill, RowFill};
 pub use frames::Loss;
 

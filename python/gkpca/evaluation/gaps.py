@@ -43,6 +43,7 @@ from numpy.typing import NDArray
 from .. import noise as gnoise
 from .._fsutil import write_atomic
 from ..exceptions import InputError
+from .._missing import fill_choice, fill_counts
 from ..experiments import _derive, _Log
 from .fill import fill_linear, fill_pca, fill_spline
 from .methods import FILTERS, temporal_outputs
@@ -56,6 +57,10 @@ GK_FILL = "MotionDenoiser gap fill (gkpca)"
 KPCA_FILL = "KPCA gap fill (gkpca)"
 ROBUST = "MotionDenoiser robust (gkpca)"
 KPCA_ROBUST = "KPCA robust (gkpca)"
+#: The engine's fill candidates (``gkpca::robust::Candidate``); each alone is a row, and the
+#: best of them per cell (chosen with the clean take: an oracle) bounds the choice.
+FILL_CANDIDATES = ("model", "spline", "linear", "take_pca", "train_pca", "segment")
+CANDIDATE_ROWS = tuple(f"MotionDenoiser fill: {c} only" for c in FILL_CANDIDATES)
 GAP_METHODS = (
     "linear interpolation",
     SPLINE,
@@ -65,6 +70,7 @@ GAP_METHODS = (
     "spline + MotionDenoiser",
     KPCA_FILL,
     GK_FILL,
+    *CANDIDATE_ROWS,
 )
 SPIKE_METHODS = ("noisy", *FILTERS, "KPCA (per frame)", "MotionDenoiser", KPCA_ROBUST, ROBUST)
 
@@ -321,6 +327,9 @@ def _run_gaps(
             outs["spline + MotionDenoiser"] = _try(m.default.denoise, spline)
             outs[KPCA_FILL] = _try(_with_info, kp, Xg)
             outs[GK_FILL] = _try(_with_info, m.default, Xg)
+            for cand, meth in zip(FILL_CANDIDATES, CANDIDATE_ROWS):
+                with fill_choice((cand,)):
+                    outs[meth] = _try(_with_info, m.default, Xg)
             for meth, (Z, info, err, secs) in outs.items():
                 row = {
                     **base,
@@ -348,6 +357,8 @@ def _run_gaps(
                     row["filled_mask_ok"] = (
                         "" if fl is None else bool(np.array_equal(np.asarray(fl, bool), mask))
                     )
+                    counts = fill_counts(getattr(info, "fill_methods", ()))
+                    row["fill_methods"] = " ".join(f"{k}:{v}" for k, v in counts.items())
                 rows.append(row)
         # ---------------------------------------------------------------- spikes
         sstd = config.spike_level * sd
@@ -440,6 +451,15 @@ def gap_targets(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
                 t[f"{name}_ratio"] = v / ref if v is not None and ref > 0 else float("nan")
             t["bound"] = bound
             t["reference"] = ref
+            cand = {
+                name: c.get(meth, {}).get("filled_rmse")
+                for name, meth in zip(FILL_CANDIDATES, CANDIDATE_ROWS)
+            }
+            cand = {k: v for k, v in cand.items() if v is not None and np.isfinite(v)}
+            best = min(cand, key=lambda k: cand[k]) if cand else ""
+            t["oracle"] = best
+            t["oracle_ratio"] = cand[best] / ref if best and ref > 0 else float("nan")
+            t["fill_methods"] = c.get(GK_FILL, {}).get("fill_methods", "")
             g = c.get(GK_FILL, {})
             oc = g.get("observed_change_rms")
             t["observed_ratio"] = oc / g["noise_std"] if oc is not None else float("nan")
@@ -486,6 +506,7 @@ CSV_COLUMNS = (
     "filled_mm",
     "observed_change_rms",
     "filled_mask_ok",
+    "fill_methods",
     "spiked_rmse",
     "mse",
     "mpjpe",
@@ -601,7 +622,12 @@ def _markdown(
         "of clean joints flagged. 'n/a': the row is missing (gkpca's fill or robust path "
         "raised: see the error column of gaps.csv). 'observed change / noise std': RMS change "
         "of the observed coordinates by gkpca's fill over the noise std (nothing lost: about "
-        "1 or below)."
+        "1 or below). gkpca's fill chooses per gap among the engine's candidates by "
+        "cross-validation on the take (`gkpca::robust::complete_chosen`: observed runs of the "
+        "same length hidden and refilled); 'best single fill / spline (oracle)': the best "
+        "candidate alone per cell, picked with the clean take (what a perfect single choice "
+        "reaches; rows 'MotionDenoiser fill: X only'); 'chosen fills': the engine's choice "
+        "per gap (`denoise_info_.fill_methods`; mix: a convex combination)."
     )
     L.append("")
     body = []
@@ -623,6 +649,8 @@ def _markdown(
                     if t["status"] == "MISSED"
                     else ""
                 ),
+                f"{_g(t['oracle_ratio'])} ({t['oracle']})" if t["oracle"] else "",
+                t["fill_methods"],
             ]
         )
     L += _table(
@@ -635,6 +663,8 @@ def _markdown(
             "target",
             "observed change / noise std",
             "status",
+            "best single fill / spline (oracle)",
+            "chosen fills (gaps)",
         ],
         body,
     )

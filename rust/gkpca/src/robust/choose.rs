@@ -59,6 +59,9 @@ pub enum Candidate {
     TakePca,
     /// Iterative PCA fill from the components of the take and the model's training poses.
     TrainPca,
+    /// The take's own most similar stretch (a repeated movement: the nearest segment of the
+    /// take, in the gap's context and the other joints, not overlapping it), joined.
+    Segment,
 }
 
 impl Candidate {
@@ -90,15 +93,16 @@ impl Candidate {
     }
 
     /// Every candidate, in the order of [`GapChoice::weights`].
-    pub const ALL: [Candidate; 5] = [
+    pub const ALL: [Candidate; 6] = [
         Candidate::Model,
         Candidate::Spline,
         Candidate::Linear,
         Candidate::TakePca,
         Candidate::TrainPca,
+        Candidate::Segment,
     ];
 
-    /// A short name (`model`, `spline`, `linear`, `take_pca`, `train_pca`).
+    /// A short name (`model`, `spline`, `linear`, `take_pca`, `train_pca`, `segment`).
     pub fn name(self) -> &'static str {
         match self {
             Candidate::Model => "model",
@@ -106,6 +110,7 @@ impl Candidate {
             Candidate::Linear => "linear",
             Candidate::TakePca => "take_pca",
             Candidate::TrainPca => "train_pca",
+            Candidate::Segment => "segment",
         }
     }
 }
@@ -152,7 +157,7 @@ impl Default for ChooseOptions {
             pool: true,
             short: 10,
             pca_variance: 0.99,
-            pca_iter: 200,
+            pca_iter: 150,
             candidates: None,
         }
     }
@@ -219,7 +224,7 @@ impl GapChoice {
     /// # Example
     /// ```
     /// let g = gkpca::robust::GapChoice { cols: (0, 3), frames: (5, 9), whole: false,
-    ///     weights: vec![0.0, 1.0, 0.0, 0.0, 0.0], n_hidden: 6, cv_rmse: vec![f64::NAN; 5],
+    ///     weights: vec![0.0, 1.0, 0.0, 0.0, 0.0, 0.0], n_hidden: 6, cv_rmse: vec![f64::NAN; 6],
     ///     chosen_rmse: f64::NAN };
     /// assert_eq!(g.method(), "spline");
     /// ```
@@ -394,25 +399,42 @@ fn spline(x: ArrayView2<'_, f64>, mask: &Array2<bool>, lin: &Array2<f64>) -> Arr
 
 /// Iterative PCA fill (standardised values; `extra`: complete rows stacked under the take,
 /// fixed): starting from `z`, the masked values are replaced by their reconstruction from the
-/// components keeping `variance` until they move less than 1e-6 of their RMS. Returns the
-/// last reconstruction of every frame of the take.
+/// components keeping `variance` until they move less than 1e-5 of their RMS. Returns the
+/// reconstruction of every frame within `margin` of a masked value (other frames: `z`). Only
+/// those frames are recomputed per iteration (the others' moments are summed once).
 fn pca_fill(
     mut z: Array2<f64>,
     mask: &Array2<bool>,
     extra: Option<&Array2<f64>>,
     variance: f64,
     iters: usize,
+    margin: usize,
 ) -> Result<Array2<f64>> {
     let (n, d) = z.dim();
-    let (e1, e2, ne) = match extra {
-        Some(e) => (e.sum_axis(Axis(0)), e.t().dot(e), e.nrows()),
-        None => (Array1::zeros(d), Array2::zeros((d, d)), 0),
-    };
-    let total = (n + ne) as f64;
+    let masked: Vec<bool> = (0..n).map(|t| mask.row(t).iter().any(|&m| m)).collect();
+    let mut near = masked.clone();
+    for (t, &m) in masked.iter().enumerate() {
+        if m {
+            for v in &mut near[t.saturating_sub(margin)..(t + margin + 1).min(n)] {
+                *v = true;
+            }
+        }
+    }
+    let fixed: Vec<usize> = (0..n).filter(|&t| !masked[t]).collect();
+    let moving: Vec<usize> = (0..n).filter(|&t| masked[t]).collect();
+    let active: Vec<usize> = (0..n).filter(|&t| near[t]).collect();
+    let zf = z.select(Axis(0), &fixed);
+    let (mut e1, mut e2) = (zf.sum_axis(Axis(0)), zf.t().dot(&zf));
+    if let Some(e) = extra {
+        e1 += &e.sum_axis(Axis(0));
+        e2 += &e.t().dot(e);
+    }
+    let total = (n + extra.map_or(0, |e| e.nrows())) as f64;
     let mut recon = z.clone();
     for _ in 0..iters {
-        let mu = (&z.sum_axis(Axis(0)) + &e1) / total;
-        let mut cov = (&z.t().dot(&z) + &e2) / total;
+        let zm = z.select(Axis(0), &moving);
+        let mu = (&zm.sum_axis(Axis(0)) + &e1) / total;
+        let mut cov = (&zm.t().dot(&zm) + &e2) / total;
         for i in 0..d {
             for j in 0..d {
                 cov[[i, j]] -= mu[i] * mu[j];
@@ -447,21 +469,109 @@ fn pca_fill(
             }
         }
         let vk = vecs.slice(ndarray::s![.., ..k]).to_owned();
-        let nz = (&z - &mu) / &sd;
-        recon = nz.dot(&vk).dot(&vk.t()) * &sd + &mu;
+        let za = z.select(Axis(0), &active);
+        let nz = (&za - &mu) / &sd;
+        let ra = nz.dot(&vk).dot(&vk.t()) * &sd + &mu;
         let (mut ch, mut sc) = (0.0, 0.0);
-        for ((t, j), &m) in mask.indexed_iter() {
-            if m {
-                ch += (recon[[t, j]] - z[[t, j]]).powi(2);
-                sc += z[[t, j]].powi(2);
-                z[[t, j]] = recon[[t, j]];
+        for (r, &t) in active.iter().enumerate() {
+            for j in 0..d {
+                recon[[t, j]] = ra[[r, j]];
+                if mask[[t, j]] {
+                    ch += (ra[[r, j]] - z[[t, j]]).powi(2);
+                    sc += z[[t, j]].powi(2);
+                    z[[t, j]] = ra[[r, j]];
+                }
             }
         }
-        if ch <= 1e-12 * sc.max(1e-300) {
+        if ch <= 1e-10 * sc.max(1e-300) {
             break;
         }
     }
     Ok(recon)
+}
+
+/// The segment fill: every gap of `mask` (as [`units`]) takes the values of the take's
+/// stretch of the same length whose surroundings match the gap's best — mean squared
+/// difference over the observed values of the frames `[a - c, b + c)` (every column) against
+/// the same offsets from the source, `c = clamp(len, 4, 20)` — among sources not overlapping
+/// the gap with the gap's columns observed over the whole stretch; the offsets at `margin`
+/// observed frames on both sides are ramped across the gap. A gap with no source keeps `lin`.
+fn segment(
+    x: ArrayView2<'_, f64>,
+    mask: &Array2<bool>,
+    group: usize,
+    margin: usize,
+    lin: &Array2<f64>,
+) -> Array2<f64> {
+    let (n, d) = x.dim();
+    let mut out = lin.clone();
+    for u in units(mask, group) {
+        let len = u.b - u.a;
+        let c = len.clamp(4, 20);
+        let lo = u.a.saturating_sub(c);
+        let hi = (u.b + c).min(n);
+        let mut best: Option<(f64, usize)> = None;
+        for s0 in 0..n {
+            // the source of frame t is t + s0 - u.a
+            if s0 + (hi - u.a) > n || s0 + lo < u.a {
+                continue;
+            }
+            let (src_lo, src_hi) = (s0 + lo - u.a, s0 + hi - u.a);
+            if src_lo < hi && lo < src_hi {
+                continue; // overlaps the gap's own stretch
+            }
+            let cols_ok = (src_lo..src_hi).all(|t| (u.c0..u.c1).all(|j| !mask[[t, j]]));
+            if !cols_ok {
+                continue;
+            }
+            let (mut ss, mut cnt) = (0.0, 0usize);
+            for t in lo..hi {
+                let ts = t + s0 - u.a;
+                for j in 0..d {
+                    if !mask[[t, j]] && !mask[[ts, j]] {
+                        ss += (x[[t, j]] - x[[ts, j]]).powi(2);
+                        cnt += 1;
+                    }
+                }
+            }
+            if cnt == 0 {
+                continue;
+            }
+            let v = ss / cnt as f64;
+            if best.is_none_or(|(b, _)| v < b) {
+                best = Some((v, s0));
+            }
+        }
+        let Some((_, s0)) = best else { continue };
+        let m = margin.max(1);
+        for j in u.c0..u.c1 {
+            let side = |r: std::ops::Range<usize>| {
+                let (mut sum, mut k) = (0.0, 0usize);
+                for t in r {
+                    if !mask[[t, j]] {
+                        sum += x[[t, j]] - x[[t + s0 - u.a, j]];
+                        k += 1;
+                    }
+                }
+                (k > 0).then(|| sum / k as f64)
+            };
+            let before = side(u.a.saturating_sub(m).max(lo)..u.a);
+            let after = side(u.b..(u.b + m).min(hi));
+            for t in u.a..u.b {
+                if !mask[[t, j]] {
+                    continue;
+                }
+                let off = match (before, after) {
+                    (Some(p), Some(q)) => p + (t + 1 - u.a) as f64 / (len + 1) as f64 * (q - p),
+                    (Some(p), None) => p,
+                    (None, Some(q)) => q,
+                    (None, None) => 0.0,
+                };
+                out[[t, j]] = x[[t + s0 - u.a, j]] + off;
+            }
+        }
+    }
+    out
 }
 
 /// `x` with the model-type estimate `z` on the masked values, joined at the gaps' ends.
@@ -495,6 +605,7 @@ fn candidates<F: RowFill + ?Sized>(
     train: Option<&Array2<f64>>,
     frame_mean: &[f64],
     allowed: &[bool],
+    group: usize,
 ) -> Result<Vec<Option<Array2<f64>>>> {
     let lin = frames::interpolate(x, mask, frame_mean);
     let mut out: Vec<Option<Array2<f64>>> = vec![None; Candidate::ALL.len()];
@@ -522,7 +633,14 @@ fn candidates<F: RowFill + ?Sized>(
             Candidate::Spline => spline(x, mask, &lin),
             Candidate::Linear => lin.clone(),
             Candidate::TakePca => {
-                let r = pca_fill(lin.clone(), mask, None, copts.pca_variance, copts.pca_iter)?;
+                let r = pca_fill(
+                    lin.clone(),
+                    mask,
+                    None,
+                    copts.pca_variance,
+                    copts.pca_iter,
+                    opts.margin.max(1),
+                )?;
                 joined(x, &r, mask, opts.margin)
             }
             Candidate::TrainPca => match train {
@@ -533,11 +651,13 @@ fn candidates<F: RowFill + ?Sized>(
                         Some(e),
                         copts.pca_variance,
                         copts.pca_iter,
+                        opts.margin.max(1),
                     )?;
                     joined(x, &r, mask, opts.margin)
                 }
                 None => continue,
             },
+            Candidate::Segment => segment(x, mask, group, opts.margin, &lin),
         });
     }
     Ok(out)
@@ -827,7 +947,13 @@ pub fn complete_chosen<F: RowFill + ?Sized>(
     let mut yy: Vec<f64> = vec![0.0; nc];
     let mut count: Vec<usize> = vec![0; nc];
     let mut nvals: Vec<usize> = vec![0; nc];
-    for round in 0..copts.rounds {
+    // one candidate allowed: nothing to choose
+    let rounds = if allowed.iter().filter(|&&a| a).count() > 1 {
+        copts.rounds
+    } else {
+        0
+    };
+    for round in 0..rounds {
         let mut mask = unavail.clone();
         let mut any = false;
         for (ki, &(whole, _, len, _)) in keys.iter().enumerate() {
@@ -856,6 +982,7 @@ pub fn complete_chosen<F: RowFill + ?Sized>(
             train.as_ref(),
             &frame_mean,
             &allowed,
+            group,
         )?;
         for (ki, &(whole, _, len, _)) in keys.iter().enumerate() {
             for (h, &(c0, s)) in hidden[ki].iter().enumerate() {
@@ -896,6 +1023,7 @@ pub fn complete_chosen<F: RowFill + ?Sized>(
         train.as_ref(),
         &frame_mean,
         &allowed,
+        group,
     )?;
     let on: Vec<usize> = (0..c).filter(|&a| real[a].is_some()).collect();
     let mut weights_of: Vec<(Vec<f64>, Vec<f64>, f64)> = Vec::with_capacity(nc);

@@ -42,8 +42,8 @@ from numpy.typing import NDArray
 
 from .. import noise as gnoise
 from .._fsutil import write_atomic
-from ..exceptions import InputError
 from .._missing import fill_choice, fill_counts
+from ..exceptions import InputError
 from ..experiments import _derive, _Log
 from .fill import fill_linear, fill_pca, fill_spline
 from .methods import FILTERS, temporal_outputs
@@ -327,7 +327,7 @@ def _run_gaps(
             outs["spline + MotionDenoiser"] = _try(m.default.denoise, spline)
             outs[KPCA_FILL] = _try(_with_info, kp, Xg)
             outs[GK_FILL] = _try(_with_info, m.default, Xg)
-            for cand, meth in zip(FILL_CANDIDATES, CANDIDATE_ROWS):
+            for cand, meth in zip(FILL_CANDIDATES, CANDIDATE_ROWS, strict=True):
                 with fill_choice((cand,)):
                     outs[meth] = _try(_with_info, m.default, Xg)
             for meth, (Z, info, err, secs) in outs.items():
@@ -453,7 +453,7 @@ def gap_targets(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
             t["reference"] = ref
             cand = {
                 name: c.get(meth, {}).get("filled_rmse")
-                for name, meth in zip(FILL_CANDIDATES, CANDIDATE_ROWS)
+                for name, meth in zip(FILL_CANDIDATES, CANDIDATE_ROWS, strict=True)
             }
             cand = {k: v for k, v in cand.items() if v is not None and np.isfinite(v)}
             best = min(cand, key=lambda k: cand[k]) if cand else ""

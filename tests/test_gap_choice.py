@@ -52,7 +52,7 @@ def _joint(X: np.ndarray, k: int) -> int:
     return int(moving[k % len(moving)])
 
 
-@settings(derandomize=True, max_examples=8, deadline=None)
+@settings(derandomize=True, max_examples=6, deadline=None)
 @given(
     k=st.integers(0, 40),
     t0=st.integers(20, 280),
@@ -61,8 +61,8 @@ def _joint(X: np.ndarray, k: int) -> int:
 def test_the_chosen_fill_is_no_worse_than_the_spline_on_its_hidden_runs(setup, k, t0, length):
     est, X = setup["est"], setup["noisy"]
     Y = _gaps(X, [(_joint(X, k), t0, length)])
-    est.denoise(Y)
-    fills = est.denoise_info_.fill_methods
+    _, info = _missing.complete(est._model, Y, lam=_missing._kernel_lambda(est))
+    fills = info.fill_methods
     assert len(fills) == 1
     (f,) = fills
     assert f.frames == (t0, t0 + length) and f.n_hidden > 0

@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from scipy.interpolate import CubicSpline
 
 import gkpca
+from gap_helpers import spline_fill
 from gkpca import _missing
 from gkpca.mocap import procedural
 
@@ -24,16 +24,6 @@ def setup() -> dict:
     noisy = test + np.random.default_rng(4).normal(0, 0.01 * sd, test.shape)
     est = gkpca.KernelPCADenoiser(n_components=24).fit(train)
     return {"test": test, "noisy": noisy, "est": est}
-
-
-def _spline(Y: np.ndarray) -> np.ndarray:
-    out = Y.copy()
-    t = np.arange(Y.shape[0])
-    for j in range(Y.shape[1]):
-        m = np.isnan(Y[:, j])
-        if m.any():
-            out[m, j] = CubicSpline(t[~m], Y[~m, j])(t[m])
-    return out
 
 
 def _gaps(X: np.ndarray, gaps: list[tuple[int, int, int]]) -> np.ndarray:
@@ -88,7 +78,7 @@ def test_the_choice_reports_its_methods_and_keeps_observed_values(setup):
     assert "fill: " in _missing.gap_line(est.denoise_info_)
 
 
-def test_the_choice_beats_the_model_alone_and_tracks_the_spline(setup):
+def test_the_choice_beats_the_model_alone_and_tracks_thespline_fill(setup):
     # short gaps: the spline is near exact on this smooth motion, the model's fill is not;
     # with the choice disabled (the model alone) the first assertion fails
     est, X, clean = setup["est"], setup["noisy"], setup["test"]
@@ -100,7 +90,7 @@ def test_the_choice_beats_the_model_alone_and_tracks_the_spline(setup):
         Z, info = _missing.complete(est._model, Y, lam=lam, choose=choose)
         return _rms(Z, clean, mask), info
 
-    e_spline = _rms(_spline(Y), clean, mask)
+    e_spline = _rms(spline_fill(Y), clean, mask)
     e_model, _ = fill(False)
     e_chosen, _ = fill(True)
     assert e_chosen <= 1.25 * e_spline, (e_chosen, e_spline, e_model)

@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from scipy.interpolate import CubicSpline
 
 import gkpca
+from gap_helpers import spline_fill
 from gkpca import _core, _missing
 from gkpca.mocap import procedural
 
@@ -35,17 +35,6 @@ def _gap(X: np.ndarray, t0: int, length: int, cols: list[int]) -> np.ndarray:
     Y = X.copy()
     Y[t0 : t0 + length, cols] = np.nan
     return Y
-
-
-def _spline(Y: np.ndarray) -> np.ndarray:
-    """Cubic-spline interpolation along frames of every column (the oracle baseline)."""
-    out = Y.copy()
-    t = np.arange(Y.shape[0])
-    for j in range(Y.shape[1]):
-        m = np.isnan(Y[:, j])
-        if m.any():
-            out[m, j] = CubicSpline(t[~m], Y[~m, j])(t[m])
-    return out
 
 
 def _rms(a: np.ndarray, b: np.ndarray, mask: np.ndarray) -> float:
@@ -90,7 +79,7 @@ def test_a_long_gap_is_filled_closer_than_linear_and_cubic_interpolation(models)
     filled, gaps = _missing.complete(models["greedy"]._model, Y)
     assert np.array_equal(gaps.filled, m)
     lin = _core.interpolate_gaps(Y)
-    e, e_lin, e_cs = _rms(filled, clean, m), _rms(lin, clean, m), _rms(_spline(Y), clean, m)
+    e, e_lin, e_cs = _rms(filled, clean, m), _rms(lin, clean, m), _rms(spline_fill(Y), clean, m)
     assert e < 0.75 * min(e_lin, e_cs), (e, e_lin, e_cs)
 
 
@@ -184,7 +173,7 @@ def test_motion_denoiser_fills_gaps_and_keeps_bone_lengths(cmu_dir):
     Z = est.denoise(Y)
     m = np.isnan(Y)
     assert np.array_equal(est.denoise_info_.filled, m)
-    assert _rms(Z, test, m) < _rms(_spline(Y), test, m)
+    assert _rms(Z, test, m) < _rms(spline_fill(Y), test, m)
     n = Z.shape[0]
     lz = np.linalg.norm(Z.reshape(n, -1, 3), axis=2)[120:180, 8:10]
     lt = np.median(np.linalg.norm(test.reshape(n, -1, 3), axis=2)[:, 8:10], axis=0)

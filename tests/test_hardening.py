@@ -276,8 +276,12 @@ def test_the_cli_never_overwrites_the_asf_beside_an_amc(tmp_path, capsys):
 
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
 def test_a_signal_during_a_write_leaves_no_temporary_file(tmp_path, sig):
+    # the signal's default action, whatever the runner inherited (a shell's background job
+    # starts with SIGINT ignored, and then the signal would never arrive)
     code = f"""
 import os, signal, time
+s = {int(sig)}
+signal.signal(s, signal.default_int_handler if s == signal.SIGINT else signal.SIG_DFL)
 from gkpca._fsutil import save_atomic
 def write(t):
     t.write_text("partial")

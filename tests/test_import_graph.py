@@ -102,6 +102,16 @@ def _load_tool() -> Any:
 find_cycle = _load_tool().find_cycle
 
 
+def _package(tmp_path: Path, sources: dict[str, str]) -> Path:
+    """A package ``gkpca_t`` under ``tmp_path`` with one module per entry of ``sources``."""
+    pkg = tmp_path / "gkpca_t"
+    pkg.mkdir()
+    (pkg / "__init__.py").write_text("")
+    for name, src in sources.items():
+        (pkg / f"{name}.py").write_text(src)
+    return pkg
+
+
 def test_package_has_no_import_cycle() -> None:
     graph = import_graph(ROOT)
     assert "gkpca._estimators" in graph and "gkpca.mocap.bvh" in graph  # the walk found them
@@ -141,12 +151,7 @@ def test_package_has_no_import_cycle() -> None:
 def test_cycle_finder_sees_module_level_imports_only(
     tmp_path: Path, sources: dict[str, str], cyclic: bool
 ) -> None:
-    pkg = tmp_path / "gkpca_t"
-    pkg.mkdir()
-    (pkg / "__init__.py").write_text("")
-    for name, src in sources.items():
-        (pkg / f"{name}.py").write_text(src)
-    assert (find_cycle(import_graph(pkg)) is not None) is cyclic
+    assert (find_cycle(import_graph(_package(tmp_path, sources))) is not None) is cyclic
 
 
 def _all_imports(body: list[ast.stmt]) -> list[ast.Import | ast.ImportFrom]:
@@ -264,12 +269,7 @@ def test_package_has_no_import_cycle_even_through_imports_inside_functions() -> 
 def test_cycle_finder_with_all_imports_sees_function_bodies(
     tmp_path: Path, sources: dict[str, str], n_cycles: int
 ) -> None:
-    pkg = tmp_path / "gkpca_t"
-    pkg.mkdir()
-    (pkg / "__init__.py").write_text("")
-    for name, src in sources.items():
-        (pkg / f"{name}.py").write_text(src)
-    assert len(find_cycles(import_graph(pkg, _all_imports))) == n_cycles
+    assert len(find_cycles(import_graph(_package(tmp_path, sources), _all_imports))) == n_cycles
 
 
 def test_model_file_finds_every_estimator_through_the_registry() -> None:

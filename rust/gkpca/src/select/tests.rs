@@ -5,7 +5,7 @@ use super::pivot::SplitMix64;
 use super::*;
 use crate::error::GkpcaError;
 use crate::kernel::gram;
-use ndarray::{Array2, s};
+use ndarray::Array2;
 use proptest::prelude::*;
 
 const ALL: [Selection; 5] = [
@@ -25,9 +25,9 @@ fn gauss(s: f64) -> KernelSpec {
     KernelSpec::gaussian(s).unwrap()
 }
 
-/// Residuals `K_ii - k_J(x_i)ᵀ K_J⁻¹ k_J(x_i)` of every frame, from a dense Cholesky of K_J
-/// (the seed's eq. 9 term by term); an oracle independent of the incremental factor.
-fn exact_residuals(k: &Array2<f64>, j: &[usize]) -> Vec<f64> {
+/// `L⁻¹ K_JX` (m × n) with `L` the dense Cholesky factor of K_J: column `i` is `y_i` with
+/// `y_iᵀ y_k = k_J(x_i)ᵀ K_J⁻¹ k_J(x_k)`; an oracle independent of the incremental factor.
+fn solved(k: &Array2<f64>, j: &[usize]) -> Array2<f64> {
     let m = j.len();
     let mut l = Array2::<f64>::zeros((m, m));
     for a in 0..m {
@@ -39,18 +39,24 @@ fn exact_residuals(k: &Array2<f64>, j: &[usize]) -> Vec<f64> {
             l[[a, b]] = if a == b { v.sqrt() } else { v / l[[b, b]] };
         }
     }
-    (0..k.nrows())
-        .map(|i| {
-            let mut y = vec![0.0; m];
-            for a in 0..m {
-                let mut v = k[[i, j[a]]];
-                for c in 0..a {
-                    v -= l[[a, c]] * y[c];
-                }
-                y[a] = v / l[[a, a]];
+    let mut y = Array2::<f64>::zeros((m, k.nrows()));
+    for i in 0..k.nrows() {
+        for a in 0..m {
+            let mut v = k[[i, j[a]]];
+            for c in 0..a {
+                v -= l[[a, c]] * y[[c, i]];
             }
-            k[[i, i]] - y.iter().map(|v| v * v).sum::<f64>()
-        })
+            y[[a, i]] = v / l[[a, a]];
+        }
+    }
+    y
+}
+
+/// Residuals `K_ii - k_J(x_i)ᵀ K_J⁻¹ k_J(x_i)` of every frame (the seed's eq. 9 term by term).
+fn exact_residuals(k: &Array2<f64>, j: &[usize]) -> Vec<f64> {
+    let y = solved(k, j);
+    (0..k.nrows())
+        .map(|i| k[[i, i]] - y.column(i).iter().map(|v| v * v).sum::<f64>())
         .collect()
 }
 
@@ -473,32 +479,10 @@ fn full_lookahead_matches_dense_score() {
     }
 }
 
+/// The residual kernel `K - K_XJ K_J⁻¹ K_JX`.
 fn residual_kernel(kk: &Array2<f64>, j: &[usize]) -> Array2<f64> {
-    let n = kk.nrows();
-    let m = j.len();
-    if m == 0 {
-        return kk.clone();
-    }
-    let kj = kk.select(ndarray::Axis(0), j).select(ndarray::Axis(1), j);
-    let kxj = kk.select(ndarray::Axis(1), j);
-    // Solve K_J W = K_JX by Gaussian elimination (small).
-    let mut aug = ndarray::concatenate![ndarray::Axis(1), kj, kxj.t().to_owned()];
-    for c in 0..m {
-        let p = aug[[c, c]];
-        for col in 0..m + n {
-            aug[[c, col]] /= p;
-        }
-        for r in 0..m {
-            if r != c {
-                let f = aug[[r, c]];
-                for col in 0..m + n {
-                    aug[[r, col]] -= f * aug[[c, col]];
-                }
-            }
-        }
-    }
-    let w = aug.slice(s![.., m..]).to_owned();
-    kk - &kxj.dot(&w)
+    let y = solved(kk, j);
+    kk - &y.t().dot(&y)
 }
 
 /// The first RPCholesky pivot follows the diagonal: with the linear kernel, P(i) ∝ |x_i|².

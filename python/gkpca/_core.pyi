@@ -476,7 +476,18 @@ def fill_gaps(
     loss: str = "tukey",
     threshold: float = 4.0,
     group: int | None = None,
-    half_width: int = 3,
+    rigid_threshold: float = 3.0,
+    length_threshold: float = 2.0,
     n_jobs: int | None = None,
+    reweight: bool = False,
 ) -> tuple[_F64, NDArray[np.bool_], NDArray[np.bool_], _F64, int]: ...
+def detect_outliers(
+    x: _F64,
+    noise_std: _F64,
+    threshold: float = 4.0,
+    rigid_threshold: float = 3.0,
+    length_threshold: float = 2.0,
+    group: int | None = None,
+    n_jobs: int | None = None,
+) -> tuple[NDArray[np.bool_], _F64, int]: ...
 def interpolate_gaps(x: _F64, n_jobs: int | None = None) -> _F64: ...

@@ -13,6 +13,7 @@ use pyo3::exceptions::{PyOSError, PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
+mod detect;
 mod greedy;
 mod preimages;
 mod robust;
@@ -484,5 +485,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     shard::register(m)?;
     windows::register(m)?;
     robust::register(m)?;
+    detect::register(m)?;
     Ok(())
 }

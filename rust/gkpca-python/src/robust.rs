@@ -20,7 +20,7 @@ type Filled<'py> = (
 /// n_outer). `model` is a KernelPcaModel, GreedyKpcaModel or PcaModel; `noise_std` turns the
 /// spike detection on.
 #[pyfunction]
-#[pyo3(signature = (model, x, n_components=None, window=1, lam=1.0, max_iter=200, tol=1e-7, max_outer=3, outer_tol=1e-4, fill_weight=0.0, margin=3, smooth=2.0, noise_std=None, loss="tukey", threshold=4.0, group=None, half_width=3, n_jobs=None))]
+#[pyo3(signature = (model, x, n_components=None, window=1, lam=1.0, max_iter=200, tol=1e-7, max_outer=3, outer_tol=1e-4, fill_weight=0.0, margin=3, smooth=2.0, noise_std=None, loss="tukey", threshold=4.0, group=None, rigid_threshold=3.0, length_threshold=2.0, n_jobs=None, reweight=false))]
 #[allow(clippy::too_many_arguments)]
 fn fill_gaps<'py>(
     py: Python<'py>,
@@ -40,8 +40,10 @@ fn fill_gaps<'py>(
     loss: &str,
     threshold: f64,
     group: Option<usize>,
-    half_width: usize,
+    rigid_threshold: f64,
+    length_threshold: f64,
     n_jobs: Option<usize>,
+    reweight: bool,
 ) -> PyResult<Filled<'py>> {
     let x = owned2(&x);
     let robust = match noise_std {
@@ -50,7 +52,9 @@ fn fill_gaps<'py>(
             let mut r = RobustOptions::new(s.as_array().to_vec());
             r.loss = Loss::parse(loss).map_err(crate::PyGkpcaErr::from)?;
             r.threshold = threshold;
-            r.half_width = half_width;
+            r.rigid_threshold = rigid_threshold;
+            r.length_threshold = length_threshold;
+            r.reweight = reweight;
             if let Some(g) = group {
                 r.group = g;
             }

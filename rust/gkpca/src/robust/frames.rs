@@ -1,6 +1,6 @@
 //! Along frames: the temporal fill across a gap, runs of missing frames, the offset correction
-//! that joins a model fill to the observed motion at both ends of a gap, the running-median
-//! spike detector, windows of frames and the robust losses.
+//! that joins a model fill to the observed motion at both ends of a gap, windows of frames
+//! and the robust losses.
 
 use ndarray::{Array2, ArrayView2};
 
@@ -186,96 +186,6 @@ pub(crate) fn join_offsets(
                 };
                 out[[t, j]] += off;
             }
-        }
-    }
-    out
-}
-
-/// Per frame and group of `group` consecutive columns (a joint): the distance of the observed
-/// values to the running median of `filled` over `2h + 1` frames (shifted inside the take at
-/// its ends) after removing the window's trend (Siegel's repeated-median slope), in units of
-/// the larger of the joint's noise radius `sqrt(Σ σ_j²)` and the window's own typical
-/// distance (a Hampel identifier: fast, kinked motion raises the scale, a lone spike does
-/// not). Unobserved groups get 0.
-pub(crate) fn median_residuals(
-    filled: &Array2<f64>,
-    observed: &Array2<bool>,
-    noise: &[f64],
-    group: usize,
-    h: usize,
-) -> Array2<f64> {
-    let (n, d) = filled.dim();
-    let ng = d / group;
-    let width = (2 * h + 1).min(n);
-    let mut med = Array2::<f64>::zeros((n, d));
-    let mut slope_of = Array2::<f64>::zeros((n, d));
-    let mut vals = Vec::with_capacity(width);
-    let mut slopes = Vec::with_capacity(width);
-    let mut inner = Vec::with_capacity(width);
-    let mut frames_in = Vec::with_capacity(width);
-    let lo_of = |t: usize| t.saturating_sub(h).min(n - width);
-    for j in 0..d {
-        for t in 0..n {
-            // the observed frames of the window only (a gap's fill is no evidence)
-            let lo = lo_of(t);
-            frames_in.clear();
-            frames_in.extend((lo..lo + width).filter(|&s| observed[[s, j]]));
-            if frames_in.len() < 3 {
-                med[[t, j]] = filled[[t, j]];
-                continue;
-            }
-            slopes.clear();
-            for &a in frames_in.iter() {
-                inner.clear();
-                for &b in frames_in.iter() {
-                    if a != b {
-                        inner.push((filled[[b, j]] - filled[[a, j]]) / (b as f64 - a as f64));
-                    }
-                }
-                slopes.push(median(&mut inner));
-            }
-            let slope = median(&mut slopes);
-            vals.clear();
-            vals.extend(
-                frames_in
-                    .iter()
-                    .map(|&b| filled[[b, j]] - slope * (b as f64 - t as f64)),
-            );
-            med[[t, j]] = median(&mut vals);
-            slope_of[[t, j]] = slope;
-        }
-    }
-    let mut out = Array2::<f64>::zeros((n, ng));
-    let mut dist = Vec::with_capacity(width);
-    for g in 0..ng {
-        let cols = g * group..(g + 1) * group;
-        let radius = group_radius(noise, cols.clone());
-        for t in 0..n {
-            if !cols.clone().all(|j| observed[[t, j]]) {
-                continue;
-            }
-            let lo = lo_of(t);
-            dist.clear();
-            let mut own = 0.0;
-            for s in (lo..lo + width).filter(|&s| cols.clone().all(|j| observed[[s, j]])) {
-                let r2: f64 = cols
-                    .clone()
-                    .map(|j| {
-                        let line = med[[t, j]] + slope_of[[t, j]] * (s as f64 - t as f64);
-                        (filled[[s, j]] - line).powi(2)
-                    })
-                    .sum();
-                let e = r2.max(0.0).sqrt();
-                if s == t {
-                    own = e;
-                }
-                dist.push(e);
-            }
-            if dist.len() < 3 {
-                continue;
-            }
-            let local = median(&mut dist) / MEDIAN_RADIUS;
-            out[[t, g]] = own / radius.max(local);
         }
     }
     out

@@ -51,9 +51,11 @@
 //! assert!((out.poses[[55, 1]] - x[[55, 1]]).abs() < 0.2);
 //! ```
 
+mod detect;
 mod fill;
 mod frames;
 
+pub use detect::{Detection, detect};
 pub use fill::{KernelFill, PcaFill, RowFill};
 pub use frames::Loss;
 
@@ -83,12 +85,20 @@ pub struct RobustOptions {
     pub noise_std: Vec<f64>,
     /// Values per joint (3 for positions or bone vectors; must divide `d`).
     pub group: usize,
-    /// Half width `h` of the running median (frames).
-    pub half_width: usize,
+    /// Score threshold of a joint of constant length, whose length deviation is checked too
+    /// ([`detect`]; default 3).
+    pub rigid_threshold: f64,
+    /// Length deviation (in noise stds of the length) from which a joint of constant length
+    /// (a segment of a pose vector) may be a spike ([`detect`]; default 2).
+    pub length_threshold: f64,
+    /// Reweigh the observed joints by the loss in the refill passes (IRLS; default off: the
+    /// flagged joints are filled as gaps and the rest kept).
+    pub reweight: bool,
 }
 
 impl RobustOptions {
-    /// Tukey loss, threshold 4, groups of 3 (or 1 when 3 does not divide `d`), `h = 3`.
+    /// Tukey loss, thresholds 4 and 3 (rigid joints), length threshold 2, groups of 3 (or 1
+    /// when 3 does not divide `d`), no reweighting.
     pub fn new(noise_std: Vec<f64>) -> Self {
         let group = if noise_std.len().is_multiple_of(3) {
             3
@@ -100,17 +110,22 @@ impl RobustOptions {
             threshold: 4.0,
             noise_std,
             group,
-            half_width: 3,
+            rigid_threshold: 3.0,
+            length_threshold: 2.0,
+            reweight: false,
         }
     }
 
     /// Checks the threshold (> 0), the noise (`d` finite values ≥ 0) and the group.
     pub fn validate(&self, d: usize) -> Result<()> {
-        if !(self.threshold.is_finite() && self.threshold > 0.0) {
-            return Err(invalid(
-                "threshold",
-                format!("must be finite and > 0, got {}", self.threshold),
-            ));
+        for (name, v) in [
+            ("threshold", self.threshold),
+            ("rigid_threshold", self.rigid_threshold),
+            ("length_threshold", self.length_threshold),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(invalid(name, format!("must be finite and > 0, got {v}")));
+            }
         }
         if self.noise_std.len() != d {
             return Err(invalid(
@@ -313,22 +328,22 @@ pub fn complete<F: RowFill + ?Sized>(
         .map(|j| (0..w).map(|s| mean_row[s * d + j]).sum::<f64>() / w as f64)
         .collect();
     // temporal fill and the spike detector
-    let mut missing = nan.clone();
+    let missing = nan.clone();
     let mut outliers = Array2::<bool>::from_elem((n, d), false);
-    if let Some(r) = &opts.robust {
-        let pre = frames::interpolate(x, &nan, &frame_mean);
-        let u = frames::median_residuals(&pre, &!&nan, &r.noise_std, r.group, r.half_width);
-        for t in 0..n {
-            for g in 0..d / r.group {
-                if u[[t, g]] > r.threshold {
-                    for j in g * r.group..(g + 1) * r.group {
-                        outliers[[t, j]] = true;
-                        missing[[t, j]] = true;
-                    }
-                }
-            }
+    // the spikes: flagged and replaced by their prediction from the neighbouring frames
+    // (closer than the model's fill of a single frame); the rest sees the replaced motion
+    let replaced;
+    let x = match &opts.robust {
+        Some(r) => {
+            let det = detect::detect(x, r)?;
+            outliers = det.outliers;
+            replaced = det.replaced;
+            replaced.view()
         }
-    }
+        None => x,
+    };
+    // the reweighting (IRLS) of the observed joints, when asked for
+    let reweight = opts.robust.as_ref().filter(|r| r.reweight);
     let mut cur = frames::interpolate(x, &missing, &frame_mean);
     let est = frames::dilate(&missing, opts.margin);
     let spread = {
@@ -337,7 +352,7 @@ pub fn complete<F: RowFill + ?Sized>(
     };
     // robust weights per value (1: trusted)
     let mut rw = Array2::<f64>::ones((n, d));
-    let mut scales = vec![1.0; opts.robust.as_ref().map_or(0, |r| d / r.group)];
+    let mut scales = vec![1.0; reweight.map_or(0, |r| d / r.group)];
     let mut z = cur.clone();
     let mut n_outer = 0;
     for pass in 0..opts.max_outer {
@@ -368,7 +383,7 @@ pub fn complete<F: RowFill + ?Sized>(
         let rows: Vec<usize> = (0..xr.nrows())
             .filter(|&r| {
                 estr.row(r).iter().any(|&e| e)
-                    || (opts.robust.is_some() && (pass == 0 || rwr.row(r).iter().any(|&v| v < 1.0)))
+                    || (reweight.is_some() && (pass == 0 || rwr.row(r).iter().any(|&v| v < 1.0)))
             })
             .collect();
         let xs = xr.select(Axis(0), &rows);
@@ -408,7 +423,7 @@ pub fn complete<F: RowFill + ?Sized>(
                 *v = z[[t, j]];
             }
         }
-        if let Some(r) = &opts.robust {
+        if let Some(r) = reweight {
             for (g, scale_g) in scales.iter_mut().enumerate() {
                 let cols = g * r.group..(g + 1) * r.group;
                 let radius = frames::group_radius(&r.noise_std, cols.clone());
@@ -459,6 +474,8 @@ pub fn complete<F: RowFill + ?Sized>(
     for ((t, j), v) in poses.indexed_iter_mut() {
         if missing[[t, j]] {
             *v = joined[[t, j]];
+            weights[[t, j]] = 0.0;
+        } else if outliers[[t, j]] {
             weights[[t, j]] = 0.0;
         }
     }

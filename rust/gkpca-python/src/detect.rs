@@ -1,0 +1,43 @@
+//! Bindings of the spike detector (`gkpca::robust::detect`): conversion, GIL release through
+//! `compute`, errors only.
+
+use gkpca::robust::{self, RobustOptions};
+use numpy::{IntoPyArray, PyArray2, PyReadonlyArray1, PyReadonlyArray2};
+use pyo3::prelude::*;
+
+use crate::{PyRes, compute, owned2};
+
+/// Flags the spikes of a motion (frames × values, NaN = missing): (outliers, score, n_passes),
+/// the flags per value and the score per frame and joint (noise radii).
+#[pyfunction]
+#[pyo3(signature = (x, noise_std, threshold=4.0, rigid_threshold=3.0, length_threshold=2.0, group=None, n_jobs=None))]
+fn detect_outliers<'py>(
+    py: Python<'py>,
+    x: PyReadonlyArray2<'py, f64>,
+    noise_std: PyReadonlyArray1<'py, f64>,
+    threshold: f64,
+    rigid_threshold: f64,
+    length_threshold: f64,
+    group: Option<usize>,
+    n_jobs: Option<usize>,
+) -> PyRes<(Bound<'py, PyArray2<bool>>, Bound<'py, PyArray2<f64>>, usize)> {
+    let x = owned2(&x);
+    let mut r = RobustOptions::new(noise_std.as_array().to_vec());
+    r.threshold = threshold;
+    r.rigid_threshold = rigid_threshold;
+    r.length_threshold = length_threshold;
+    if let Some(g) = group {
+        r.group = g;
+    }
+    let d = compute(py, n_jobs, || robust::detect(x.view(), &r))?;
+    Ok((
+        d.outliers.into_pyarray(py),
+        d.score.into_pyarray(py),
+        d.n_passes,
+    ))
+}
+
+pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_function(wrap_pyfunction!(detect_outliers, m)?)?;
+    Ok(())
+}

@@ -116,7 +116,7 @@ pub fn detect(x: ArrayView2<'_, f64>, r: &RobustOptions) -> Result<Detection> {
     let lengths = Lengths::of(x, &nan, group, &radius, r.length_threshold);
     let mut flags = Array2::<bool>::from_elem((n, ng), false);
     let mut score = Array2::<f64>::zeros((n, ng));
-    let mut local = Array2::<f64>::ones((n, ng));
+    let mut local;
     let mut pred = Array2::<f64>::zeros((n, d));
     let mut n_passes = 0;
     for pass in 0..MAX_PASSES {
@@ -148,11 +148,73 @@ pub fn detect(x: ArrayView2<'_, f64>, r: &RobustOptions) -> Result<Detection> {
         }
         local = local_scale(&raw);
         score = &raw / &local;
+        // pairs first: a pair raises its outer neighbours' scores above its own
+        let mut near_pair = Array2::<bool>::from_elem((n, ng), false);
         let mut any = false;
+        if n >= 6 {
+            let (f1, f2) = (factor(&PAIR_FIRST), factor(&PAIR_SECOND));
+            for t in 2..n - 3 {
+                for g in 0..ng {
+                    if flags[[t, g]]
+                        || flags[[t + 1, g]]
+                        || near_pair[[t, g]]
+                        || !observed(t, g)
+                        || !observed(t + 1, g)
+                        || PAIR_OFFSETS
+                            .iter()
+                            .any(|&o| !observed((t as isize + o) as usize, g))
+                    {
+                        continue;
+                    }
+                    let cols = g * group..(g + 1) * group;
+                    let pair = |wts: &[f64; 4], j: usize| -> f64 {
+                        PAIR_OFFSETS
+                            .iter()
+                            .zip(wts)
+                            .map(|(&o, &wi)| wi * work[[(t as isize + o) as usize, j]])
+                            .sum()
+                    };
+                    let (mut a2, mut b2) = (0.0, 0.0);
+                    for j in cols.clone() {
+                        a2 += (work[[t, j]] - pair(&PAIR_FIRST, j)).powi(2);
+                        b2 += (work[[t + 1, j]] - pair(&PAIR_SECOND, j)).powi(2);
+                    }
+                    let sa = a2.max(0.0).sqrt() / (radius[g] * f1 * local[[t, g]]);
+                    let sb = b2.max(0.0).sqrt() / (radius[g] * f2 * local[[t + 1, g]]);
+                    let th = lengths.threshold_of(g, r);
+                    // both off their pair prediction, and more than any of the six is off its single one
+                    // (a lone spike next to the pair is off more)
+                    if sa.min(sb) >= th
+                        && (t.saturating_sub(2)..(t + 4).min(n)).all(|u| score[[u, g]] < sa.min(sb))
+                        && lengths.changed(x, t, g)
+                        && lengths.changed(x, t + 1, g)
+                    {
+                        let (pa, pb): (Vec<f64>, Vec<f64>) = cols
+                            .clone()
+                            .map(|j| (pair(&PAIR_FIRST, j), pair(&PAIR_SECOND, j)))
+                            .unzip();
+                        for (k, j) in cols.enumerate() {
+                            work[[t, j]] = pa[k];
+                            work[[t + 1, j]] = pb[k];
+                        }
+                        flags[[t, g]] = true;
+                        flags[[t + 1, g]] = true;
+                        any = true;
+                        for u in t.saturating_sub(2)..(t + 4).min(n) {
+                            near_pair[[u, g]] = true;
+                        }
+                    }
+                }
+            }
+        }
         for t in 0..n {
             for g in 0..ng {
                 let s = score[[t, g]];
-                if flags[[t, g]] || s < lengths.threshold_of(g, r) || !lengths.changed(x, t, g) {
+                if flags[[t, g]]
+                    || near_pair[[t, g]]
+                    || s < lengths.threshold_of(g, r)
+                    || !lengths.changed(x, t, g)
+                {
                     continue;
                 }
                 let lo = t.saturating_sub(2);
@@ -169,62 +231,6 @@ pub fn detect(x: ArrayView2<'_, f64>, r: &RobustOptions) -> Result<Detection> {
         }
         if !any {
             break;
-        }
-    }
-    // pairs of neighbouring spikes
-    if n >= 6 {
-        let f1 = factor(&PAIR_FIRST);
-        let f2 = factor(&PAIR_SECOND);
-        for t in 2..n - 3 {
-            for g in 0..ng {
-                if flags[[t, g]] || flags[[t + 1, g]] {
-                    continue;
-                }
-                let src: Vec<usize> = PAIR_OFFSETS
-                    .iter()
-                    .map(|&o| (t as isize + o) as usize)
-                    .collect();
-                if !observed(t, g) || !observed(t + 1, g) || src.iter().any(|&s| !observed(s, g)) {
-                    continue;
-                }
-                let (mut a2, mut b2) = (0.0, 0.0);
-                for j in g * group..(g + 1) * group {
-                    let pa: f64 = src
-                        .iter()
-                        .zip(&PAIR_FIRST)
-                        .map(|(&s, &w)| w * work[[s, j]])
-                        .sum();
-                    let pb: f64 = src
-                        .iter()
-                        .zip(&PAIR_SECOND)
-                        .map(|(&s, &w)| w * work[[s, j]])
-                        .sum();
-                    a2 += (work[[t, j]] - pa).powi(2);
-                    b2 += (work[[t + 1, j]] - pb).powi(2);
-                }
-                let sa = a2.max(0.0).sqrt() / (radius[g] * f1 * local[[t, g]]);
-                let sb = b2.max(0.0).sqrt() / (radius[g] * f2 * local[[t + 1, g]]);
-                let th = lengths.threshold_of(g, r);
-                if sa >= th && sb >= th && lengths.changed(x, t, g) && lengths.changed(x, t + 1, g)
-                {
-                    flags[[t, g]] = true;
-                    flags[[t + 1, g]] = true;
-                    for j in g * group..(g + 1) * group {
-                        let pa: f64 = src
-                            .iter()
-                            .zip(&PAIR_FIRST)
-                            .map(|(&s, &w)| w * work[[s, j]])
-                            .sum();
-                        let pb: f64 = src
-                            .iter()
-                            .zip(&PAIR_SECOND)
-                            .map(|(&s, &w)| w * work[[s, j]])
-                            .sum();
-                        work[[t, j]] = pa;
-                        work[[t + 1, j]] = pb;
-                    }
-                }
-            }
         }
     }
     let mut outliers = Array2::<bool>::from_elem((n, d), false);
@@ -345,5 +351,211 @@ impl Lengths {
             .sum::<f64>()
             .sqrt();
         (l - self.median[g]).abs() >= self.threshold * self.std[g]
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    /// Deterministic standard normals (splitmix64 and Box-Muller).
+    struct Normal(u64);
+
+    impl Normal {
+        fn uniform(&mut self) -> f64 {
+            self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+            let mut z = self.0;
+            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+            z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+            ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
+        }
+        fn next(&mut self) -> f64 {
+            let u = self.uniform().max(1e-300);
+            let v = self.uniform();
+            (-2.0 * u.ln()).sqrt() * (std::f64::consts::TAU * v).cos()
+        }
+    }
+
+    const JOINTS: usize = 8;
+
+    /// `n` frames of `JOINTS` joints: rigid joints are segments of constant length turning
+    /// smoothly (as a pose vector's blocks), free ones move on curves of changing radius.
+    /// `per_cycle` frames per cycle of the motion.
+    fn motion(n: usize, rigid: bool, per_cycle: f64, phase: f64) -> Array2<f64> {
+        Array2::from_shape_fn((n, 3 * JOINTS), |(i, j)| {
+            let g = (j / 3) as f64;
+            let w = std::f64::consts::TAU * i as f64 / per_cycle + phase + 0.7 * g;
+            if rigid {
+                let length = 0.5 + 0.2 * g;
+                let theta = 1.2 + 0.5 * w.sin();
+                let phi = 0.8 * w.cos() + 0.3 * g;
+                length
+                    * match j % 3 {
+                        0 => theta.sin() * phi.cos(),
+                        1 => theta.sin() * phi.sin(),
+                        _ => theta.cos(),
+                    }
+            } else {
+                let radius = 1.0 + 0.3 * (0.5 * w).sin();
+                match j % 3 {
+                    0 => radius * w.cos(),
+                    1 => radius * w.sin(),
+                    _ => 0.4 * (2.0 * w).cos(),
+                }
+            }
+        })
+    }
+
+    /// Noise of std `sigma` and spikes of `magnitude × sigma` per value (random signs) on
+    /// `rate × n` distinct frames, one joint each: the motion and the spiked joints.
+    fn spiked(
+        clean: &Array2<f64>,
+        sigma: f64,
+        rate: f64,
+        magnitude: f64,
+        seed: u64,
+    ) -> (Array2<f64>, Array2<bool>) {
+        let (n, d) = clean.dim();
+        let mut rng = Normal(seed);
+        let mut x = clean.mapv(|v| v + sigma * rng.next());
+        let mut spikes = Array2::<bool>::from_elem((n, d / 3), false);
+        let want = ((rate * n as f64).round() as usize).max(1);
+        let mut placed = 0;
+        while placed < want {
+            let t = (rng.uniform() * n as f64) as usize % n;
+            if spikes.row(t).iter().any(|&s| s) {
+                continue;
+            }
+            let g = (rng.uniform() * (d / 3) as f64) as usize % (d / 3);
+            spikes[[t, g]] = true;
+            for j in 3 * g..3 * g + 3 {
+                let sign = if rng.uniform() < 0.5 { -1.0 } else { 1.0 };
+                x[[t, j]] += sign * magnitude * sigma;
+            }
+            placed += 1;
+        }
+        (x, spikes)
+    }
+
+    fn joint_flags(d: &Detection) -> Array2<bool> {
+        let (n, dd) = d.outliers.dim();
+        Array2::from_shape_fn((n, dd / 3), |(t, g)| d.outliers[[t, 3 * g]])
+    }
+
+    fn length(x: &Array2<f64>, t: usize, g: usize) -> f64 {
+        (3 * g..3 * g + 3)
+            .map(|j| x[[t, j]] * x[[t, j]])
+            .sum::<f64>()
+            .sqrt()
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig {
+            cases: 16,
+            rng_seed: proptest::test_runner::RngSeed::Fixed(14),
+            ..ProptestConfig::default()
+        })]
+
+        /// At several rates and magnitudes: at least 95 % of the spikes are flagged (on rigid
+        /// joints, of those that change the joint's length by 3 noise stds or more: a spike
+        /// that keeps a segment's length looks like motion) and at most 1 % of clean joints.
+        #[test]
+        fn spikes_are_flagged_and_clean_joints_are_not(
+            rate_i in 0usize..3,
+            magnitude in 10.0f64..16.0,
+            rigid in any::<bool>(),
+            seed in any::<u64>(),
+        ) {
+            let rate = [0.005, 0.01, 0.02][rate_i];
+            let sigma = 0.01;
+            let clean = motion(2400, rigid, 150.0, 0.3);
+            let (x, spikes) = spiked(&clean, sigma, rate, magnitude, seed);
+            let det = detect(x.view(), &RobustOptions::new(vec![sigma; 3 * JOINTS])).unwrap();
+            let flags = joint_flags(&det);
+            let (mut hit, mut total, mut false_flags, mut n_clean) = (0, 0, 0, 0);
+            for ((t, g), &s) in spikes.indexed_iter() {
+                if s {
+                    let changed = (length(&x, t, g) - length(&clean, t, g)).abs() >= 3.0 * sigma;
+                    if !rigid || changed {
+                        total += 1;
+                        hit += usize::from(flags[[t, g]]);
+                    }
+                } else {
+                    n_clean += 1;
+                    false_flags += usize::from(flags[[t, g]]);
+                }
+            }
+            prop_assert!(hit as f64 >= 0.95 * total as f64, "{hit} of {total} spikes flagged");
+            prop_assert!(
+                false_flags as f64 <= 0.01 * n_clean as f64,
+                "{false_flags} of {n_clean} clean joints flagged"
+            );
+            // flagged spikes come back at their prediction, near the clean motion: in RMS
+            // within 2 noise radii (the spikes were `magnitude` radii off)
+            let (mut e2, mut m) = (0.0, 0usize);
+            for ((t, g), &f) in flags.indexed_iter() {
+                if f && spikes[[t, g]] {
+                    e2 += (3 * g..3 * g + 3)
+                        .map(|j| (det.replaced[[t, j]] - clean[[t, j]]).powi(2))
+                        .sum::<f64>();
+                    m += 1;
+                }
+            }
+            let rms = (e2 / m.max(1) as f64).sqrt();
+            prop_assert!(rms < 2.0 * sigma * 3f64.sqrt(), "replaced spikes {rms} off");
+        }
+    }
+
+    #[test]
+    fn a_clean_take_has_almost_no_flags() {
+        // slow and fast motion (a cycle per 150 and per 40 frames), rigid and free joints
+        for (k, (rigid, per_cycle)) in [(false, 150.0), (true, 150.0), (false, 40.0), (true, 40.0)]
+            .into_iter()
+            .enumerate()
+        {
+            let sigma = 0.01;
+            let clean = motion(800, rigid, per_cycle, 0.1);
+            let mut rng = Normal(99 + k as u64);
+            let x = clean.mapv(|v| v + sigma * rng.next());
+            let det = detect(x.view(), &RobustOptions::new(vec![sigma; 3 * JOINTS])).unwrap();
+            let n_flag = joint_flags(&det).iter().filter(|&&f| f).count();
+            assert!(
+                n_flag as f64 <= 0.001 * (800 * JOINTS) as f64,
+                "{n_flag} clean joints flagged (rigid {rigid}, {per_cycle} frames a cycle)"
+            );
+            // nothing flagged: the motion comes back bit for bit
+            for ((t, j), v) in det.replaced.indexed_iter() {
+                if !det.outliers[[t, j]] {
+                    assert_eq!(v.to_bits(), x[[t, j]].to_bits());
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn neighbouring_spikes_and_missing_values() {
+        let sigma = 0.01;
+        let clean = motion(300, false, 150.0, 0.0);
+        let mut rng = Normal(5);
+        let mut x = clean.mapv(|v| v + sigma * rng.next());
+        // two neighbouring frames of joint 2 spiked the same way (a marker stuck for 2 frames)
+        for t in [120, 121] {
+            for j in 6..9 {
+                x[[t, j]] += 12.0 * sigma;
+            }
+        }
+        // a gap elsewhere: never flagged, stays NaN
+        for t in 40..60 {
+            x[[t, 0]] = f64::NAN;
+        }
+        let det = detect(x.view(), &RobustOptions::new(vec![sigma; 3 * JOINTS])).unwrap();
+        assert!(det.outliers[[120, 6]] && det.outliers[[121, 6]]);
+        assert!((40..60).all(|t| !det.outliers[[t, 0]] && det.replaced[[t, 0]].is_nan()));
+        let n_flag = det.outliers.iter().filter(|&&o| o).count();
+        assert_eq!(n_flag, 6);
+        // bad noise is refused, naming it
+        let e = detect(x.view(), &RobustOptions::new(vec![sigma; 5])).unwrap_err();
+        assert!(e.to_string().contains("noise_std"), "{e}");
     }
 }

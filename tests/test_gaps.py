@@ -107,13 +107,15 @@ def test_nothing_observed_and_unflagged_is_lost(models, t0, length, joint, spike
     clean, sd = models["test"], models["sd"]
     noise = 0.02 * sd
     X = clean + np.random.default_rng(t0 * 131 + length).normal(0, noise, clean.shape)
-    # spikes on the skeleton's joints, not on the root's travel (whose fast, bending motion
-    # raises the detector's window scale above 10 x the noise)
+    # spikes on the skeleton's segments (not the root's travel), along the segment: a spike
+    # that keeps a segment's length looks like motion to the detector (robust/detect.rs)
     amp = np.std(clean, axis=0).reshape(-1, 3).max(axis=1)
-    limbs = np.flatnonzero(amp < 1.5)
+    size = np.linalg.norm(clean.reshape(clean.shape[0], -1, 3), axis=2).min(axis=0)
+    limbs = np.flatnonzero((amp < 1.5) & (size > 0))
     spikes = [(t, int(limbs[j % limbs.size])) for t, j in spikes]
     for t, j in spikes:
-        X[t, 3 * j : 3 * j + 3] += 20 * noise
+        seg = clean[t, 3 * j : 3 * j + 3]
+        X[t, 3 * j : 3 * j + 3] += 20 * np.sqrt(3) * noise * seg / np.linalg.norm(seg)
     Y = _gap(X, t0, length, [3 * joint, 3 * joint + 1, 3 * joint + 2])
     filled, gaps = _missing.complete(
         models["greedy"]._model, Y, robust=True, noise_std=np.full(Y.shape[1], noise)

@@ -13,7 +13,11 @@
 //!
 //! A joint is flagged when its score reaches `threshold` and is the largest of its joint's
 //! scores within two frames (a spike also raises the scores of the frames whose prediction
-//! it enters). Flagged joints are replaced by their predictions and the scores recomputed,
+//! it enters). A joint whose length hardly varies over the take (a segment of a pose
+//! vector, its robust spread within `RIGID_SPREAD` noise stds) needs a second piece of
+//! evidence, as fast motion turns a segment without changing its length: its length must be
+//! `length_threshold` noise stds off its median; such joints use `rigid_threshold` instead
+//! of `threshold`, and a neighbour whose length is not off does not outrank them. Flagged joints are replaced by their predictions and the scores recomputed,
 //! until nothing new is flagged (at most `MAX_PASSES`). Last, two neighbouring frames of a
 //! joint that are both spikes hide each other from the cubic: each such pair is predicted from
 //! `t - 2, t - 1, t + 2, t + 3` and flagged when both scores reach `threshold`.
@@ -219,7 +223,8 @@ pub fn detect(x: ArrayView2<'_, f64>, r: &RobustOptions) -> Result<Detection> {
                 }
                 let lo = t.saturating_sub(2);
                 let hi = (t + 3).min(n);
-                if (lo..hi).any(|u| u != t && score[[u, g]] > s) {
+                // (a neighbour whose length rules it out does not count)
+                if (lo..hi).any(|u| u != t && score[[u, g]] > s && lengths.changed(x, u, g)) {
                     continue;
                 }
                 flags[[t, g]] = true;

@@ -5,9 +5,10 @@ A motion with ``NaN`` where values are missing is completed first by the fitted 
 kernel distances use the observed values only (a masked kernel), the fixed-point pre-image
 moves the missing values freely and ties the observed ones to the input, the temporal fill
 (linear interpolation along frames) starts it and the model's estimate is joined to the
-observed motion at both ends of each gap. With ``robust=True`` joints that jump away from the
-running median of their neighbours by more than ``threshold`` noise radii (and joints the
-Tukey-reweighted pre-image rejects) are flagged as outliers and filled the same way. The
+observed motion at both ends of each gap. With ``robust=True`` the engine's detector
+(``gkpca::robust::detect``) flags joints far from their prediction from the neighbouring
+frames (``THRESHOLD`` noise radii; joints of constant length, 3 radii and off their length)
+and replaces them by that prediction. The
 completed motion then takes the estimator's usual path, so a motion with no ``NaN`` and
 ``robust=False`` gives exactly the result it gave before.
 

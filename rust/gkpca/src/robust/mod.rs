@@ -6,10 +6,10 @@
 //! 1. **Temporal fill**: every gap is first filled along frames by linear interpolation
 //!    (constant before the first and after the last observed frame; a value never observed
 //!    takes the model's mean).
-//! 2. **Spikes** (with [`RobustOptions`]): per frame and joint (a group of `group` values),
-//!    the distance to the (detrended) running median over `2h + 1` frames in units of the
-//!    larger of the joint's noise radius `sqrt(Σ σ_j²)` and the window's typical distance (a
-//!    Hampel identifier); joints above `threshold` are outliers and treated as missing.
+//! 2. **Spikes** (with [`RobustOptions`]): [`detect`] flags joints far from their cubic
+//!    prediction from the neighbouring frames (in noise radii; joints of constant length
+//!    must also be off their length) and replaces them by that prediction; the rest of the
+//!    completion sees the replaced motion.
 //! 3. **Masked projection and pre-image**, per window of frames (the model's samples), in
 //!    parallel batches: the kernel distances to the basis use the observed coordinates only
 //!    (weights `w`, scaled to the full width), the projection onto the `k` axes uses those
@@ -19,7 +19,7 @@
 //!    back into frames (each frame the mean of its copies), the gaps refilled, and the
 //!    projection repeated (the refilled values entering the kernel with weight
 //!    `fill_weight`) until the fill moves less than `tol` (relative to the motion's spread) or
-//!    `max_outer` passes. With [`RobustOptions`] every pass also reweighs the observed joints
+//!    `max_outer` passes. With [`RobustOptions::reweight`] every pass also reweighs the observed joints
 //!    by the robust loss ([`Loss`], Huber or Tukey) of their residual against the pre-image
 //!    (iteratively reweighted least squares; the residual in units of the larger of the noise
 //!    radius and the model's typical residual on that joint); a joint the loss drops (Tukey weight 0, Huber
@@ -30,7 +30,8 @@
 //!    there); their offsets to the observed values there are
 //!    ramped across the gap and added, so the fill meets the motion at both ends.
 //!
-//! Observed values that are not outliers are returned unchanged (bit for bit).
+//! Observed values that are not outliers are returned unchanged (bit for bit); outliers come
+//! back at their prediction.
 //!
 //! # Example
 //! ```

@@ -45,6 +45,7 @@ __all__ = [
     "denoise_windowed",
     "fill_gaps",
     "interpolate_gaps",
+    "detect_outliers",
     "read_model_file",
     "decode_model_file",
     "write_model_file",
@@ -492,8 +493,10 @@ def fill_gaps(
     loss: str = "tukey",
     threshold: float = 4.0,
     group: int | None = None,
-    half_width: int = 3,
+    rigid_threshold: float = 3.0,
+    length_threshold: float = 2.0,
     n_jobs: int | None = None,
+    reweight: bool = False,
     choose: bool = False,
     candidates: list[str] | None = None,
 ) -> tuple[
@@ -504,6 +507,15 @@ def fill_gaps(
     int,
     list[tuple[int, int, int, int, bool, str, list[float], int, float, list[float]]],
 ]: ...
+def detect_outliers(
+    x: _F64,
+    noise_std: _F64,
+    threshold: float = 4.0,
+    rigid_threshold: float = 3.0,
+    length_threshold: float = 2.0,
+    group: int | None = None,
+    n_jobs: int | None = None,
+) -> tuple[NDArray[np.bool_], _F64, int]: ...
 def interpolate_gaps(x: _F64, n_jobs: int | None = None) -> _F64: ...
 
 # ---- model files (rust/gkpca-python/src/model_file.rs) --------------------------------------

@@ -13,6 +13,7 @@ use pyo3::exceptions::{PyOSError, PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
+mod detect;
 mod greedy;
 mod model_file;
 mod preimages;
@@ -500,5 +501,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     windows::register(m)?;
     robust::register(m)?;
     model_file::register(m)?;
+    detect::register(m)?;
     Ok(())
 }

@@ -6,10 +6,10 @@
 //! 1. **Temporal fill**: every gap is first filled along frames by linear interpolation
 //!    (constant before the first and after the last observed frame; a value never observed
 //!    takes the model's mean).
-//! 2. **Spikes** (with [`RobustOptions`]): per frame and joint (a group of `group` values),
-//!    the distance to the (detrended) running median over `2h + 1` frames in units of the
-//!    larger of the joint's noise radius `sqrt(Σ σ_j²)` and the window's typical distance (a
-//!    Hampel identifier); joints above `threshold` are outliers and treated as missing.
+//! 2. **Spikes** (with [`RobustOptions`]): [`detect`] flags joints far from their cubic
+//!    prediction from the neighbouring frames (in noise radii; joints of constant length
+//!    must also be off their length) and replaces them by that prediction; the rest of the
+//!    completion sees the replaced motion.
 //! 3. **Masked projection and pre-image**, per window of frames (the model's samples), in
 //!    parallel batches: the kernel distances to the basis use the observed coordinates only
 //!    (weights `w`, scaled to the full width), the projection onto the `k` axes uses those
@@ -19,7 +19,7 @@
 //!    back into frames (each frame the mean of its copies), the gaps refilled, and the
 //!    projection repeated (the refilled values entering the kernel with weight
 //!    `fill_weight`) until the fill moves less than `tol` (relative to the motion's spread) or
-//!    `max_outer` passes. With [`RobustOptions`] every pass also reweighs the observed joints
+//!    `max_outer` passes. With [`RobustOptions::reweight`] every pass also reweighs the observed joints
 //!    by the robust loss ([`Loss`], Huber or Tukey) of their residual against the pre-image
 //!    (iteratively reweighted least squares; the residual in units of the larger of the noise
 //!    radius and the model's typical residual on that joint); a joint the loss drops (Tukey weight 0, Huber
@@ -30,7 +30,8 @@
 //!    there); their offsets to the observed values there are
 //!    ramped across the gap and added, so the fill meets the motion at both ends.
 //!
-//! Observed values that are not outliers are returned unchanged (bit for bit).
+//! Observed values that are not outliers are returned unchanged (bit for bit); outliers come
+//! back at their prediction.
 //!
 //! # Example
 //! ```
@@ -52,10 +53,12 @@
 //! ```
 
 mod choose;
+mod detect;
 mod fill;
 mod frames;
 
 pub use choose::{Candidate, ChooseOptions, Chosen, GapChoice, complete_chosen};
+pub use detect::{Detection, detect};
 pub use fill::{KernelFill, PcaFill, RowFill};
 pub use frames::Loss;
 
@@ -85,12 +88,20 @@ pub struct RobustOptions {
     pub noise_std: Vec<f64>,
     /// Values per joint (3 for positions or bone vectors; must divide `d`).
     pub group: usize,
-    /// Half width `h` of the running median (frames).
-    pub half_width: usize,
+    /// Score threshold of a joint of constant length, whose length deviation is checked too
+    /// ([`detect`]; default 3).
+    pub rigid_threshold: f64,
+    /// Length deviation (in noise stds of the length) from which a joint of constant length
+    /// (a segment of a pose vector) may be a spike ([`detect`]; default 2).
+    pub length_threshold: f64,
+    /// Reweigh the observed joints by the loss in the refill passes (IRLS; default off: the
+    /// flagged joints are filled as gaps and the rest kept).
+    pub reweight: bool,
 }
 
 impl RobustOptions {
-    /// Tukey loss, threshold 4, groups of 3 (or 1 when 3 does not divide `d`), `h = 3`.
+    /// Tukey loss, thresholds 4 and 3 (rigid joints), length threshold 2, groups of 3 (or 1
+    /// when 3 does not divide `d`), no reweighting.
     pub fn new(noise_std: Vec<f64>) -> Self {
         let group = if noise_std.len().is_multiple_of(3) {
             3
@@ -102,17 +113,22 @@ impl RobustOptions {
             threshold: 4.0,
             noise_std,
             group,
-            half_width: 3,
+            rigid_threshold: 3.0,
+            length_threshold: 2.0,
+            reweight: false,
         }
     }
 
     /// Checks the threshold (> 0), the noise (`d` finite values ≥ 0) and the group.
     pub fn validate(&self, d: usize) -> Result<()> {
-        if !(self.threshold.is_finite() && self.threshold > 0.0) {
-            return Err(invalid(
-                "threshold",
-                format!("must be finite and > 0, got {}", self.threshold),
-            ));
+        for (name, v) in [
+            ("threshold", self.threshold),
+            ("rigid_threshold", self.rigid_threshold),
+            ("length_threshold", self.length_threshold),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(invalid(name, format!("must be finite and > 0, got {v}")));
+            }
         }
         if self.noise_std.len() != d {
             return Err(invalid(
@@ -315,22 +331,22 @@ pub fn complete<F: RowFill + ?Sized>(
         .map(|j| (0..w).map(|s| mean_row[s * d + j]).sum::<f64>() / w as f64)
         .collect();
     // temporal fill and the spike detector
-    let mut missing = nan.clone();
+    let missing = nan.clone();
     let mut outliers = Array2::<bool>::from_elem((n, d), false);
-    if let Some(r) = &opts.robust {
-        let pre = frames::interpolate(x, &nan, &frame_mean);
-        let u = frames::median_residuals(&pre, &!&nan, &r.noise_std, r.group, r.half_width);
-        for t in 0..n {
-            for g in 0..d / r.group {
-                if u[[t, g]] > r.threshold {
-                    for j in g * r.group..(g + 1) * r.group {
-                        outliers[[t, j]] = true;
-                        missing[[t, j]] = true;
-                    }
-                }
-            }
+    // the spikes: flagged and replaced by their prediction from the neighbouring frames
+    // (closer than the model's fill of a single frame); the rest sees the replaced motion
+    let replaced;
+    let x = match &opts.robust {
+        Some(r) => {
+            let det = detect::detect(x, r)?;
+            outliers = det.outliers;
+            replaced = det.replaced;
+            replaced.view()
         }
-    }
+        None => x,
+    };
+    // the reweighting (IRLS) of the observed joints, when asked for
+    let reweight = opts.robust.as_ref().filter(|r| r.reweight);
     let mut cur = frames::interpolate(x, &missing, &frame_mean);
     let est = frames::dilate(&missing, opts.margin);
     let spread = {
@@ -339,7 +355,7 @@ pub fn complete<F: RowFill + ?Sized>(
     };
     // robust weights per value (1: trusted)
     let mut rw = Array2::<f64>::ones((n, d));
-    let mut scales = vec![1.0; opts.robust.as_ref().map_or(0, |r| d / r.group)];
+    let mut scales = vec![1.0; reweight.map_or(0, |r| d / r.group)];
     let mut z = cur.clone();
     let mut n_outer = 0;
     for pass in 0..opts.max_outer {
@@ -370,7 +386,7 @@ pub fn complete<F: RowFill + ?Sized>(
         let rows: Vec<usize> = (0..xr.nrows())
             .filter(|&r| {
                 estr.row(r).iter().any(|&e| e)
-                    || (opts.robust.is_some() && (pass == 0 || rwr.row(r).iter().any(|&v| v < 1.0)))
+                    || (reweight.is_some() && (pass == 0 || rwr.row(r).iter().any(|&v| v < 1.0)))
             })
             .collect();
         let xs = xr.select(Axis(0), &rows);
@@ -410,7 +426,7 @@ pub fn complete<F: RowFill + ?Sized>(
                 *v = z[[t, j]];
             }
         }
-        if let Some(r) = &opts.robust {
+        if let Some(r) = reweight {
             for (g, scale_g) in scales.iter_mut().enumerate() {
                 let cols = g * r.group..(g + 1) * r.group;
                 let radius = frames::group_radius(&r.noise_std, cols.clone());
@@ -461,6 +477,8 @@ pub fn complete<F: RowFill + ?Sized>(
     for ((t, j), v) in poses.indexed_iter_mut() {
         if missing[[t, j]] {
             *v = joined[[t, j]];
+            weights[[t, j]] = 0.0;
+        } else if outliers[[t, j]] {
             weights[[t, j]] = 0.0;
         }
     }

@@ -252,6 +252,8 @@ def _needs(X: ArrayLike, robust: bool) -> bool:
         raise InputError(f"robust must be True or False, got {robust!r}")
     if robust:
         return True
+    if np.iscomplexobj(X):
+        return False  # the estimator's own check names it (a cast would only warn)
     try:
         A = np.asarray(X, dtype=np.float64)
     except (TypeError, ValueError):

@@ -54,21 +54,24 @@ pub const KT_EIG_RTOL: f64 = 1e-3;
 /// neighbour out; the feature distance of the returned pre-image.
 ///
 /// # Errors
-/// Feature count unlike fit's, non-finite input, too many axes, coordinates of another model
-/// or with other axes, or a polynomial kernel.
+/// The input checks of [`fixed_point::denoise`](super::fixed_point::denoise), and
+/// coordinates computed with other axes.
 ///
 /// # Example
+/// Poses on a curve, each de-noised from its neighbours on the curve:
 /// ```
-/// use gkpca::{EigenSolver, KernelPca, KernelSpec, KpcaOptions, PreimageOptions};
 /// use gkpca::preimage::{BasisCoordinates, kwok_tsang};
-/// use ndarray::array;
-/// let x = array![[0.0, 0.0], [1.0, 0.2], [2.0, 0.1], [3.0, 0.0]];
-/// let opts = KpcaOptions { n_components: 3, eigen_solver: EigenSolver::Dense };
-/// let m = KernelPca::fit(x.view(), KernelSpec::gaussian(1.0).unwrap(), opts).unwrap();
-/// let c = BasisCoordinates::compute(&m, None).unwrap();
-/// let o = PreimageOptions::default().validate().unwrap();
-/// let d = kwok_tsang::denoise(&m, x.view(), &o, Some(&c)).unwrap();
-/// assert_eq!(d.poses.shape(), x.shape());
+/// use gkpca::{EigenSolver, KernelPca, KernelSpec, KpcaOptions, PreimageOptions};
+/// let x = ndarray::Array2::from_shape_fn((20, 2), |(i, j)| {
+///     let t = i as f64 * 0.1;
+///     if j == 0 { t } else { t.sin() }
+/// });
+/// let kpca = KpcaOptions { n_components: 8, eigen_solver: EigenSolver::Dense };
+/// let m = KernelPca::fit(x.view(), KernelSpec::gaussian(0.5)?, kpca)?;
+/// let o = PreimageOptions { n_neighbors: 5, ..Default::default() }.validate()?;
+/// let d = kwok_tsang::denoise(&m, x.view(), &o, Some(&BasisCoordinates::compute(&m, None)?))?;
+/// assert!((&d.poses - &x).iter().all(|v| v.abs() < 0.1));
+/// # Ok::<(), gkpca::GkpcaError>(())
 /// ```
 pub fn denoise<P: Projector + ?Sized>(
     model: &P,

@@ -510,9 +510,9 @@ def fill_gaps(
 def detect_outliers(
     x: _F64,
     noise_std: _F64,
-    threshold: float = 4.0,
-    rigid_threshold: float = 3.0,
-    length_threshold: float = 2.0,
+    threshold: float | None = None,
+    rigid_threshold: float | None = None,
+    length_threshold: float | None = None,
     group: int | None = None,
     n_jobs: int | None = None,
 ) -> tuple[NDArray[np.bool_], _F64, int]: ...

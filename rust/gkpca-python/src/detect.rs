@@ -15,25 +15,30 @@ type Detected<'py> = (Bound<'py, PyArray2<bool>>, Bound<'py, PyArray2<f64>>, usi
 /// the flags per value and the score per frame and joint (noise radii).
 #[pyfunction]
 #[allow(clippy::too_many_arguments)]
-#[pyo3(signature = (x, noise_std, threshold=4.0, rigid_threshold=3.0, length_threshold=2.0, group=None, n_jobs=None))]
+#[pyo3(signature = (x, noise_std, threshold=None, rigid_threshold=None, length_threshold=None, group=None, n_jobs=None))]
 fn detect_outliers<'py>(
     py: Python<'py>,
     x: PyReadonlyArray2<'py, f64>,
     noise_std: PyReadonlyArray1<'py, f64>,
-    threshold: f64,
-    rigid_threshold: f64,
-    length_threshold: f64,
+    threshold: Option<f64>,
+    rigid_threshold: Option<f64>,
+    length_threshold: Option<f64>,
     group: Option<usize>,
     n_jobs: Option<usize>,
 ) -> PyRes<Detected<'py>> {
     let x = owned2(&x);
     let mut r = RobustOptions::new(noise_std.as_array().to_vec());
-    r.threshold = threshold;
-    r.rigid_threshold = rigid_threshold;
-    r.length_threshold = length_threshold;
-    if let Some(g) = group {
-        r.group = g;
+    // unset options keep the engine's defaults
+    for (field, v) in [
+        (&mut r.threshold, threshold),
+        (&mut r.rigid_threshold, rigid_threshold),
+        (&mut r.length_threshold, length_threshold),
+    ] {
+        if let Some(v) = v {
+            *field = v;
+        }
     }
+    r.group = group.unwrap_or(r.group);
     let d = compute(py, n_jobs, || robust::detect(x.view(), &r))?;
     Ok((
         d.outliers.into_pyarray(py),

@@ -7,7 +7,8 @@ moves the missing values freely and ties the observed ones to the input, the tem
 (linear interpolation along frames) starts it and the model's estimate is joined to the
 observed motion at both ends of each gap. With ``robust=True`` the engine's detector
 (``gkpca::robust::detect``) flags joints far from their prediction from the neighbouring
-frames (``THRESHOLD`` noise radii; joints of constant length, 3 radii and off their length)
+frames (4 noise radii; joints of constant length, 3 radii and off their length: the engine's
+``RobustOptions`` defaults)
 and replaces them by that prediction. The
 completed motion then takes the estimator's usual path, so a motion with no ``NaN`` and
 ``robust=False`` gives exactly the result it gave before.
@@ -42,9 +43,6 @@ from numpy.typing import ArrayLike, NDArray
 from . import _core
 from ._base import DenoiseInfo, check_float
 from .exceptions import InputError
-
-#: Outlier threshold, in noise radii of a joint ``sqrt(sum_j sigma_j^2)``.
-THRESHOLD = 4.0
 
 #: The gap-fill choice of ``denoise`` (True: by cross-validation on the take among every
 #: candidate; a tuple of names: among those; False: the model's fill alone).
@@ -306,8 +304,6 @@ def complete(
     kw: dict[str, Any] = {}
     if robust:
         kw["noise_std"] = noise_of(A, noise_std, fps)
-        kw["threshold"] = THRESHOLD
-        kw["group"] = 3 if A.shape[1] % 3 == 0 else 1
     poses, filled, outliers, _, n_outer, choices = _core.fill_gaps(
         model,
         np.ascontiguousarray(A),

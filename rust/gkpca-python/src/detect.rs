@@ -27,8 +27,25 @@ fn detect_outliers<'py>(
     n_jobs: Option<usize>,
 ) -> PyRes<Detected<'py>> {
     let x = owned2(&x);
-    let mut r = RobustOptions::new(noise_std.as_array().to_vec());
-    // unset options keep the engine's defaults
+    let thresholds = [threshold, rigid_threshold, length_threshold];
+    let r = robust_options(noise_std.as_array().to_vec(), thresholds, group);
+    let d = compute(py, n_jobs, || robust::detect(x.view(), &r))?;
+    Ok((
+        d.outliers.into_pyarray(py),
+        d.score.into_pyarray(py),
+        d.n_passes,
+    ))
+}
+
+/// The engine's [`RobustOptions`] for `noise_std` with the thresholds (`threshold`,
+/// `rigid_threshold`, `length_threshold`) and the group that are given; the rest keep the
+/// engine's defaults.
+pub(crate) fn robust_options(
+    noise_std: Vec<f64>,
+    [threshold, rigid_threshold, length_threshold]: [Option<f64>; 3],
+    group: Option<usize>,
+) -> RobustOptions {
+    let mut r = RobustOptions::new(noise_std);
     for (field, v) in [
         (&mut r.threshold, threshold),
         (&mut r.rigid_threshold, rigid_threshold),
@@ -39,12 +56,7 @@ fn detect_outliers<'py>(
         }
     }
     r.group = group.unwrap_or(r.group);
-    let d = compute(py, n_jobs, || robust::detect(x.view(), &r))?;
-    Ok((
-        d.outliers.into_pyarray(py),
-        d.score.into_pyarray(py),
-        d.n_passes,
-    ))
+    r
 }
 
 pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {

@@ -1,9 +1,7 @@
 //! Bindings of the gap filling and spike detection (`gkpca::robust`): conversion, GIL release
 //! through `compute`, errors only.
 
-use gkpca::robust::{
-    self, ChooseOptions, CompleteOptions, KernelFill, Loss, PcaFill, RobustOptions,
-};
+use gkpca::robust::{self, ChooseOptions, CompleteOptions, KernelFill, Loss, PcaFill};
 use numpy::{IntoPyArray, PyArray2, PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::prelude::*;
 
@@ -41,7 +39,7 @@ type Filled<'py> = (
 /// take (`gkpca::robust::complete_chosen`; `choices` is empty without it), among
 /// `candidates` (names; given: implies `choose`).
 #[pyfunction]
-#[pyo3(signature = (model, x, n_components=None, window=1, lam=1.0, max_iter=200, tol=1e-7, max_outer=3, outer_tol=1e-4, fill_weight=0.0, margin=3, smooth=2.0, noise_std=None, loss="tukey", threshold=4.0, group=None, rigid_threshold=3.0, length_threshold=2.0, n_jobs=None, reweight=false, choose=false, candidates=None))]
+#[pyo3(signature = (model, x, n_components=None, window=1, lam=1.0, max_iter=200, tol=1e-7, max_outer=3, outer_tol=1e-4, fill_weight=0.0, margin=3, smooth=2.0, noise_std=None, loss="tukey", threshold=None, group=None, rigid_threshold=None, length_threshold=None, n_jobs=None, reweight=false, choose=false, candidates=None))]
 #[allow(clippy::too_many_arguments)]
 fn fill_gaps<'py>(
     py: Python<'py>,
@@ -59,10 +57,10 @@ fn fill_gaps<'py>(
     smooth: f64,
     noise_std: Option<PyReadonlyArray1<'py, f64>>,
     loss: &str,
-    threshold: f64,
+    threshold: Option<f64>,
     group: Option<usize>,
-    rigid_threshold: f64,
-    length_threshold: f64,
+    rigid_threshold: Option<f64>,
+    length_threshold: Option<f64>,
     n_jobs: Option<usize>,
     reweight: bool,
     choose: bool,
@@ -85,15 +83,10 @@ fn fill_gaps<'py>(
     let robust = match noise_std {
         None => None,
         Some(s) => {
-            let mut r = RobustOptions::new(s.as_array().to_vec());
+            let thresholds = [threshold, rigid_threshold, length_threshold];
+            let mut r = crate::detect::robust_options(s.as_array().to_vec(), thresholds, group);
             r.loss = Loss::parse(loss).map_err(crate::PyGkpcaErr::from)?;
-            r.threshold = threshold;
-            r.rigid_threshold = rigid_threshold;
-            r.length_threshold = length_threshold;
             r.reweight = reweight;
-            if let Some(g) = group {
-                r.group = g;
-            }
             Some(r)
         }
     };

@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import os
 import pickle
+import signal
 import struct
 import subprocess
 import sys
@@ -439,6 +440,29 @@ except OSError as e:
         est.save(tmp_path / "dir.gkpca")
     assert _listing(tmp_path) == ["dir.gkpca", "m.gkpca"]
     assert _listing(tmp_path / "dir.gkpca") == []
+
+
+def test_sigterm_during_a_model_save_leaves_the_old_file_and_no_temporary_one(tmp_path):
+    path = tmp_path / "m.gkpca"
+    fitted().save(path)
+    before = path.read_bytes()
+    # the write is cut by SIGTERM half-way (default action, whatever the runner inherited)
+    code = f"""
+import os, pathlib, signal, time, numpy as np, gkpca
+signal.signal(signal.SIGTERM, signal.SIG_DFL)
+est = gkpca.PCADenoiser(n_components=1).fit(np.eye(3))
+def cut(self, data):
+    with open(self, "wb") as fh:
+        fh.write(data[:10])
+    os.kill(os.getpid(), signal.SIGTERM)
+    time.sleep(5)
+pathlib.Path.write_bytes = cut
+est.save({str(path)!r})
+"""
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert r.returncode == -signal.SIGTERM, r
+    assert _listing(tmp_path) == ["m.gkpca"]
+    assert path.read_bytes() == before
 
 
 def test_save_rejects_foreign_objects(tmp_path):

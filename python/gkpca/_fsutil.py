@@ -45,6 +45,9 @@ def save_atomic(write: Callable[[Path], object], path: str | os.PathLike[str]) -
     """Call ``write(tmp_path)`` for a temporary file beside ``path``, then rename it onto
     ``path``; on any failure the temporary file is removed and ``path`` is left as it was.
 
+    An ``OSError`` (a full disk, a directory in the way) is raised again as the same kind of
+    error with a message that names ``path``.
+
     SIGINT (``KeyboardInterrupt``), SIGTERM and SIGHUP during the write remove the temporary
     file too: in the main thread, SIGTERM and SIGHUP are caught for the duration of the call,
     and once the file is gone the signal is delivered again with the handler the process had,
@@ -89,6 +92,11 @@ def save_atomic(write: Callable[[Path], object], path: str | os.PathLike[str]) -
         previous.clear()
         os.kill(os.getpid(), exc.signum)
         raise SystemExit(128 + exc.signum) from None
+    except OSError as exc:
+        if tmp is not None:
+            Path(tmp).unlink(missing_ok=True)
+        # the same kind of error (errno), naming the target rather than the temporary file
+        raise OSError(exc.errno, f"cannot write {out}: {exc.strerror or exc}") from exc
     except BaseException:
         if tmp is not None:
             Path(tmp).unlink(missing_ok=True)

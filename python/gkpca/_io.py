@@ -9,8 +9,11 @@ write, and every load-time check (magic, version, both checksums, header size, e
 dtype and bound, the tiling of the data section, the finiteness of float arrays, the ``motion``
 entry, the scalars the format names, and that a learned pre-image's arrays come with
 ``preimage="learned"``). ``_core.read_model_file`` / ``decode_model_file`` return the checked
-header (JSON text) and arrays; ``_core.write_model_file`` / ``encode_model_file`` take them.
-Errors name the file and the field and are raised as ``InputError``.
+header (JSON text) and arrays; ``_core.encode_model_file`` takes them, and ``save`` writes its
+bytes with the package's atomic writer (``_fsutil.save_atomic``: a signal during the write
+leaves neither a partial file nor a temporary one; ``_core.write_model_file``, the engine's
+own atomic write for native tools, cannot clean up after SIGTERM). Errors name the file and
+the field and are raised as ``InputError``.
 
 This module only maps: an estimator to ``estimator`` (a class name from a fixed registry,
 never imported dynamically), ``params`` (``get_params()`` as JSON values; a generator
@@ -33,6 +36,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from . import _core
+from ._fsutil import write_atomic
 from ._registry import estimator_classes
 from .exceptions import InputError
 
@@ -109,8 +113,9 @@ def save(est: Any, path: str | os.PathLike[str]) -> None:
     >>> type(gkpca.load(p)).__name__
     'PCADenoiser'
     """
-    header, arrays = _file_parts(est)
-    _core.write_model_file(os.fspath(path), header, arrays)
+    # the engine encodes; the package's one atomic writer writes, so that SIGTERM or SIGHUP
+    # during the write leaves neither a partial target nor a temporary file
+    write_atomic(path, dumps(est))
 
 
 def _motion_json(motion: Any) -> dict[str, Any]:

@@ -35,6 +35,7 @@
 
 use ndarray::{Array1, Array2, ArrayView2, Axis};
 
+use super::hankel::{HankelOptions, hankel_fill};
 use super::{CompleteOptions, Completed, RowFill, complete, frames};
 use crate::eigen::{EigenSolver, top_eigenpairs};
 use crate::error::{Result, invalid};
@@ -62,6 +63,13 @@ pub enum Candidate {
     /// The take's own most similar stretch (a repeated movement: the nearest segment of the
     /// take, in the gap's context and the other joints, not overlapping it), joined.
     Segment,
+    /// Whole-frame gaps: the delay-embedded (singular-spectrum) fill from the take's own
+    /// dynamics ([`super::hankel`], components keeping 99.9% of the embedded variance),
+    /// joined; other gaps as the spline.
+    Hankel,
+    /// As [`Candidate::Hankel`] with few components (90% of the embedded variance: the
+    /// dominant cycle alone).
+    HankelLow,
 }
 
 impl Candidate {
@@ -93,16 +101,19 @@ impl Candidate {
     }
 
     /// Every candidate, in the order of [`GapChoice::weights`].
-    pub const ALL: [Candidate; 6] = [
+    pub const ALL: [Candidate; 8] = [
         Candidate::Model,
         Candidate::Spline,
         Candidate::Linear,
         Candidate::TakePca,
         Candidate::TrainPca,
         Candidate::Segment,
+        Candidate::Hankel,
+        Candidate::HankelLow,
     ];
 
-    /// A short name (`model`, `spline`, `linear`, `take_pca`, `train_pca`, `segment`).
+    /// A short name (`model`, `spline`, `linear`, `take_pca`, `train_pca`, `segment`,
+    /// `hankel`, `hankel_low`).
     pub fn name(self) -> &'static str {
         match self {
             Candidate::Model => "model",
@@ -111,6 +122,8 @@ impl Candidate {
             Candidate::TakePca => "take_pca",
             Candidate::TrainPca => "train_pca",
             Candidate::Segment => "segment",
+            Candidate::Hankel => "hankel",
+            Candidate::HankelLow => "hankel_low",
         }
     }
 }
@@ -224,7 +237,8 @@ impl GapChoice {
     /// # Example
     /// ```
     /// let g = gkpca::robust::GapChoice { cols: (0, 3), frames: (5, 9), whole: false,
-    ///     weights: vec![0.0, 1.0, 0.0, 0.0, 0.0, 0.0], n_hidden: 6, cv_rmse: vec![f64::NAN; 6],
+    ///     weights: vec![0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0], n_hidden: 6,
+    ///     cv_rmse: vec![f64::NAN; 8],
     ///     chosen_rmse: f64::NAN };
     /// assert_eq!(g.method(), "spline");
     /// ```
@@ -592,21 +606,28 @@ fn joined(
     out
 }
 
-/// Every allowed candidate's fill of `x` with `mask` missing (`model`: the model's fill if
-/// already computed). Not allowed candidates are `None`.
-#[allow(clippy::too_many_arguments)]
+/// What every call of [`candidates`] on one take shares.
+struct Shared<'a, F: RowFill + ?Sized> {
+    fill: &'a F,
+    x: ArrayView2<'a, f64>,
+    opts: &'a CompleteOptions,
+    copts: &'a ChooseOptions,
+    train: Option<&'a Array2<f64>>,
+    frame_mean: &'a [f64],
+    allowed: &'a [bool],
+    group: usize,
+}
+
+/// Every allowed candidate's fill of the take with `mask` missing (`model`: the model's fill
+/// if already computed). Not allowed candidates are `None`.
 fn candidates<F: RowFill + ?Sized>(
-    fill: &F,
-    x: ArrayView2<'_, f64>,
+    sh: &Shared<'_, F>,
     mask: &Array2<bool>,
     model: Option<Array2<f64>>,
-    opts: &CompleteOptions,
-    copts: &ChooseOptions,
-    train: Option<&Array2<f64>>,
-    frame_mean: &[f64],
-    allowed: &[bool],
-    group: usize,
 ) -> Result<Vec<Option<Array2<f64>>>> {
+    let (fill, x, opts, copts) = (sh.fill, sh.x, sh.opts, sh.copts);
+    let (train, frame_mean, allowed, group) = (sh.train, sh.frame_mean, sh.allowed, sh.group);
+    let any_whole = mask.rows().into_iter().any(|r| r.iter().all(|&m| m));
     let lin = frames::interpolate(x, mask, frame_mean);
     let mut out: Vec<Option<Array2<f64>>> = vec![None; Candidate::ALL.len()];
     for (c, cand) in Candidate::ALL.iter().enumerate() {
@@ -658,6 +679,15 @@ fn candidates<F: RowFill + ?Sized>(
                 None => continue,
             },
             Candidate::Segment => segment(x, mask, group, opts.margin, &lin),
+            Candidate::Hankel | Candidate::HankelLow if !any_whole => continue,
+            Candidate::Hankel | Candidate::HankelLow => {
+                let variance = if *cand == Candidate::Hankel { 0.999 } else { 0.9 };
+                let o = HankelOptions {
+                    variance,
+                    ..HankelOptions::from_env()
+                };
+                hankel_fill(x, mask, &spline(x, mask, &lin), opts.margin, &o)?
+            }
         });
     }
     Ok(out)
@@ -942,6 +972,16 @@ pub fn complete_chosen<F: RowFill + ?Sized>(
         })
         .collect();
     let nc = classes.len();
+    let shared = Shared {
+        fill,
+        x,
+        opts,
+        copts,
+        train: train.as_ref(),
+        frame_mean: &frame_mean,
+        allowed: &allowed,
+        group,
+    };
     let mut gram: Vec<Array2<f64>> = vec![Array2::zeros((c, c)); nc];
     let mut bty: Vec<Vec<f64>> = vec![vec![0.0; c]; nc];
     let mut yy: Vec<f64> = vec![0.0; nc];
@@ -972,18 +1012,7 @@ pub fn complete_chosen<F: RowFill + ?Sized>(
         if !any {
             continue;
         }
-        let cands = candidates(
-            fill,
-            x,
-            &mask,
-            None,
-            opts,
-            copts,
-            train.as_ref(),
-            &frame_mean,
-            &allowed,
-            group,
-        )?;
+        let cands = candidates(&shared, &mask, None)?;
         for (ki, &(whole, _, len, _)) in keys.iter().enumerate() {
             for (h, &(c0, s)) in hidden[ki].iter().enumerate() {
                 let cols = if whole { 0..d } else { c0..c0 + group };
@@ -1013,18 +1042,7 @@ pub fn complete_chosen<F: RowFill + ?Sized>(
         }
     }
     // the candidates on the take itself
-    let real = candidates(
-        fill,
-        x,
-        &unavail,
-        Some(base.poses.clone()),
-        opts,
-        copts,
-        train.as_ref(),
-        &frame_mean,
-        &allowed,
-        group,
-    )?;
+    let real = candidates(&shared, &unavail, Some(base.poses.clone()))?;
     let on: Vec<usize> = (0..c).filter(|&a| real[a].is_some()).collect();
     let mut weights_of: Vec<(Vec<f64>, Vec<f64>, f64)> = Vec::with_capacity(nc);
     for (ki, &(_, _, len, _)) in classes.iter().enumerate() {

@@ -56,6 +56,7 @@ mod choose;
 mod detect;
 mod fill;
 mod frames;
+mod hankel;
 
 pub use choose::{Candidate, ChooseOptions, Chosen, GapChoice, complete_chosen};
 pub use detect::{Detection, detect};

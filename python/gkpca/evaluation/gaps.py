@@ -59,7 +59,16 @@ ROBUST = "MotionDenoiser robust (gkpca)"
 KPCA_ROBUST = "KPCA robust (gkpca)"
 #: The engine's fill candidates (``gkpca::robust::Candidate``); each alone is a row, and the
 #: best of them per cell (chosen with the clean take: an oracle) bounds the choice.
-FILL_CANDIDATES = ("model", "spline", "linear", "take_pca", "train_pca", "segment")
+FILL_CANDIDATES = (
+    "model",
+    "spline",
+    "linear",
+    "take_pca",
+    "train_pca",
+    "segment",
+    "hankel",
+    "hankel_low",
+)
 CANDIDATE_ROWS = tuple(f"MotionDenoiser fill: {c} only" for c in FILL_CANDIDATES)
 GAP_METHODS = (
     "linear interpolation",

@@ -681,10 +681,11 @@ fn candidates<F: RowFill + ?Sized>(
             Candidate::Segment => segment(x, mask, group, opts.margin, &lin),
             Candidate::Hankel | Candidate::HankelLow if !any_whole => continue,
             Candidate::Hankel | Candidate::HankelLow => {
+                // the two ranks: the CV finds which one (or which mix) fits the take
                 let variance = if *cand == Candidate::Hankel { 0.999 } else { 0.9 };
                 let o = HankelOptions {
                     variance,
-                    ..HankelOptions::from_env()
+                    ..HankelOptions::default()
                 };
                 hankel_fill(x, mask, &spline(x, mask, &lin), opts.margin, &o)?
             }

@@ -48,21 +48,6 @@ impl Default for HankelOptions {
     }
 }
 
-impl HankelOptions {
-    pub(crate) fn from_env() -> Self {
-        let g = |k: &str, d: f64| std::env::var(k).ok().and_then(|v| v.parse().ok()).unwrap_or(d);
-        let o = HankelOptions::default();
-        HankelOptions {
-            pose_variance: g("GKH_PV", o.pose_variance),
-            max_scores: g("GKH_MS", o.max_scores as f64) as usize,
-            variance: g("GKH_VAR", o.variance),
-            span: g("GKH_SPAN", o.span),
-            max_offsets: g("GKH_OFF", o.max_offsets as f64) as usize,
-            iters: g("GKH_IT", o.iters as f64) as usize,
-        }
-    }
-}
-
 /// The number of leading eigenvalues (sorted, non-negative) that reach `share` of their sum.
 fn rank_for(vals: &Array1<f64>, share: f64) -> usize {
     let tot: f64 = vals.iter().map(|v| v.max(0.0)).sum();
@@ -210,4 +195,89 @@ pub(crate) fn hankel_fill(
         }
     }
     Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    /// `d` values, each a fixed mix of two sinusoids of `period` frames (and its second
+    /// harmonic): exactly periodic, so its delay embedding has rank 4.
+    fn periodic(n: usize, d: usize, period: f64, phase: f64) -> Array2<f64> {
+        Array2::from_shape_fn((n, d), |(t, j)| {
+            let w = std::f64::consts::TAU * t as f64 / period + phase;
+            let j = j as f64;
+            (1.0 + 0.3 * j) * w.sin() + (0.5 - 0.2 * j) * w.cos() + 1.2 * (2.0 * w + j).sin()
+        })
+    }
+
+    fn remove(x: &Array2<f64>, gaps: &[(usize, usize)]) -> Array2<bool> {
+        let mut m = Array2::from_elem(x.dim(), false);
+        for &(a, len) in gaps {
+            m.slice_mut(s![a..a + len, ..]).fill(true);
+        }
+        m
+    }
+
+    fn rmse(z: &Array2<f64>, x: &Array2<f64>, m: &Array2<bool>) -> f64 {
+        let (mut s, mut c) = (0.0, 0usize);
+        for ((t, j), &v) in m.indexed_iter() {
+            if v {
+                s += (z[[t, j]] - x[[t, j]]).powi(2);
+                c += 1;
+            }
+        }
+        (s / c.max(1) as f64).sqrt()
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig { cases: 12, rng_seed: proptest::test_runner::RngSeed::Fixed(5), ..ProptestConfig::default() })]
+        /// On an exactly periodic take the whole-frame gaps are filled (nearly) exactly, from
+        /// the linear interpolation's start, and the observed values come back as they are.
+        #[test]
+        fn a_periodic_take_is_filled_exactly_and_observed_values_are_kept(
+            period in 25.0f64..60.0,
+            phase in 0.0f64..6.0,
+            a in 40usize..120,
+            len in 5usize..30,
+        ) {
+            let x = periodic(300, 6, period, phase);
+            let m = remove(&x, &[(a, len), (a + 100, len)]);
+            let mut g = x.clone();
+            for ((t, j), v) in g.indexed_iter_mut() {
+                if m[[t, j]] {
+                    *v = f64::NAN;
+                }
+            }
+            let lin = frames::interpolate(g.view(), &m, &[0.0; 6]);
+            let o = HankelOptions { variance: 0.9, ..Default::default() };
+            let z = hankel_fill(g.view(), &m, &lin, 4, &o).unwrap();
+            let (e, e0) = (rmse(&z, &x, &m), rmse(&lin, &x, &m));
+            prop_assert!(e <= 0.02 * e0 + 1e-9, "hankel {e} vs linear {e0}");
+            for ((t, j), &v) in g.indexed_iter() {
+                if !m[[t, j]] {
+                    prop_assert_eq!(z[[t, j]], v);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn values_outside_whole_frame_gaps_keep_the_initial_fill() {
+        let x = periodic(200, 6, 30.0, 0.3);
+        let mut m = remove(&x, &[(60, 12)]);
+        for t in 120..130 {
+            m[[t, 2]] = true; // one value missing: not a whole frame
+        }
+        let mut init = x.clone();
+        for t in 120..130 {
+            init[[t, 2]] = 7.0;
+        }
+        let z = hankel_fill(x.view(), &m, &init, 4, &HankelOptions::default()).unwrap();
+        for t in 120..130 {
+            assert_eq!(z[[t, 2]], 7.0);
+        }
+        assert!(rmse(&z, &x, &remove(&x, &[(60, 12)])) < 0.05);
+    }
 }

@@ -682,7 +682,11 @@ fn candidates<F: RowFill + ?Sized>(
             Candidate::Hankel | Candidate::HankelLow if !any_whole => continue,
             Candidate::Hankel | Candidate::HankelLow => {
                 // the two ranks: the CV finds which one (or which mix) fits the take
-                let variance = if *cand == Candidate::Hankel { 0.999 } else { 0.9 };
+                let variance = if *cand == Candidate::Hankel {
+                    0.999
+                } else {
+                    0.9
+                };
                 let o = HankelOptions {
                     variance,
                     ..HankelOptions::default()
@@ -1273,6 +1277,64 @@ mod tests {
             if !v.is_nan() {
                 assert_eq!(chosen.completed.poses[[t, j]], *v);
             }
+        }
+    }
+
+    /// 6 joints of a quasi-periodic motion: a cycle of about 40 frames whose period drifts
+    /// slowly, its second harmonic, and a small fixed noise (a seeded generator).
+    fn cyclic(n: usize) -> Array2<f64> {
+        let mut state: u64 = 11;
+        let mut noise = move || {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (state >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+        };
+        let mut phase = 0.0;
+        let mut out = Array2::zeros((n, 18));
+        for t in 0..n {
+            phase += std::f64::consts::TAU / (40.0 + 3.0 * (t as f64 / 150.0).sin());
+            for j in 0..18 {
+                let g = j as f64;
+                out[[t, j]] = (1.0 + 0.1 * g) * (phase + 0.3 * g).sin()
+                    + 0.5 * (2.0 * phase + g).cos()
+                    + 0.01 * noise();
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn whole_frame_gaps_in_a_cyclic_take_are_filled_from_its_dynamics() {
+        // whole frames missing: the spline only bridges the gap's ends, the take's PCA and the
+        // model see no value of the frame; the delay-embedded fill follows the cycle
+        let x = cyclic(480);
+        let m = kpca(&x);
+        let fill = KernelFill::kpca(&m, None, 1.0, 100, 1e-6).unwrap();
+        let mut g = x.clone();
+        for a in [100, 230, 360] {
+            for t in a..a + 20 {
+                g.row_mut(t).fill(f64::NAN);
+            }
+        }
+        let opts = CompleteOptions::default();
+        let chosen = complete_chosen(&fill, g.view(), &opts, &ChooseOptions::default()).unwrap();
+        let mask = g.mapv(|v| v.is_nan());
+        let lin = frames::interpolate(g.view(), &mask, &[0.0; 18]);
+        let sp = spline(g.view(), &mask, &lin);
+        let (ec, es) = (err(&chosen.completed.poses, &x, &g), err(&sp, &x, &g));
+        assert!(ec <= 0.25 * es, "chosen {ec} vs spline {es}");
+        let h = Candidate::ALL
+            .iter()
+            .position(|&c| c == Candidate::Hankel)
+            .unwrap();
+        let hl = Candidate::ALL
+            .iter()
+            .position(|&c| c == Candidate::HankelLow)
+            .unwrap();
+        for c in &chosen.choices {
+            assert!(c.whole);
+            assert!(c.weights[h] + c.weights[hl] > 0.5, "{:?}", c.weights);
         }
     }
 

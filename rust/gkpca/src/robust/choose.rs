@@ -4,7 +4,9 @@
 //! other fills ([`Candidate`]): cubic-spline and linear interpolation along frames, the
 //! iterative PCA fill from the take's own principal components (Gløersen & Federolf 2016
 //! style) and the same with the model's training poses stacked under the take (both joined to
-//! the motion at the gap's ends like the model's fill). For every gap (a joint — a group of
+//! the motion at the gap's ends like the model's fill), the take's most similar stretch, and
+//! for whole-frame gaps the delay-embedded (singular-spectrum) fill from the take's dynamics
+//! at two ranks ([`Candidate::Hankel`], [`Candidate::HankelLow`]). For every gap (a joint — a group of
 //! values — over a run of frames, or a run of whole frames) it hides observed runs of the same
 //! joint and length elsewhere in the take (deterministic positions spread over the take, each
 //! with `context` observed frames on both sides), fills them with every candidate and keeps

@@ -106,10 +106,11 @@ pub(crate) fn hankel_fill(
     let v = vecs.slice(s![.., ..r]).to_owned();
     let mut sc = (&out - &mu).dot(&v); // n × r; whole-frame gaps start from the spline's
     // the embedding: offsets -h..=h with a stride
-    let h = ((o.span * longest as f64).ceil() as usize).clamp(1, (n.saturating_sub(1)) / 2);
-    if h == 0 {
+    let h_max = n.saturating_sub(1) / 2;
+    if h_max == 0 {
         return Ok(out);
     }
+    let h = ((o.span * longest as f64).ceil() as usize).clamp(1, h_max);
     let stride = (2 * h).div_ceil(o.max_offsets.max(2) - 1).max(1);
     let mut offs: Vec<isize> = (0..=h)
         .step_by(stride)

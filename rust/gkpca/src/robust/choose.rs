@@ -630,6 +630,13 @@ fn candidates<F: RowFill + ?Sized>(
     let (fill, x, opts, copts) = (sh.fill, sh.x, sh.opts, sh.copts);
     let (train, frame_mean, allowed, group) = (sh.train, sh.frame_mean, sh.allowed, sh.group);
     let any_whole = mask.rows().into_iter().any(|r| r.iter().all(|&m| m));
+    let is_hankel = |c: &Candidate| matches!(c, Candidate::Hankel | Candidate::HankelLow);
+    // the Hankel fills only act on whole-frame gaps: without one they are left out, unless
+    // nothing else is allowed (then they are the spline, as for any other gap)
+    let others = Candidate::ALL
+        .iter()
+        .zip(allowed)
+        .any(|(c, &a)| a && !is_hankel(c));
     let lin = frames::interpolate(x, mask, frame_mean);
     let mut out: Vec<Option<Array2<f64>>> = vec![None; Candidate::ALL.len()];
     for (c, cand) in Candidate::ALL.iter().enumerate() {
@@ -681,7 +688,8 @@ fn candidates<F: RowFill + ?Sized>(
                 None => continue,
             },
             Candidate::Segment => segment(x, mask, group, opts.margin, &lin),
-            Candidate::Hankel | Candidate::HankelLow if !any_whole => continue,
+            Candidate::Hankel | Candidate::HankelLow if !any_whole && others => continue,
+            Candidate::Hankel | Candidate::HankelLow if !any_whole => spline(x, mask, &lin),
             Candidate::Hankel | Candidate::HankelLow => {
                 // the two ranks: the CV finds which one (or which mix) fits the take
                 let variance = if *cand == Candidate::Hankel {
@@ -1337,6 +1345,32 @@ mod tests {
         for c in &chosen.choices {
             assert!(c.whole);
             assert!(c.weights[h] + c.weights[hl] > 0.5, "{:?}", c.weights);
+        }
+    }
+
+    #[test]
+    fn the_hankel_fill_alone_on_gaps_of_one_joint_is_the_spline() {
+        // no whole frame missing: the Hankel candidates have nothing of their own to fill;
+        // allowed alone they fill as the spline (no panic on an empty choice)
+        let x = take(300, 0.2);
+        let m = kpca(&x);
+        let fill = KernelFill::kpca(&m, None, 1.0, 100, 1e-6).unwrap();
+        let g = gappy(&x, &[(2, 80, 12), (1, 200, 12)]);
+        let mask = g.mapv(|v| v.is_nan());
+        let lin = frames::interpolate(g.view(), &mask, &[0.0; 12]);
+        let sp = spline(g.view(), &mask, &lin);
+        for only in [Candidate::Hankel, Candidate::HankelLow] {
+            let copts = ChooseOptions {
+                candidates: Some(vec![only]),
+                ..Default::default()
+            };
+            let out =
+                complete_chosen(&fill, g.view(), &CompleteOptions::default(), &copts).unwrap();
+            for ((t, j), &mm) in mask.indexed_iter() {
+                if mm {
+                    assert!((out.completed.poses[[t, j]] - sp[[t, j]]).abs() < 1e-12);
+                }
+            }
         }
     }
 

@@ -39,7 +39,7 @@ impl Default for HankelOptions {
     fn default() -> Self {
         HankelOptions {
             pose_variance: 0.999,
-            max_scores: 12,
+            max_scores: 20,
             variance: 0.999,
             span: 1.0,
             max_offsets: 9,

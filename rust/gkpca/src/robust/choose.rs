@@ -4,7 +4,9 @@
 //! other fills ([`Candidate`]): cubic-spline and linear interpolation along frames, the
 //! iterative PCA fill from the take's own principal components (Gløersen & Federolf 2016
 //! style) and the same with the model's training poses stacked under the take (both joined to
-//! the motion at the gap's ends like the model's fill). For every gap (a joint — a group of
+//! the motion at the gap's ends like the model's fill), the take's most similar stretch, and
+//! for whole-frame gaps the delay-embedded (singular-spectrum) fill from the take's dynamics
+//! at two ranks ([`Candidate::Hankel`], [`Candidate::HankelLow`]). For every gap (a joint — a group of
 //! values — over a run of frames, or a run of whole frames) it hides observed runs of the same
 //! joint and length elsewhere in the take (deterministic positions spread over the take, each
 //! with `context` observed frames on both sides), fills them with every candidate and keeps
@@ -35,6 +37,7 @@
 
 use ndarray::{Array1, Array2, ArrayView2, Axis};
 
+use super::hankel::{HankelOptions, hankel_fill};
 use super::{CompleteOptions, Completed, RowFill, complete, frames};
 use crate::eigen::{EigenSolver, top_eigenpairs};
 use crate::error::{Result, invalid};
@@ -62,6 +65,13 @@ pub enum Candidate {
     /// The take's own most similar stretch (a repeated movement: the nearest segment of the
     /// take, in the gap's context and the other joints, not overlapping it), joined.
     Segment,
+    /// Whole-frame gaps: the delay-embedded (singular-spectrum) fill from the take's own
+    /// dynamics ([`super::hankel`], components keeping 99.9% of the embedded variance),
+    /// joined; other gaps as the spline.
+    Hankel,
+    /// As [`Candidate::Hankel`] with few components (90% of the embedded variance: the
+    /// dominant cycle alone).
+    HankelLow,
 }
 
 impl Candidate {
@@ -93,16 +103,19 @@ impl Candidate {
     }
 
     /// Every candidate, in the order of [`GapChoice::weights`].
-    pub const ALL: [Candidate; 6] = [
+    pub const ALL: [Candidate; 8] = [
         Candidate::Model,
         Candidate::Spline,
         Candidate::Linear,
         Candidate::TakePca,
         Candidate::TrainPca,
         Candidate::Segment,
+        Candidate::Hankel,
+        Candidate::HankelLow,
     ];
 
-    /// A short name (`model`, `spline`, `linear`, `take_pca`, `train_pca`, `segment`).
+    /// A short name (`model`, `spline`, `linear`, `take_pca`, `train_pca`, `segment`,
+    /// `hankel`, `hankel_low`).
     pub fn name(self) -> &'static str {
         match self {
             Candidate::Model => "model",
@@ -111,6 +124,8 @@ impl Candidate {
             Candidate::TakePca => "take_pca",
             Candidate::TrainPca => "train_pca",
             Candidate::Segment => "segment",
+            Candidate::Hankel => "hankel",
+            Candidate::HankelLow => "hankel_low",
         }
     }
 }
@@ -224,7 +239,8 @@ impl GapChoice {
     /// # Example
     /// ```
     /// let g = gkpca::robust::GapChoice { cols: (0, 3), frames: (5, 9), whole: false,
-    ///     weights: vec![0.0, 1.0, 0.0, 0.0, 0.0, 0.0], n_hidden: 6, cv_rmse: vec![f64::NAN; 6],
+    ///     weights: vec![0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0], n_hidden: 6,
+    ///     cv_rmse: vec![f64::NAN; 8],
     ///     chosen_rmse: f64::NAN };
     /// assert_eq!(g.method(), "spline");
     /// ```
@@ -592,21 +608,35 @@ fn joined(
     out
 }
 
-/// Every allowed candidate's fill of `x` with `mask` missing (`model`: the model's fill if
-/// already computed). Not allowed candidates are `None`.
-#[allow(clippy::too_many_arguments)]
+/// What every call of [`candidates`] on one take shares.
+struct Shared<'a, F: RowFill + ?Sized> {
+    fill: &'a F,
+    x: ArrayView2<'a, f64>,
+    opts: &'a CompleteOptions,
+    copts: &'a ChooseOptions,
+    train: Option<&'a Array2<f64>>,
+    frame_mean: &'a [f64],
+    allowed: &'a [bool],
+    group: usize,
+}
+
+/// Every allowed candidate's fill of the take with `mask` missing (`model`: the model's fill
+/// if already computed). Not allowed candidates are `None`.
 fn candidates<F: RowFill + ?Sized>(
-    fill: &F,
-    x: ArrayView2<'_, f64>,
+    sh: &Shared<'_, F>,
     mask: &Array2<bool>,
     model: Option<Array2<f64>>,
-    opts: &CompleteOptions,
-    copts: &ChooseOptions,
-    train: Option<&Array2<f64>>,
-    frame_mean: &[f64],
-    allowed: &[bool],
-    group: usize,
 ) -> Result<Vec<Option<Array2<f64>>>> {
+    let (fill, x, opts, copts) = (sh.fill, sh.x, sh.opts, sh.copts);
+    let (train, frame_mean, allowed, group) = (sh.train, sh.frame_mean, sh.allowed, sh.group);
+    let any_whole = mask.rows().into_iter().any(|r| r.iter().all(|&m| m));
+    let is_hankel = |c: &Candidate| matches!(c, Candidate::Hankel | Candidate::HankelLow);
+    // the Hankel fills only act on whole-frame gaps: without one they are left out, unless
+    // nothing else is allowed (then they are the spline, as for any other gap)
+    let others = Candidate::ALL
+        .iter()
+        .zip(allowed)
+        .any(|(c, &a)| a && !is_hankel(c));
     let lin = frames::interpolate(x, mask, frame_mean);
     let mut out: Vec<Option<Array2<f64>>> = vec![None; Candidate::ALL.len()];
     for (c, cand) in Candidate::ALL.iter().enumerate() {
@@ -658,6 +688,21 @@ fn candidates<F: RowFill + ?Sized>(
                 None => continue,
             },
             Candidate::Segment => segment(x, mask, group, opts.margin, &lin),
+            Candidate::Hankel | Candidate::HankelLow if !any_whole && others => continue,
+            Candidate::Hankel | Candidate::HankelLow if !any_whole => spline(x, mask, &lin),
+            Candidate::Hankel | Candidate::HankelLow => {
+                // the two ranks: the CV finds which one (or which mix) fits the take
+                let variance = if *cand == Candidate::Hankel {
+                    0.999
+                } else {
+                    0.9
+                };
+                let o = HankelOptions {
+                    variance,
+                    ..HankelOptions::default()
+                };
+                hankel_fill(x, mask, &spline(x, mask, &lin), opts.margin, &o)?
+            }
         });
     }
     Ok(out)
@@ -942,6 +987,16 @@ pub fn complete_chosen<F: RowFill + ?Sized>(
         })
         .collect();
     let nc = classes.len();
+    let shared = Shared {
+        fill,
+        x,
+        opts,
+        copts,
+        train: train.as_ref(),
+        frame_mean: &frame_mean,
+        allowed: &allowed,
+        group,
+    };
     let mut gram: Vec<Array2<f64>> = vec![Array2::zeros((c, c)); nc];
     let mut bty: Vec<Vec<f64>> = vec![vec![0.0; c]; nc];
     let mut yy: Vec<f64> = vec![0.0; nc];
@@ -972,18 +1027,7 @@ pub fn complete_chosen<F: RowFill + ?Sized>(
         if !any {
             continue;
         }
-        let cands = candidates(
-            fill,
-            x,
-            &mask,
-            None,
-            opts,
-            copts,
-            train.as_ref(),
-            &frame_mean,
-            &allowed,
-            group,
-        )?;
+        let cands = candidates(&shared, &mask, None)?;
         for (ki, &(whole, _, len, _)) in keys.iter().enumerate() {
             for (h, &(c0, s)) in hidden[ki].iter().enumerate() {
                 let cols = if whole { 0..d } else { c0..c0 + group };
@@ -1013,18 +1057,7 @@ pub fn complete_chosen<F: RowFill + ?Sized>(
         }
     }
     // the candidates on the take itself
-    let real = candidates(
-        fill,
-        x,
-        &unavail,
-        Some(base.poses.clone()),
-        opts,
-        copts,
-        train.as_ref(),
-        &frame_mean,
-        &allowed,
-        group,
-    )?;
+    let real = candidates(&shared, &unavail, Some(base.poses.clone()))?;
     let on: Vec<usize> = (0..c).filter(|&a| real[a].is_some()).collect();
     let mut weights_of: Vec<(Vec<f64>, Vec<f64>, f64)> = Vec::with_capacity(nc);
     for (ki, &(_, _, len, _)) in classes.iter().enumerate() {
@@ -1253,6 +1286,90 @@ mod tests {
         for ((t, j), v) in g.indexed_iter() {
             if !v.is_nan() {
                 assert_eq!(chosen.completed.poses[[t, j]], *v);
+            }
+        }
+    }
+
+    /// 6 joints of a quasi-periodic motion: a cycle of about 40 frames whose period drifts
+    /// slowly, its second harmonic, and a small fixed noise (a seeded generator).
+    fn cyclic(n: usize) -> Array2<f64> {
+        let mut state: u64 = 11;
+        let mut noise = move || {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (state >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+        };
+        let mut phase = 0.0;
+        let mut out = Array2::zeros((n, 18));
+        for t in 0..n {
+            phase += std::f64::consts::TAU / (40.0 + 3.0 * (t as f64 / 150.0).sin());
+            for j in 0..18 {
+                let g = j as f64;
+                out[[t, j]] = (1.0 + 0.1 * g) * (phase + 0.3 * g).sin()
+                    + 0.5 * (2.0 * phase + g).cos()
+                    + 0.01 * noise();
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn whole_frame_gaps_in_a_cyclic_take_are_filled_from_its_dynamics() {
+        // whole frames missing: the spline only bridges the gap's ends, the take's PCA and the
+        // model see no value of the frame; the delay-embedded fill follows the cycle
+        let x = cyclic(480);
+        let m = kpca(&x);
+        let fill = KernelFill::kpca(&m, None, 1.0, 100, 1e-6).unwrap();
+        let mut g = x.clone();
+        for a in [100, 230, 360] {
+            for t in a..a + 20 {
+                g.row_mut(t).fill(f64::NAN);
+            }
+        }
+        let opts = CompleteOptions::default();
+        let chosen = complete_chosen(&fill, g.view(), &opts, &ChooseOptions::default()).unwrap();
+        let mask = g.mapv(|v| v.is_nan());
+        let lin = frames::interpolate(g.view(), &mask, &[0.0; 18]);
+        let sp = spline(g.view(), &mask, &lin);
+        let (ec, es) = (err(&chosen.completed.poses, &x, &g), err(&sp, &x, &g));
+        assert!(ec <= 0.25 * es, "chosen {ec} vs spline {es}");
+        let h = Candidate::ALL
+            .iter()
+            .position(|&c| c == Candidate::Hankel)
+            .unwrap();
+        let hl = Candidate::ALL
+            .iter()
+            .position(|&c| c == Candidate::HankelLow)
+            .unwrap();
+        for c in &chosen.choices {
+            assert!(c.whole);
+            assert!(c.weights[h] + c.weights[hl] > 0.5, "{:?}", c.weights);
+        }
+    }
+
+    #[test]
+    fn the_hankel_fill_alone_on_gaps_of_one_joint_is_the_spline() {
+        // no whole frame missing: the Hankel candidates have nothing of their own to fill;
+        // allowed alone they fill as the spline (no panic on an empty choice)
+        let x = take(300, 0.2);
+        let m = kpca(&x);
+        let fill = KernelFill::kpca(&m, None, 1.0, 100, 1e-6).unwrap();
+        let g = gappy(&x, &[(2, 80, 12), (1, 200, 12)]);
+        let mask = g.mapv(|v| v.is_nan());
+        let lin = frames::interpolate(g.view(), &mask, &[0.0; 12]);
+        let sp = spline(g.view(), &mask, &lin);
+        for only in [Candidate::Hankel, Candidate::HankelLow] {
+            let copts = ChooseOptions {
+                candidates: Some(vec![only]),
+                ..Default::default()
+            };
+            let out =
+                complete_chosen(&fill, g.view(), &CompleteOptions::default(), &copts).unwrap();
+            for ((t, j), &mm) in mask.indexed_iter() {
+                if mm {
+                    assert!((out.completed.poses[[t, j]] - sp[[t, j]]).abs() < 1e-12);
+                }
             }
         }
     }

@@ -590,24 +590,6 @@ fn segment(
     out
 }
 
-/// `x` with the model-type estimate `z` on the masked values, joined at the gaps' ends.
-fn joined(
-    x: ArrayView2<'_, f64>,
-    z: &Array2<f64>,
-    mask: &Array2<bool>,
-    margin: usize,
-) -> Array2<f64> {
-    let est = frames::dilate(mask, margin.max(1));
-    let j = frames::join_offsets(x, z, mask, &est);
-    let mut out = x.to_owned();
-    for ((t, c), v) in out.indexed_iter_mut() {
-        if mask[[t, c]] {
-            *v = j[[t, c]];
-        }
-    }
-    out
-}
-
 /// What every call of [`candidates`] on one take shares.
 struct Shared<'a, F: RowFill + ?Sized> {
     fill: &'a F,
@@ -671,7 +653,7 @@ fn candidates<F: RowFill + ?Sized>(
                     copts.pca_iter,
                     opts.margin.max(1),
                 )?;
-                joined(x, &r, mask, opts.margin)
+                frames::joined(x, &r, mask, opts.margin)
             }
             Candidate::TrainPca => match train {
                 Some(e) => {
@@ -683,7 +665,7 @@ fn candidates<F: RowFill + ?Sized>(
                         copts.pca_iter,
                         opts.margin.max(1),
                     )?;
-                    joined(x, &r, mask, opts.margin)
+                    frames::joined(x, &r, mask, opts.margin)
                 }
                 None => continue,
             },

@@ -191,6 +191,25 @@ pub(crate) fn join_offsets(
     out
 }
 
+/// `x` with the estimate `z` on the masked values, joined at the gaps' ends
+/// ([`join_offsets`] over `margin` observed frames on each side, at least 1).
+pub(crate) fn joined(
+    x: ArrayView2<'_, f64>,
+    z: &Array2<f64>,
+    mask: &Array2<bool>,
+    margin: usize,
+) -> Array2<f64> {
+    let est = dilate(mask, margin.max(1));
+    let j = join_offsets(x, z, mask, &est);
+    let mut out = x.to_owned();
+    for ((t, c), v) in out.indexed_iter_mut() {
+        if mask[[t, c]] {
+            *v = j[[t, c]];
+        }
+    }
+    out
+}
+
 /// The median of `|e| / sqrt(Σ σ²)` for Gaussian noise `e` on a joint of 3 values
 /// (`sqrt(median χ²₃ / 3)`).
 pub(crate) const MEDIAN_RADIUS: f64 = 0.888;

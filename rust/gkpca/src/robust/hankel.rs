@@ -187,15 +187,7 @@ pub(crate) fn hankel_fill(
     // back to the frames, joined to the motion at the gaps' ends
     let recon = sc.dot(&v.t()) + &mu;
     let wmask = Array2::from_shape_fn((n, d), |(t, _)| whole[t]);
-    let est = frames::dilate(&wmask, margin.max(1));
-    let base = out.clone();
-    let joined = frames::join_offsets(base.view(), &recon, &wmask, &est);
-    for &t in &missing {
-        for j in 0..d {
-            out[[t, j]] = joined[[t, j]];
-        }
-    }
-    Ok(out)
+    Ok(frames::joined(out.view(), &recon, &wmask, margin))
 }
 
 #[cfg(test)]

@@ -106,3 +106,20 @@ def test_unknown_candidate_names_the_problem(setup):
     Y = _gaps(X, [(_joint(X, 1), 50, 5)])
     with _missing.fill_choice(("cubic",)), pytest.raises(gkpca.InputError, match="cubic"):
         est.denoise(Y)
+
+
+def test_each_candidate_forced_alone_carries_the_weight_at_its_index(setup):
+    # the names come from the engine (`_core.fill_candidates`), in the order of the weights
+    from gkpca import _core
+
+    est, X = setup["est"], setup["noisy"]
+    Y = _gaps(X, [(_joint(X, 4), 60, 30)])
+    names = _core.fill_candidates()
+    assert "spline" in names and len(set(names)) == len(names)
+    lam = _missing._kernel_lambda(est)
+    # (the Hankel fills need whole frames missing; alone on one joint they are the spline)
+    for name in (n for n in names if not n.startswith("hankel")):
+        _, info = _missing.complete(est._model, Y, lam=lam, choose=(name,))
+        (f,) = info.fill_methods
+        assert f.method == name and len(f.weights) == len(names)
+        assert f.weights[names.index(name)] == pytest.approx(1.0), (name, f.weights)

@@ -43,6 +43,7 @@ __all__ = [
     "stack_windows",
     "window_counts",
     "denoise_windowed",
+    "fill_candidates",
     "fill_gaps",
     "interpolate_gaps",
     "detect_outliers",
@@ -516,6 +517,7 @@ def detect_outliers(
     group: int | None = None,
     n_jobs: int | None = None,
 ) -> tuple[NDArray[np.bool_], _F64, int]: ...
+def fill_candidates() -> list[str]: ...
 def interpolate_gaps(x: _F64, n_jobs: int | None = None) -> _F64: ...
 
 # ---- model files (rust/gkpca-python/src/model_file.rs) --------------------------------------

@@ -88,7 +88,8 @@ class GapFill:
         dynamics, with many or few components), or
         ``mix`` (a convex combination, see ``weights``).
     weights : tuple of float
-        Weight of each candidate in the order above (non-negative, summing to 1).
+        Weight of each candidate in the engine's order, ``_core.fill_candidates()``
+        (non-negative, summing to 1).
     n_hidden : int
         Observed runs of the same joint and length hidden to choose (0: the fallback).
     hidden_rmse : float
@@ -109,7 +110,7 @@ class GapFill:
     @property
     def spline_hidden_rmse(self) -> float:
         """RMSE of the spline alone on the hidden runs."""
-        return self.candidate_rmse[1]
+        return self.candidate_rmse[_core.fill_candidates().index("spline")]
 
 
 def fill_counts(fills: Any) -> dict[str, int]:

@@ -40,6 +40,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from .. import _core
 from .. import noise as gnoise
 from .._fsutil import write_atomic
 from .._missing import fill_choice, fill_counts
@@ -59,16 +60,7 @@ ROBUST = "MotionDenoiser robust (gkpca)"
 KPCA_ROBUST = "KPCA robust (gkpca)"
 #: The engine's fill candidates (``gkpca::robust::Candidate``); each alone is a row, and the
 #: best of them per cell (chosen with the clean take: an oracle) bounds the choice.
-FILL_CANDIDATES = (
-    "model",
-    "spline",
-    "linear",
-    "take_pca",
-    "train_pca",
-    "segment",
-    "hankel",
-    "hankel_low",
-)
+FILL_CANDIDATES = tuple(_core.fill_candidates())
 CANDIDATE_ROWS = tuple(f"MotionDenoiser fill: {c} only" for c in FILL_CANDIDATES)
 GAP_METHODS = (
     "linear interpolation",

@@ -172,8 +172,16 @@ fn interpolate_gaps<'py>(
     Ok(compute(py, n_jobs, || robust::interpolate(x.view()))?.into_pyarray(py))
 }
 
+/// The names of the gap-fill candidates, in the engine's order (`Candidate::ALL`: the order
+/// of a choice's weights and candidate errors).
+#[pyfunction]
+fn fill_candidates() -> Vec<&'static str> {
+    robust::Candidate::ALL.iter().map(|c| c.name()).collect()
+}
+
 pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(fill_gaps, m)?)?;
+    m.add_function(wrap_pyfunction!(fill_candidates, m)?)?;
     m.add_function(wrap_pyfunction!(interpolate_gaps, m)?)?;
     Ok(())
 }

@@ -84,8 +84,8 @@ class GapFill:
         ``model`` (the masked-kernel fill), ``spline``, ``linear``, ``take_pca`` (PCA from the
         take's own components), ``train_pca`` (from the take's and the training poses'),
         ``segment`` (the take's most similar stretch), ``hankel`` and ``hankel_low``
-        (whole-frame gaps: the delay-embedded, singular-spectrum fill from the take's
-        dynamics, with many or few components), or
+        (the delay-embedded, singular-spectrum fill from the take's dynamics, with many or
+        few components), or
         ``mix`` (a convex combination, see ``weights``).
     weights : tuple of float
         Weight of each candidate in the engine's order, ``_core.fill_candidates()``

@@ -5,8 +5,8 @@
 //! iterative PCA fill from the take's own principal components (Gløersen & Federolf 2016
 //! style) and the same with the model's training poses stacked under the take (both joined to
 //! the motion at the gap's ends like the model's fill), the take's most similar stretch, and
-//! for whole-frame gaps the delay-embedded (singular-spectrum) fill from the take's dynamics
-//! at two ranks ([`Candidate::Hankel`], [`Candidate::HankelLow`]). For every gap (a joint — a group of
+//! the delay-embedded (singular-spectrum) fill from the take's dynamics at two ranks
+//! ([`Candidate::Hankel`], [`Candidate::HankelLow`]). For every gap (a joint — a group of
 //! values — over a run of frames, or a run of whole frames) it hides observed runs of the same
 //! joint and length elsewhere in the take (deterministic positions spread over the take, each
 //! with `context` observed frames on both sides), fills them with every candidate and keeps
@@ -65,9 +65,10 @@ pub enum Candidate {
     /// The take's own most similar stretch (a repeated movement: the nearest segment of the
     /// take, in the gap's context and the other joints, not overlapping it), joined.
     Segment,
-    /// Whole-frame gaps: the delay-embedded (singular-spectrum) fill from the take's own
-    /// dynamics ([`super::hankel`], components keeping 99.9% of the embedded variance),
-    /// joined; other gaps as the spline.
+    /// The delay-embedded (singular-spectrum) fill from the take's own dynamics
+    /// ([`super::hankel`], components keeping 99.9% of the embedded variance), joined: whole
+    /// frames from the neighbouring frames' scores, partly observed frames also from their
+    /// observed values.
     Hankel,
     /// As [`Candidate::Hankel`] with few components (90% of the embedded variance: the
     /// dominant cycle alone).
@@ -611,14 +612,6 @@ fn candidates<F: RowFill + ?Sized>(
 ) -> Result<Vec<Option<Array2<f64>>>> {
     let (fill, x, opts, copts) = (sh.fill, sh.x, sh.opts, sh.copts);
     let (train, frame_mean, allowed, group) = (sh.train, sh.frame_mean, sh.allowed, sh.group);
-    let any_whole = mask.rows().into_iter().any(|r| r.iter().all(|&m| m));
-    let is_hankel = |c: &Candidate| matches!(c, Candidate::Hankel | Candidate::HankelLow);
-    // the Hankel fills only act on whole-frame gaps: without one they are left out, unless
-    // nothing else is allowed (then they are the spline, as for any other gap)
-    let others = Candidate::ALL
-        .iter()
-        .zip(allowed)
-        .any(|(c, &a)| a && !is_hankel(c));
     let lin = frames::interpolate(x, mask, frame_mean);
     let mut out: Vec<Option<Array2<f64>>> = vec![None; Candidate::ALL.len()];
     for (c, cand) in Candidate::ALL.iter().enumerate() {
@@ -670,8 +663,6 @@ fn candidates<F: RowFill + ?Sized>(
                 None => continue,
             },
             Candidate::Segment => segment(x, mask, group, opts.margin, &lin),
-            Candidate::Hankel | Candidate::HankelLow if !any_whole && others => continue,
-            Candidate::Hankel | Candidate::HankelLow if !any_whole => spline(x, mask, &lin),
             Candidate::Hankel | Candidate::HankelLow => {
                 // the two ranks: the CV finds which one (or which mix) fits the take
                 let variance = if *cand == Candidate::Hankel {
@@ -1331,15 +1322,16 @@ mod tests {
     }
 
     #[test]
-    fn the_hankel_fill_alone_on_gaps_of_one_joint_is_the_spline() {
-        // no whole frame missing: the Hankel candidates have nothing of their own to fill;
-        // allowed alone they fill as the spline (no panic on an empty choice)
-        let x = take(300, 0.2);
+    fn the_hankel_fill_alone_fills_long_gaps_of_one_joint_from_the_cycle() {
+        // gaps of one joint over more than a cycle: the spline only bridges the ends, the
+        // delay-embedded fill (allowed alone, with its basis refitted to the partly observed
+        // frames) follows the cycle, from the other joints and the other cycles
+        let x = cyclic(480);
         let m = kpca(&x);
         let fill = KernelFill::kpca(&m, None, 1.0, 100, 1e-6).unwrap();
-        let g = gappy(&x, &[(2, 80, 12), (1, 200, 12)]);
+        let g = gappy(&x, &[(2, 90, 50), (4, 300, 50)]);
         let mask = g.mapv(|v| v.is_nan());
-        let lin = frames::interpolate(g.view(), &mask, &[0.0; 12]);
+        let lin = frames::interpolate(g.view(), &mask, &[0.0; 18]);
         let sp = spline(g.view(), &mask, &lin);
         for only in [Candidate::Hankel, Candidate::HankelLow] {
             let copts = ChooseOptions {
@@ -1348,9 +1340,11 @@ mod tests {
             };
             let out =
                 complete_chosen(&fill, g.view(), &CompleteOptions::default(), &copts).unwrap();
-            for ((t, j), &mm) in mask.indexed_iter() {
-                if mm {
-                    assert!((out.completed.poses[[t, j]] - sp[[t, j]]).abs() < 1e-12);
+            let (eh, es) = (err(&out.completed.poses, &x, &g), err(&sp, &x, &g));
+            assert!(eh <= 0.2 * es, "{only:?} {eh} vs spline {es}");
+            for ((t, j), &v) in g.indexed_iter() {
+                if !v.is_nan() {
+                    assert_eq!(out.completed.poses[[t, j]], v);
                 }
             }
         }

@@ -1,15 +1,24 @@
-//! Delay-embedded (singular-spectrum) fill of whole-frame gaps (Kondrashov & Ghil 2006 style).
+//! Delay-embedded (singular-spectrum) fill of gaps (Kondrashov & Ghil 2006 style).
 //!
 //! A run of whole frames has nothing observed in the frame itself, so the fills that work per
 //! frame (the take's PCA, the model) only see the motion at the gap's ends. The motion's
-//! dynamics do: [`hankel_fill`] reduces the frames to their principal scores (from the frames
-//! with nothing missing), stacks every frame with its neighbours at offsets spanning about
-//! twice the longest whole-frame gap (a delay or Hankel embedding; subsampled offsets so a row
-//! stays a few hundred values), and fills the missing scores by iterative low-rank
-//! reconstruction of the embedded rows, averaging each missing frame's estimates over every
-//! row that holds it. A quasi-periodic motion (walking) repeats its trajectory, which a few
-//! components of the embedding span, so the gap is filled from the shape of the other
-//! cycles, bent to meet the motion on both sides.
+//! dynamics do: [`hankel_fill`] reduces the frames to their principal scores, stacks every
+//! frame with its neighbours at offsets spanning about twice the longest whole-frame gap (a
+//! delay or Hankel embedding; subsampled offsets so a row stays a few hundred values), and
+//! fills the missing scores by iterative low-rank reconstruction of the embedded rows,
+//! averaging each missing frame's estimates over every row that holds it. A quasi-periodic
+//! motion (walking) repeats its trajectory, which a few components of the embedding span, so
+//! the gap is filled from the shape of the other cycles, bent to meet the motion on both
+//! sides.
+//!
+//! Frames with only some values missing (one joint occluded) are filled the same way, with
+//! their observed values kept at each iteration: their scores come from the frame with its
+//! current fill, and the pose basis is refitted to every frame at each iteration (the frames
+//! with nothing missing may be few when long gaps of several joints overlap). Their window
+//! only needs to reach a quarter of the longest such run: the other joints are observed in
+//! the gap, and the embedding adds how the motion moves around each frame. This is an
+//! iterative PCA gap fill (Gløersen & Federolf 2016 style) with the delay embedding as its
+//! model of the motion.
 
 use ndarray::{Array1, Array2, ArrayView2, Axis, s};
 
@@ -26,9 +35,15 @@ pub(crate) struct HankelOptions {
     pub max_scores: usize,
     /// Share of the variance of the embedded rows the reconstruction keeps.
     pub variance: f64,
-    /// Half-width of the embedding window over the longest gap (offsets `-h..=h`,
+    /// Half-width of the embedding window over the longest whole-frame gap (offsets `-h..=h`,
     /// `h = ceil(span × len)`).
     pub span: f64,
+    /// `Some(f)`: frames with some values missing are filled too (their missing values follow
+    /// the reconstruction, their observed ones stay), the half-width reaches at least
+    /// `f ×` the longest run of one missing value, and the pose basis is refitted to every
+    /// frame at each iteration (an EM-style PCA fill with the dynamics as its prior). `None`:
+    /// only whole frames are filled, from the basis of the complete frames.
+    pub partial_span: Option<f64>,
     /// Offsets in the embedding at most (the stride grows to keep to it).
     pub max_offsets: usize,
     /// Iterations at most.
@@ -42,10 +57,32 @@ impl Default for HankelOptions {
             max_scores: 20,
             variance: 0.999,
             span: 1.0,
+            partial_span: Some(0.25),
             max_offsets: 9,
             iters: 60,
         }
     }
+}
+
+/// The top `r` principal axes (or, `r = 0`, as many as keep `share` of the variance, at most
+/// `max`) of the rows `z`, with their mean.
+fn pose_basis(
+    z: &Array2<f64>,
+    r: usize,
+    share: f64,
+    max: usize,
+) -> Result<(Array1<f64>, Array2<f64>)> {
+    let mu = z.mean_axis(Axis(0)).expect("frames");
+    let cen = z - &mu;
+    let cov = cen.t().dot(&cen) / z.nrows() as f64;
+    let cov = (&cov + &cov.t()) * 0.5;
+    let (vals, vecs) = top_eigenpairs(cov.view(), z.ncols(), EigenSolver::Dense)?;
+    let r = if r == 0 {
+        rank_for(&vals, share).min(max).max(1)
+    } else {
+        r
+    };
+    Ok((mu, vecs.slice(s![.., ..r]).to_owned()))
 }
 
 /// The number of leading eigenvalues (sorted, non-negative) that reach `share` of their sum.
@@ -64,12 +101,13 @@ fn rank_for(vals: &Array1<f64>, share: f64) -> usize {
     vals.len()
 }
 
-/// The delay-embedded fill of the whole-frame gaps of `mask` in `x` (module documentation).
+/// The delay-embedded fill of the gaps of `mask` in `x` (module documentation): the
+/// whole-frame gaps, and with [`HankelOptions::partial_span`] the partly observed frames too.
 /// `init` holds a fill of every masked value (the spline): it starts the iteration, and
-/// masked values outside whole-frame gaps (and every value when there is no whole-frame gap or
-/// too few complete frames) are returned from it. Observed values are returned as in `x`.
-/// The fill of each whole-frame gap is joined to the motion at its ends (the offsets of the
-/// reconstruction on `margin` observed frames on both sides, ramped across the gap).
+/// masked values it does not fill (every value when there are too few frames to fill from)
+/// are returned from it. Observed values are returned as in `x`. The fill of each gap is
+/// joined to the motion at its ends (the offsets of the reconstruction on `margin` observed
+/// frames on both sides, ramped across the gap).
 pub(crate) fn hankel_fill(
     x: ArrayView2<'_, f64>,
     mask: &Array2<bool>,
@@ -84,33 +122,64 @@ pub(crate) fn hankel_fill(
             *v = x[[t, j]];
         }
     }
-    let whole: Vec<bool> = (0..n).map(|t| mask.row(t).iter().all(|&m| m)).collect();
-    let runs = frames::runs(whole.iter().copied());
-    let Some(longest) = runs.iter().map(|&(a, b)| b - a).max() else {
+    let full: Vec<bool> = (0..n).map(|t| mask.row(t).iter().all(|&m| m)).collect();
+    let longest_whole = frames::runs(full.iter().copied())
+        .iter()
+        .map(|&(a, b)| b - a)
+        .max();
+    // the longest run of one missing value outside whole frames (partial mode only)
+    let longest_part = o.partial_span.and_then(|_| {
+        (0..d)
+            .flat_map(|j| frames::runs((0..n).map(|t| mask[[t, j]] && !full[t])))
+            .map(|(a, b)| b - a)
+            .max()
+    });
+    let mut h = 0usize;
+    if let Some(len) = longest_whole {
+        h = h.max((o.span * len as f64).ceil() as usize);
+    }
+    if let (Some(len), Some(f)) = (longest_part, o.partial_span) {
+        h = h.max((f * len as f64).ceil() as usize);
+    }
+    // the frames the iteration fills, and whether the basis is refitted to them
+    let refit = longest_part.is_some();
+    let target: Vec<bool> = (0..n)
+        .map(|t| full[t] || (refit && mask.row(t).iter().any(|&m| m)))
+        .collect();
+    let h_max = n.saturating_sub(1) / 2;
+    if h == 0 || h_max == 0 || d == 0 {
         return Ok(out);
-    };
+    }
+    let h = h.clamp(1, h_max);
+    // the principal scores of the frames: the basis from the complete frames, or refitted
+    // to every frame at each iteration (of the rank the complete frames need, when there are
+    // enough of them: the starting fill's own variance would add axes that keep it)
     let complete: Vec<usize> = (0..n)
         .filter(|&t| !mask.row(t).iter().any(|&m| m))
         .collect();
-    if complete.len() < 8 || d == 0 {
-        return Ok(out);
-    }
-    // the principal scores of the frames (basis from the complete frames)
-    let zc = out.select(Axis(0), &complete);
-    let mu = zc.mean_axis(Axis(0)).expect("complete frames");
-    let cen = &zc - &mu;
-    let cov = cen.t().dot(&cen) / complete.len() as f64;
-    let cov = (&cov + &cov.t()) * 0.5;
-    let (vals, vecs) = top_eigenpairs(cov.view(), d, EigenSolver::Dense)?;
-    let r = rank_for(&vals, o.pose_variance).min(o.max_scores).max(1);
-    let v = vecs.slice(s![.., ..r]).to_owned();
-    let mut sc = (&out - &mu).dot(&v); // n × r; whole-frame gaps start from the spline's
+    let enough = complete.len() >= 8;
+    let from_complete = || {
+        pose_basis(
+            &out.select(Axis(0), &complete),
+            0,
+            o.pose_variance,
+            o.max_scores,
+        )
+    };
+    let (mut mu, mut v) = match (refit, enough) {
+        (false, false) => return Ok(out),
+        (false, true) => from_complete()?,
+        (true, _) if n < 8 => return Ok(out),
+        (true, true) => {
+            let r = from_complete()?.1.ncols();
+            pose_basis(&out, r, o.pose_variance, o.max_scores)?
+        }
+        (true, false) => pose_basis(&out, 0, o.pose_variance, o.max_scores)?,
+    };
+    let r = v.ncols();
+    let mut sc = (&out - &mu).dot(&v); // n × r; the gaps start from `init`'s
+    let mut xf = out.clone(); // the take with the current fill
     // the embedding: offsets -h..=h with a stride
-    let h_max = n.saturating_sub(1) / 2;
-    if h_max == 0 {
-        return Ok(out);
-    }
-    let h = ((o.span * longest as f64).ceil() as usize).clamp(1, h_max);
     let stride = (2 * h).div_ceil(o.max_offsets.max(2) - 1).max(1);
     let mut offs: Vec<isize> = (0..=h)
         .step_by(stride)
@@ -127,7 +196,7 @@ pub(crate) fn hankel_fill(
     if rows.len() < 4 {
         return Ok(out);
     }
-    let holds_gap = |tau: usize| offs.iter().any(|&k| whole[(tau as isize + k) as usize]);
+    let holds_gap = |tau: usize| offs.iter().any(|&k| target[(tau as isize + k) as usize]);
     let fixed: Vec<usize> = rows.iter().copied().filter(|&t| !holds_gap(t)).collect();
     let moving: Vec<usize> = rows.iter().copied().filter(|&t| holds_gap(t)).collect();
     let embed = |sc: &Array2<f64>, taus: &[usize]| {
@@ -136,11 +205,19 @@ pub(crate) fn hankel_fill(
             sc[[(taus[i] as isize + offs[k]) as usize, q]]
         })
     };
-    let ef = embed(&sc, &fixed);
-    let (f1, f2) = (ef.sum_axis(Axis(0)), ef.t().dot(&ef));
+    let moments = |sc: &Array2<f64>| {
+        let ef = embed(sc, &fixed);
+        (ef.sum_axis(Axis(0)), ef.t().dot(&ef))
+    };
+    let (mut f1, mut f2) = moments(&sc);
     let total = rows.len() as f64;
-    let missing: Vec<usize> = (0..n).filter(|&t| whole[t]).collect();
-    for _ in 0..o.iters {
+    let missing: Vec<usize> = (0..n).filter(|&t| target[t]).collect();
+    for it in 0..o.iters {
+        if refit && it > 0 {
+            (mu, v) = pose_basis(&xf, r, o.pose_variance, o.max_scores)?;
+            sc = (&xf - &mu).dot(&v);
+            (f1, f2) = moments(&sc);
+        }
         let em = embed(&sc, &moving);
         let m1 = (&em.sum_axis(Axis(0)) + &f1) / total;
         let mut c2 = (&em.t().dot(&em) + &f2) / total;
@@ -160,7 +237,7 @@ pub(crate) fn hankel_fill(
         for (i, &tau) in moving.iter().enumerate() {
             for (k, &off) in offs.iter().enumerate() {
                 let t = (tau as isize + off) as usize;
-                if whole[t] {
+                if target[t] {
                     cnt[t] += 1;
                     for qq in 0..r {
                         acc[[t, qq]] += rec[[i, k * r + qq]];
@@ -179,15 +256,31 @@ pub(crate) fn hankel_fill(
                 size += nv * nv;
                 sc[[t, qq]] = nv;
             }
+            // the frame's missing values from its new scores
+            let est = sc.row(t).dot(&v.t()) + &mu;
+            for j in 0..d {
+                if mask[[t, j]] {
+                    xf[[t, j]] = est[j];
+                }
+            }
+            if !full[t] {
+                // a partly observed frame: its scores from the frame
+                let row = (&xf.row(t) - &mu).dot(&v);
+                sc.row_mut(t).assign(&row);
+            }
         }
         if ch <= 1e-10 * size.max(1e-300) {
             break;
         }
     }
-    // back to the frames, joined to the motion at the gaps' ends
-    let recon = sc.dot(&v.t()) + &mu;
-    let wmask = Array2::from_shape_fn((n, d), |(t, _)| whole[t]);
-    Ok(frames::joined(out.view(), &recon, &wmask, margin))
+    // back to the frames (observed frames: their projection, for the offsets at the gaps'
+    // ends), joined to the motion at the gaps' ends
+    let mut recon = sc.dot(&v.t()) + &mu;
+    for t in (0..n).filter(|&t| target[t] && !full[t]) {
+        recon.row_mut(t).assign(&xf.row(t));
+    }
+    let tmask = Array2::from_shape_fn((n, d), |(t, j)| target[t] && mask[[t, j]]);
+    Ok(frames::joined(out.view(), &recon, &tmask, margin))
 }
 
 #[cfg(test)]
@@ -256,8 +349,49 @@ mod tests {
         }
     }
 
+    proptest! {
+        #![proptest_config(ProptestConfig { cases: 12, rng_seed: proptest::test_runner::RngSeed::Fixed(9), ..ProptestConfig::default() })]
+        /// Gaps of some values only (one joint of three, up to 120 frames, some at the take's
+        /// end): filled from the other joints and the cycle, and the observed values come back
+        /// as they are. On this exact take the fill converges to the truth slowly from the
+        /// linear start (the missing joint's share of the scores is updated at each step), so
+        /// the iteration cap is raised above the default's (on the gaps evaluation's real takes
+        /// 200 iterations instead of 60 moved no cell's error by more than 0.04, at twice the
+        /// time).
+        #[test]
+        fn a_periodic_take_with_gaps_of_one_joint_is_filled_and_observed_values_are_kept(
+            period in 25.0f64..60.0,
+            phase in 0.0f64..6.0,
+            a in 10usize..120,
+            len in 5usize..120,
+            second in 0usize..2,
+        ) {
+            let x = periodic(300, 9, period, phase);
+            let mut m = Array2::from_elem(x.dim(), false);
+            m.slice_mut(s![a..a + len, 0..3]).fill(true);
+            let c = 3 + 3 * second;
+            m.slice_mut(s![a + 130..(a + 130 + len).min(300), c..c + 3]).fill(true);
+            let mut g = x.clone();
+            for ((t, j), v) in g.indexed_iter_mut() {
+                if m[[t, j]] {
+                    *v = f64::NAN;
+                }
+            }
+            let lin = frames::interpolate(g.view(), &m, &[0.0; 9]);
+            let o = HankelOptions { iters: 400, ..Default::default() };
+            let z = hankel_fill(g.view(), &m, &lin, 4, &o).unwrap();
+            let (e, e0) = (rmse(&z, &x, &m), rmse(&lin, &x, &m));
+            prop_assert!(e <= 0.02 * e0 + 1e-9, "hankel {e} vs linear {e0}");
+            for ((t, j), &v) in g.indexed_iter() {
+                if !m[[t, j]] {
+                    prop_assert_eq!(z[[t, j]], v);
+                }
+            }
+        }
+    }
+
     #[test]
-    fn values_outside_whole_frame_gaps_keep_the_initial_fill() {
+    fn without_partial_frames_only_whole_frame_gaps_are_filled() {
         let x = periodic(200, 6, 30.0, 0.3);
         let mut m = remove(&x, &[(60, 12)]);
         for t in 120..130 {
@@ -267,7 +401,11 @@ mod tests {
         for t in 120..130 {
             init[[t, 2]] = 7.0;
         }
-        let z = hankel_fill(x.view(), &m, &init, 4, &HankelOptions::default()).unwrap();
+        let o = HankelOptions {
+            partial_span: None,
+            ..HankelOptions::default()
+        };
+        let z = hankel_fill(x.view(), &m, &init, 4, &o).unwrap();
         for t in 120..130 {
             assert_eq!(z[[t, 2]], 7.0);
         }

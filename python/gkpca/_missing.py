@@ -292,9 +292,9 @@ def complete(
     model: Any,
     A: NDArray[np.float64],
     *,
-    window: int = 1,
+    window: int | None = None,
     n_components: int | None = None,
-    lam: float = 1.0,
+    lam: float | None = None,
     robust: bool = False,
     noise_std: Any = None,
     fps: float = 120.0,
@@ -304,7 +304,8 @@ def complete(
     """Complete ``A`` (``NaN`` = missing) with the engine model ``model`` (a ``_core`` model);
     ``choose``: every gap's fill chosen by cross-validation on the take (the engine's), among
     the named candidates when a tuple (``GapFill.method`` names; one name forces it), not at
-    all when False (the model's fill)."""
+    all when False (the model's fill). ``window`` and ``lam`` left ``None`` take the engine's
+    defaults (``CompleteOptions`` / ``FillOptions``)."""
     kw: dict[str, Any] = {}
     if robust:
         kw["noise_std"] = noise_of(A, noise_std, fps)
@@ -352,7 +353,7 @@ def estimator_fill(
         est._model,
         A,
         window=w,
-        lam=_kernel_lambda(est) if is_kernel else 1.0,
+        lam=_kernel_lambda(est) if is_kernel else None,
         robust=robust,
         noise_std=noise_std,
         n_jobs=getattr(est, "n_jobs", None),

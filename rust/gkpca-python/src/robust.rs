@@ -1,7 +1,7 @@
 //! Bindings of the gap filling and spike detection (`gkpca::robust`): conversion, GIL release
 //! through `compute`, errors only.
 
-use gkpca::robust::{self, ChooseOptions, CompleteOptions, KernelFill, Loss, PcaFill};
+use gkpca::robust::{self, ChooseOptions, CompleteOptions, FillOptions, KernelFill, Loss, PcaFill};
 use numpy::{IntoPyArray, PyArray2, PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::prelude::*;
 
@@ -37,32 +37,35 @@ type Filled<'py> = (
 /// n_outer, choices). `model` is a KernelPcaModel, GreedyKpcaModel or PcaModel; `noise_std`
 /// turns the spike detection on; `choose` picks every gap's fill by cross-validation on the
 /// take (`gkpca::robust::complete_chosen`; `choices` is empty without it), among
-/// `candidates` (names; given: implies `choose`).
+/// `candidates` (names; given: implies `choose`). An option left `None` takes the engine's
+/// default: `lam`, `max_iter`, `tol` from `FillOptions::default()`, `window`, `max_outer`,
+/// `outer_tol` (its `tol`), `fill_weight`, `margin`, `smooth` from `CompleteOptions::default()`,
+/// `loss`, `reweight` and the thresholds from `RobustOptions::new`.
 #[pyfunction]
-#[pyo3(signature = (model, x, n_components=None, window=1, lam=1.0, max_iter=200, tol=1e-7, max_outer=3, outer_tol=1e-4, fill_weight=0.0, margin=3, smooth=2.0, noise_std=None, loss="tukey", threshold=None, group=None, rigid_threshold=None, length_threshold=None, n_jobs=None, reweight=false, choose=false, candidates=None))]
+#[pyo3(signature = (model, x, n_components=None, window=None, lam=None, max_iter=None, tol=None, max_outer=None, outer_tol=None, fill_weight=None, margin=None, smooth=None, noise_std=None, loss=None, threshold=None, group=None, rigid_threshold=None, length_threshold=None, n_jobs=None, reweight=None, choose=false, candidates=None))]
 #[allow(clippy::too_many_arguments)]
 fn fill_gaps<'py>(
     py: Python<'py>,
     model: &Bound<'py, PyAny>,
     x: PyReadonlyArray2<'py, f64>,
     n_components: Option<usize>,
-    window: usize,
-    lam: f64,
-    max_iter: usize,
-    tol: f64,
-    max_outer: usize,
-    outer_tol: f64,
-    fill_weight: f64,
-    margin: usize,
-    smooth: f64,
+    window: Option<usize>,
+    lam: Option<f64>,
+    max_iter: Option<usize>,
+    tol: Option<f64>,
+    max_outer: Option<usize>,
+    outer_tol: Option<f64>,
+    fill_weight: Option<f64>,
+    margin: Option<usize>,
+    smooth: Option<f64>,
     noise_std: Option<PyReadonlyArray1<'py, f64>>,
-    loss: &str,
+    loss: Option<&str>,
     threshold: Option<f64>,
     group: Option<usize>,
     rigid_threshold: Option<f64>,
     length_threshold: Option<f64>,
     n_jobs: Option<usize>,
-    reweight: bool,
+    reweight: Option<bool>,
     choose: bool,
     candidates: Option<Vec<String>>,
 ) -> PyResult<Filled<'py>> {
@@ -85,19 +88,29 @@ fn fill_gaps<'py>(
         Some(s) => {
             let thresholds = [threshold, rigid_threshold, length_threshold];
             let mut r = crate::detect::robust_options(s.as_array().to_vec(), thresholds, group);
-            r.loss = Loss::parse(loss).map_err(crate::PyGkpcaErr::from)?;
-            r.reweight = reweight;
+            if let Some(loss) = loss {
+                r.loss = Loss::parse(loss).map_err(crate::PyGkpcaErr::from)?;
+            }
+            r.reweight = reweight.unwrap_or(r.reweight);
             Some(r)
         }
     };
+    let d = CompleteOptions::default();
     let opts = CompleteOptions {
-        window,
-        max_outer,
-        tol: outer_tol,
-        fill_weight,
-        margin,
-        smooth,
+        window: window.unwrap_or(d.window),
+        max_outer: max_outer.unwrap_or(d.max_outer),
+        tol: outer_tol.unwrap_or(d.tol),
+        fill_weight: fill_weight.unwrap_or(d.fill_weight),
+        margin: margin.unwrap_or(d.margin),
+        smooth: smooth.unwrap_or(d.smooth),
         robust,
+    };
+    let f = FillOptions::default();
+    let fopts = FillOptions {
+        n_components,
+        lambda: lam.unwrap_or(f.lambda),
+        max_iter: max_iter.unwrap_or(f.max_iter),
+        tol: tol.unwrap_or(f.tol),
     };
     let run = |f: &dyn robust::RowFill| match &copts {
         Some(c) => robust::complete_chosen(f, x.view(), &opts, c),
@@ -109,13 +122,13 @@ fn fill_gaps<'py>(
     let out: PyRes<robust::Chosen> = if let Ok(m) = model.cast::<PyKernelPca>() {
         let m = &m.get().inner;
         compute(py, n_jobs, || {
-            let f = KernelFill::kpca(m, n_components, lam, max_iter, tol)?;
+            let f = KernelFill::kpca(m, &fopts)?;
             run(&f)
         })
     } else if let Ok(m) = model.cast::<PyGreedyKpca>() {
         let m = &m.get().inner;
         compute(py, n_jobs, || {
-            let f = KernelFill::greedy(m, n_components, lam, max_iter, tol)?;
+            let f = KernelFill::greedy(m, &fopts)?;
             run(&f)
         })
     } else if let Ok(m) = model.cast::<PyPca>() {

@@ -11,6 +11,67 @@ use crate::kpca::KernelPca;
 use crate::pca::Pca;
 use crate::preimage::{COLLAPSE_RTOL, Projector};
 
+/// Settings of the kernel models' row completer ([`KernelFill::kpca`], [`KernelFill::greedy`]):
+/// the axes used, the fidelity of the observed values and the fixed point's iteration cap and
+/// step tolerance. Its defaults are those of the Python binding `_core.fill_gaps`.
+///
+/// # Example
+/// ```
+/// use gkpca::robust::FillOptions;
+/// let o = FillOptions { max_iter: 50, ..Default::default() };
+/// assert!(o.validate().is_ok());
+/// assert_eq!(o.lambda, 1.0);
+/// assert!(FillOptions { lambda: -1.0, ..o }.validate().is_err());
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FillOptions {
+    /// Principal axes used (`None`: all kept at fit; checked against the model by the
+    /// constructors).
+    pub n_components: Option<usize>,
+    /// Fidelity λ ≥ 0 of the observed values (as [`crate::PreimageOptions::lambda`]).
+    pub lambda: f64,
+    /// Iteration cap of the fixed point (≥ 1).
+    pub max_iter: usize,
+    /// Step tolerance (≥ 0), relative to the training poses' spread (as
+    /// [`crate::PreimageOptions::tol`]).
+    pub tol: f64,
+}
+
+impl Default for FillOptions {
+    fn default() -> Self {
+        FillOptions {
+            n_components: None,
+            lambda: 1.0,
+            max_iter: 200,
+            tol: 1e-7,
+        }
+    }
+}
+
+impl FillOptions {
+    /// Checks `lambda` finite and ≥ 0, `max_iter ≥ 1` and `tol ≥ 0` (`n_components` needs
+    /// the model: the constructors check it).
+    ///
+    /// # Errors
+    /// An `InvalidParameter` naming the first field out of range.
+    pub fn validate(&self) -> Result<()> {
+        let lambda = self.lambda;
+        if !(lambda.is_finite() && lambda >= 0.0) {
+            return Err(crate::error::invalid(
+                "lambda",
+                format!("must be finite and >= 0, got {lambda}"),
+            ));
+        }
+        crate::PreimageOptions {
+            max_iter: self.max_iter,
+            tol: self.tol,
+            ..Default::default()
+        }
+        .validate()
+        .map(|_| ())
+    }
+}
+
 /// A model that completes rows (`b × width`) from their values `x`, the weights `kw` of the
 /// coordinates in the projection (0: not used) and the fidelity weights `fw` tying the output
 /// to `x` (0: free). Implemented by [`KernelFill`] and [`PcaFill`].
@@ -44,7 +105,7 @@ pub trait RowFill: Sync {
 /// # Example
 /// ```
 /// use gkpca::{EigenSolver, KernelPca, KernelSpec, KpcaOptions};
-/// use gkpca::robust::{KernelFill, RowFill};
+/// use gkpca::robust::{FillOptions, KernelFill, RowFill};
 /// use ndarray::{Array2, array};
 /// let x = Array2::from_shape_fn((60, 2), |(i, j)| {
 ///     let t = i as f64 / 9.0;
@@ -52,7 +113,7 @@ pub trait RowFill: Sync {
 /// });
 /// let opts = KpcaOptions { n_components: 6, eigen_solver: EigenSolver::Dense };
 /// let m = KernelPca::fit(x.view(), KernelSpec::gaussian(0.8).unwrap(), opts).unwrap();
-/// let f = KernelFill::kpca(&m, None, 1.0, 200, 1e-8).unwrap();
+/// let f = KernelFill::kpca(&m, &FillOptions { tol: 1e-8, ..Default::default() }).unwrap();
 /// // cos observed at 1.0: the circle puts sin near 0
 /// let z = f.fill_rows(array![[1.0, 0.7]].view(), array![[1.0, 0.0]].view(),
 ///                     array![[1.0, 0.0]].view());
@@ -80,22 +141,6 @@ fn gaussian_sigma(kernel: &KernelSpec) -> Result<f64> {
     }
 }
 
-fn check_fill_options(lambda: f64, max_iter: usize, tol: f64) -> Result<()> {
-    if !(lambda.is_finite() && lambda >= 0.0) {
-        return Err(crate::error::invalid(
-            "lambda",
-            format!("must be finite and >= 0, got {lambda}"),
-        ));
-    }
-    crate::PreimageOptions {
-        max_iter,
-        tol,
-        ..Default::default()
-    }
-    .validate()
-    .map(|_| ())
-}
-
 /// The axes to use: all (`None`) or `k ≤ max_components`.
 fn resolve_k<P: Projector + ?Sized>(model: &P, k: Option<usize>) -> Result<usize> {
     let max = model.max_components();
@@ -111,16 +156,10 @@ fn resolve_k<P: Projector + ?Sized>(model: &P, k: Option<usize>) -> Result<usize
 
 /// The checks both kernel constructors share: the Gaussian kernel's `sigma`, the options and
 /// the axes `k` to use.
-fn checked<P: Projector + ?Sized>(
-    model: &P,
-    k: Option<usize>,
-    lambda: f64,
-    max_iter: usize,
-    tol: f64,
-) -> Result<(f64, usize)> {
+fn checked<P: Projector + ?Sized>(model: &P, opts: &FillOptions) -> Result<(f64, usize)> {
     let sigma = gaussian_sigma(model.kernel())?;
-    check_fill_options(lambda, max_iter, tol)?;
-    Ok((sigma, resolve_k(model, k)?))
+    opts.validate()?;
+    Ok((sigma, resolve_k(model, opts.n_components)?))
 }
 
 /// Root mean squared distance of the rows to their mean (1 when it is 0): the scale of the
@@ -137,20 +176,13 @@ fn rms_spread(b: ArrayView2<'_, f64>) -> f64 {
 }
 
 impl<'a> KernelFill<'a, KernelPca> {
-    /// The completer of a kernel PCA model with its first `k` axes (`None`: all), fidelity
-    /// `lambda` (as [`crate::PreimageOptions::lambda`]), iteration cap and step
-    /// tolerance (relative to the training poses' spread).
+    /// The completer of a kernel PCA model with the settings `opts` (its first
+    /// `opts.n_components` axes, `None`: all).
     ///
     /// # Errors
-    /// A kernel other than the Gaussian, `k` above the axes kept, invalid options.
-    pub fn kpca(
-        model: &'a KernelPca,
-        k: Option<usize>,
-        lambda: f64,
-        max_iter: usize,
-        tol: f64,
-    ) -> Result<Self> {
-        let (sigma, k) = checked(model, k, lambda, max_iter, tol)?;
+    /// A kernel other than the Gaussian, `n_components` above the axes kept, invalid options.
+    pub fn kpca(model: &'a KernelPca, opts: &FillOptions) -> Result<Self> {
+        let (sigma, k) = checked(model, opts)?;
         let n = model.x_train().nrows();
         let alpha = model.alpha().slice(s![.., ..k]).to_owned();
         let s = alpha.sum_axis(Axis(0));
@@ -158,9 +190,7 @@ impl<'a> KernelFill<'a, KernelPca> {
         let a = &alpha - &(s.clone().insert_axis(Axis(0)) / n as f64);
         let c = &s * model.k_mean() - &cm;
         let g0 = Array1::from_elem(n, 1.0 / n as f64);
-        Ok(Self::assemble(
-            model, sigma, a, c, g0, lambda, max_iter, tol,
-        ))
+        Ok(Self::assemble(model, sigma, a, c, g0, opts))
     }
 }
 
@@ -169,14 +199,8 @@ impl<'a> KernelFill<'a, GreedyKpca> {
     ///
     /// # Errors
     /// As [`KernelFill::kpca`].
-    pub fn greedy(
-        model: &'a GreedyKpca,
-        k: Option<usize>,
-        lambda: f64,
-        max_iter: usize,
-        tol: f64,
-    ) -> Result<Self> {
-        let (sigma, k) = checked(model, k, lambda, max_iter, tol)?;
+    pub fn greedy(model: &'a GreedyKpca, opts: &FillOptions) -> Result<Self> {
+        let (sigma, k) = checked(model, opts)?;
         let a = model.alpha().slice(s![.., ..k]).to_owned();
         // β = k(x, B) A - o: the offset o from the first basis frame's own projection
         let b0 = model.basis().slice(s![0..1, ..]).to_owned();
@@ -184,9 +208,7 @@ impl<'a> KernelFill<'a, GreedyKpca> {
         let k0 = plain_kernel_rows(model, &b0);
         let c = &beta0.row(0) - &k0.row(0).dot(&a);
         let g0 = model.mean_coef().to_owned();
-        Ok(Self::assemble(
-            model, sigma, a, c, g0, lambda, max_iter, tol,
-        ))
+        Ok(Self::assemble(model, sigma, a, c, g0, opts))
     }
 }
 
@@ -206,20 +228,17 @@ fn plain_kernel_rows<P: Projector + ?Sized>(model: &P, z: &Array2<f64>) -> Array
 }
 
 impl<'a, P: Projector + ?Sized> KernelFill<'a, P> {
-    #[allow(clippy::too_many_arguments)]
     fn assemble(
         model: &'a P,
         sigma: f64,
         a: Array2<f64>,
         c: Array1<f64>,
         g0: Array1<f64>,
-        lambda: f64,
-        max_iter: usize,
-        tol: f64,
+        opts: &FillOptions,
     ) -> Self {
         let basis = model.basis();
         let bsq2 = basis.mapv(|v| v * v);
-        let step_tol = tol * rms_spread(basis);
+        let step_tol = opts.tol * rms_spread(basis);
         KernelFill {
             model,
             sigma,
@@ -227,8 +246,8 @@ impl<'a, P: Projector + ?Sized> KernelFill<'a, P> {
             c,
             g0,
             bsq2,
-            lambda,
-            max_iter,
+            lambda: opts.lambda,
+            max_iter: opts.max_iter,
             step_tol,
         }
     }

@@ -36,7 +36,7 @@
 //! # Example
 //! ```
 //! use gkpca::{EigenSolver, KernelPca, KernelSpec, KpcaOptions};
-//! use gkpca::robust::{self, CompleteOptions, KernelFill};
+//! use gkpca::robust::{self, CompleteOptions, FillOptions, KernelFill};
 //! use ndarray::Array2;
 //! let x = Array2::from_shape_fn((120, 2), |(i, j)| {
 //!     let t = i as f64 / 9.0;
@@ -46,7 +46,7 @@
 //! let m = KernelPca::fit(x.view(), KernelSpec::gaussian(0.8).unwrap(), opts).unwrap();
 //! let mut gappy = x.clone();
 //! for t in 40..70 { gappy[[t, 1]] = f64::NAN; }
-//! let fill = KernelFill::kpca(&m, None, 1.0, 200, 1e-8).unwrap();
+//! let fill = KernelFill::kpca(&m, &FillOptions { tol: 1e-8, ..Default::default() }).unwrap();
 //! let out = robust::complete(&fill, gappy.view(), &CompleteOptions::default()).unwrap();
 //! assert_eq!(out.filled.iter().filter(|&&f| f).count(), 30);
 //! assert!((out.poses[[55, 1]] - x[[55, 1]]).abs() < 0.2);
@@ -60,7 +60,7 @@ mod hankel;
 
 pub use choose::{Candidate, ChooseOptions, Chosen, GapChoice, complete_chosen};
 pub use detect::{Detection, detect};
-pub use fill::{KernelFill, PcaFill, RowFill};
+pub use fill::{FillOptions, KernelFill, PcaFill, RowFill};
 pub use frames::Loss;
 
 use ndarray::{Array2, ArrayView2, Axis, s};

@@ -61,7 +61,15 @@ fn a_long_gap_is_filled_better_than_linear_interpolation() {
     let test = motion(200, 0.37);
     let m = kpca(&train);
     let gappy = with_gap(&test, 60..110, 3..6);
-    let f = KernelFill::kpca(&m, None, 1.0, 300, 1e-9).unwrap();
+    let f = KernelFill::kpca(
+        &m,
+        &FillOptions {
+            max_iter: 300,
+            tol: 1e-9,
+            ..Default::default()
+        },
+    )
+    .unwrap();
     let out = complete(&f, gappy.view(), &CompleteOptions::default()).unwrap();
     let lin = interpolate(gappy.view()).unwrap();
     let lin_out = Completed {
@@ -89,7 +97,15 @@ fn greedy_and_pca_models_fill_too_and_whole_frames_and_ends() {
     let mut gappy = with_gap(&test, 60..70, 0..9);
     gappy = with_gap(&gappy, 0..15, 0..3);
     gappy = with_gap(&gappy, 130..150, 6..9);
-    let f = KernelFill::greedy(&g, None, 1.0, 300, 1e-9).unwrap();
+    let f = KernelFill::greedy(
+        &g,
+        &FillOptions {
+            max_iter: 300,
+            tol: 1e-9,
+            ..Default::default()
+        },
+    )
+    .unwrap();
     let out = complete(&f, gappy.view(), &CompleteOptions::default()).unwrap();
     assert!(out.poses.iter().all(|v| v.is_finite()));
     let lin = Completed {
@@ -120,7 +136,15 @@ fn windows_of_frames_are_filled() {
     let stacked = frames::stack(&train, w);
     let m = kpca(&stacked);
     let gappy = with_gap(&test, 40..80, 0..3);
-    let f = KernelFill::kpca(&m, None, 1.0, 300, 1e-9).unwrap();
+    let f = KernelFill::kpca(
+        &m,
+        &FillOptions {
+            max_iter: 300,
+            tol: 1e-9,
+            ..Default::default()
+        },
+    )
+    .unwrap();
     let opts = CompleteOptions {
         window: w,
         ..Default::default()
@@ -149,7 +173,15 @@ fn spikes_are_flagged_and_replaced_and_clean_joints_are_not() {
         }
     }
     let m = kpca(&train);
-    let f = KernelFill::kpca(&m, None, 1.0, 300, 1e-9).unwrap();
+    let f = KernelFill::kpca(
+        &m,
+        &FillOptions {
+            max_iter: 300,
+            tol: 1e-9,
+            ..Default::default()
+        },
+    )
+    .unwrap();
     let opts = CompleteOptions {
         robust: Some(RobustOptions::new(vec![noise; 9])),
         ..Default::default()
@@ -177,7 +209,15 @@ fn spikes_are_flagged_and_replaced_and_clean_joints_are_not() {
 fn bad_input_is_refused_with_a_clear_error() {
     let train = motion(100, 0.0);
     let m = kpca(&train);
-    let f = KernelFill::kpca(&m, None, 1.0, 100, 1e-9).unwrap();
+    let f = KernelFill::kpca(
+        &m,
+        &FillOptions {
+            max_iter: 100,
+            tol: 1e-9,
+            ..Default::default()
+        },
+    )
+    .unwrap();
     let all_nan = Array2::from_elem((10, 9), f64::NAN);
     let e = complete(&f, all_nan.view(), &CompleteOptions::default()).unwrap_err();
     assert!(e.to_string().contains("missing"), "{e}");
@@ -194,7 +234,17 @@ fn bad_input_is_refused_with_a_clear_error() {
         },
     )
     .unwrap();
-    assert!(KernelFill::kpca(&lin, None, 1.0, 100, 1e-9).is_err());
+    assert!(
+        KernelFill::kpca(
+            &lin,
+            &FillOptions {
+                max_iter: 100,
+                tol: 1e-9,
+                ..Default::default()
+            }
+        )
+        .is_err()
+    );
 }
 
 proptest! {
@@ -211,7 +261,7 @@ proptest! {
         let test = motion(180, phase);
         let end = (start + len).min(180);
         let gappy = with_gap(&test, start..end, j0 * 3..j0 * 3 + 3);
-        let f = KernelFill::kpca(&m, None, 1.0, 200, 1e-9).unwrap();
+        let f = KernelFill::kpca(&m, &FillOptions { tol: 1e-9, ..Default::default() }).unwrap();
         let o = CompleteOptions::default();
         let a = crate::parallel::with_threads(Some(1), || complete(&f, gappy.view(), &o)).unwrap().unwrap();
         let b = crate::parallel::with_threads(Some(2), || complete(&f, gappy.view(), &o)).unwrap().unwrap();

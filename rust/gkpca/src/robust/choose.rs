@@ -21,14 +21,14 @@
 //! # Example
 //! ```
 //! use gkpca::{EigenSolver, KernelPca, KernelSpec, KpcaOptions};
-//! use gkpca::robust::{self, ChooseOptions, CompleteOptions, KernelFill};
+//! use gkpca::robust::{self, ChooseOptions, CompleteOptions, FillOptions, KernelFill};
 //! use ndarray::Array2;
 //! let x = Array2::from_shape_fn((300, 3), |(i, j)| (i as f64 / 9.0 + j as f64).sin());
 //! let opts = KpcaOptions { n_components: 6, eigen_solver: EigenSolver::Dense };
 //! let m = KernelPca::fit(x.view(), KernelSpec::gaussian(0.8).unwrap(), opts).unwrap();
 //! let mut gappy = x.clone();
 //! for t in 140..145 { for j in 0..3 { gappy[[t, j]] = f64::NAN; } }
-//! let fill = KernelFill::kpca(&m, None, 1.0, 200, 1e-8).unwrap();
+//! let fill = KernelFill::kpca(&m, &FillOptions { tol: 1e-8, ..Default::default() }).unwrap();
 //! let out = robust::complete_chosen(&fill, gappy.view(), &CompleteOptions::default(),
 //!                                   &ChooseOptions::default()).unwrap();
 //! assert_eq!(out.choices.len(), 1);
@@ -1112,7 +1112,7 @@ pub fn complete_chosen<F: RowFill + ?Sized>(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::robust::KernelFill;
+    use crate::robust::{FillOptions, KernelFill};
     use proptest::prelude::*;
 
     #[test]
@@ -1209,7 +1209,14 @@ mod tests {
         // take with short gaps; without the choice (the model's fill) the test fails
         let train = Array2::from_shape_fn((200, 12), |(i, j)| ((i * (j + 1)) as f64 / 17.0).sin());
         let m = kpca(&train);
-        let fill = KernelFill::kpca(&m, None, 1.0, 200, 1e-8).unwrap();
+        let fill = KernelFill::kpca(
+            &m,
+            &FillOptions {
+                tol: 1e-8,
+                ..Default::default()
+            },
+        )
+        .unwrap();
         let x = take(400, 0.0);
         let g = gappy(&x, &[(3, 100, 5), (3, 250, 5), (1, 180, 5)]);
         let opts = CompleteOptions::default();
@@ -1243,7 +1250,14 @@ mod tests {
         // recovers a 30-frame gap that the spline (and linear interpolation) cannot
         let x = take(500, 0.3);
         let m = kpca(&x);
-        let fill = KernelFill::kpca(&m, None, 1.0, 200, 1e-8).unwrap();
+        let fill = KernelFill::kpca(
+            &m,
+            &FillOptions {
+                tol: 1e-8,
+                ..Default::default()
+            },
+        )
+        .unwrap();
         let g = gappy(&x, &[(3, 120, 30), (3, 330, 30)]);
         let opts = CompleteOptions::default();
         let copts = ChooseOptions {
@@ -1302,7 +1316,15 @@ mod tests {
         // model see no value of the frame; the delay-embedded fill follows the cycle
         let x = cyclic(480);
         let m = kpca(&x);
-        let fill = KernelFill::kpca(&m, None, 1.0, 100, 1e-6).unwrap();
+        let fill = KernelFill::kpca(
+            &m,
+            &FillOptions {
+                max_iter: 100,
+                tol: 1e-6,
+                ..Default::default()
+            },
+        )
+        .unwrap();
         let mut g = x.clone();
         for a in [100, 230, 360] {
             for t in a..a + 20 {
@@ -1336,7 +1358,15 @@ mod tests {
         // allowed alone they fill as the spline (no panic on an empty choice)
         let x = take(300, 0.2);
         let m = kpca(&x);
-        let fill = KernelFill::kpca(&m, None, 1.0, 100, 1e-6).unwrap();
+        let fill = KernelFill::kpca(
+            &m,
+            &FillOptions {
+                max_iter: 100,
+                tol: 1e-6,
+                ..Default::default()
+            },
+        )
+        .unwrap();
         let g = gappy(&x, &[(2, 80, 12), (1, 200, 12)]);
         let mask = g.mapv(|v| v.is_nan());
         let lin = frames::interpolate(g.view(), &mask, &[0.0; 12]);
@@ -1370,7 +1400,7 @@ mod tests {
         ) {
             let x = take(360, rough);
             let m = kpca(&x);
-            let fill = KernelFill::kpca(&m, None, 1.0, 100, 1e-6).unwrap();
+            let fill = KernelFill::kpca(&m, &FillOptions { max_iter: 100, tol: 1e-6, ..Default::default() }).unwrap();
             let mut g = gappy(&x, &[(joint, start, len)]);
             if whole {
                 for t in start..start + len {

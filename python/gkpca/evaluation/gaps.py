@@ -269,6 +269,33 @@ def run_gaps(
         return _run_gaps(out_dir, data_dir, config, progress, stream, command)
 
 
+def gap_take(
+    case: Case, index: int, cell: int, config: GapConfig, joints: list[int], draw: int = 0
+) -> tuple[int, NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_]]:
+    """The test take of gap cell ``config.gap_cells[cell]`` of the case at ``index``: its seed,
+    the take with noise, the same with the gaps (``NaN``) and their mask. ``joints``: the
+    joints gaps of one joint may hit; ``draw`` k > 0 draws again from seed + 1000 k (the
+    evaluation uses draw 0; ``bench/gap_seeds.py`` the others).
+
+    Raises
+    ------
+    InputError
+        When the gaps do not fit in the take.
+    """
+    length, whole, n_gaps = config.gap_cells[cell]
+    seed = _derive(config.seed, 14, 1, index, cell) + 1000 * draw
+    noisy = gnoise.add_gaussian(case.test, config.gap_noise_level * case.train.sd, seed=seed)
+    Xg, mask = gnoise.add_gaps(
+        noisy,
+        n_gaps,
+        length=(length, length),
+        joints=None if whole else joints,
+        seed=seed + 1,
+        whole_frames=1.0 if whole else 0.0,
+    )
+    return seed, noisy, Xg, mask
+
+
 def _run_gaps(
     out_dir: Any, data_dir: Any, config: GapConfig, progress: bool, stream: Any, command: str
 ) -> dict[str, Any]:
@@ -299,18 +326,9 @@ def _run_gaps(
         # ---------------------------------------------------------------- gaps
         gstd = config.gap_noise_level * sd
         for gi, (length, whole, n_gaps) in enumerate(config.gap_cells):
-            seed = _derive(config.seed, 14, 1, ci, gi)
             cell = f"gaps {length} fr" + (", whole frames" if whole else "")
-            noisy = gnoise.add_gaussian(case.test, gstd, seed=seed)
             try:
-                Xg, mask = gnoise.add_gaps(
-                    noisy,
-                    n_gaps,
-                    length=(length, length),
-                    joints=None if whole else joints,
-                    seed=seed + 1,
-                    whole_frames=1.0 if whole else 0.0,
-                )
+                seed, noisy, Xg, mask = gap_take(case, ci, gi, config, joints)
             except InputError as exc:
                 notes.append(f"{case.name}, {cell}: skipped ({exc})")
                 continue

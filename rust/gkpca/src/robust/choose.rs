@@ -1103,7 +1103,8 @@ pub fn complete_chosen<F: RowFill + ?Sized>(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::robust::{FillOptions, KernelFill};
+    use crate::robust::KernelFill;
+    use crate::robust::tests::fill_opts;
     use proptest::prelude::*;
 
     #[test]
@@ -1200,14 +1201,7 @@ mod tests {
         // take with short gaps; without the choice (the model's fill) the test fails
         let train = Array2::from_shape_fn((200, 12), |(i, j)| ((i * (j + 1)) as f64 / 17.0).sin());
         let m = kpca(&train);
-        let fill = KernelFill::kpca(
-            &m,
-            &FillOptions {
-                tol: 1e-8,
-                ..Default::default()
-            },
-        )
-        .unwrap();
+        let fill = KernelFill::kpca(&m, &fill_opts(200, 1e-8)).unwrap();
         let x = take(400, 0.0);
         let g = gappy(&x, &[(3, 100, 5), (3, 250, 5), (1, 180, 5)]);
         let opts = CompleteOptions::default();
@@ -1241,14 +1235,7 @@ mod tests {
         // recovers a 30-frame gap that the spline (and linear interpolation) cannot
         let x = take(500, 0.3);
         let m = kpca(&x);
-        let fill = KernelFill::kpca(
-            &m,
-            &FillOptions {
-                tol: 1e-8,
-                ..Default::default()
-            },
-        )
-        .unwrap();
+        let fill = KernelFill::kpca(&m, &fill_opts(200, 1e-8)).unwrap();
         let g = gappy(&x, &[(3, 120, 30), (3, 330, 30)]);
         let opts = CompleteOptions::default();
         let copts = ChooseOptions {
@@ -1307,15 +1294,7 @@ mod tests {
         // model see no value of the frame; the delay-embedded fill follows the cycle
         let x = cyclic(480);
         let m = kpca(&x);
-        let fill = KernelFill::kpca(
-            &m,
-            &FillOptions {
-                max_iter: 100,
-                tol: 1e-6,
-                ..Default::default()
-            },
-        )
-        .unwrap();
+        let fill = KernelFill::kpca(&m, &fill_opts(100, 1e-6)).unwrap();
         let mut g = x.clone();
         for a in [100, 230, 360] {
             for t in a..a + 20 {
@@ -1350,15 +1329,7 @@ mod tests {
         // frames) follows the cycle, from the other joints and the other cycles
         let x = cyclic(480);
         let m = kpca(&x);
-        let fill = KernelFill::kpca(
-            &m,
-            &FillOptions {
-                max_iter: 100,
-                tol: 1e-6,
-                ..Default::default()
-            },
-        )
-        .unwrap();
+        let fill = KernelFill::kpca(&m, &fill_opts(100, 1e-6)).unwrap();
         let g = gappy(&x, &[(2, 90, 50), (4, 300, 50)]);
         let mask = g.mapv(|v| v.is_nan());
         let lin = frames::interpolate(g.view(), &mask, &[0.0; 18]);
@@ -1394,7 +1365,7 @@ mod tests {
         ) {
             let x = take(360, rough);
             let m = kpca(&x);
-            let fill = KernelFill::kpca(&m, &FillOptions { max_iter: 100, tol: 1e-6, ..Default::default() }).unwrap();
+            let fill = KernelFill::kpca(&m, &fill_opts(100, 1e-6)).unwrap();
             let mut g = gappy(&x, &[(joint, start, len)]);
             if whole {
                 for t in start..start + len {

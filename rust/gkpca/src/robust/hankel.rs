@@ -287,6 +287,7 @@ pub(crate) fn hankel_fill(
 mod tests {
     use super::*;
     use proptest::prelude::*;
+    use proptest::test_runner::TestCaseError;
 
     /// `d` values, each a fixed mix of two sinusoids of `period` frames (and its second
     /// harmonic): exactly periodic, so its delay embedding has rank 4.
@@ -317,6 +318,31 @@ mod tests {
         (s / c.max(1) as f64).sqrt()
     }
 
+    /// Fills the gaps `m` of `x` from the linear interpolation and checks the fill within
+    /// 0.02 × the interpolation's error and every observed value returned as it is.
+    fn filled_within(
+        x: &Array2<f64>,
+        m: &Array2<bool>,
+        o: &HankelOptions,
+    ) -> std::result::Result<(), TestCaseError> {
+        let mut g = x.clone();
+        for ((t, j), v) in g.indexed_iter_mut() {
+            if m[[t, j]] {
+                *v = f64::NAN;
+            }
+        }
+        let lin = frames::interpolate(g.view(), m, &vec![0.0; x.ncols()]);
+        let z = hankel_fill(g.view(), m, &lin, 4, o).unwrap();
+        let (e, e0) = (rmse(&z, x, m), rmse(&lin, x, m));
+        prop_assert!(e <= 0.02 * e0 + 1e-9, "hankel {e} vs linear {e0}");
+        for ((t, j), &v) in g.indexed_iter() {
+            if !m[[t, j]] {
+                prop_assert_eq!(z[[t, j]], v);
+            }
+        }
+        Ok(())
+    }
+
     proptest! {
         #![proptest_config(ProptestConfig { cases: 12, rng_seed: proptest::test_runner::RngSeed::Fixed(5), ..ProptestConfig::default() })]
         /// On an exactly periodic take the whole-frame gaps are filled (nearly) exactly, from
@@ -330,22 +356,8 @@ mod tests {
         ) {
             let x = periodic(300, 6, period, phase);
             let m = remove(&x, &[(a, len), (a + 100, len)]);
-            let mut g = x.clone();
-            for ((t, j), v) in g.indexed_iter_mut() {
-                if m[[t, j]] {
-                    *v = f64::NAN;
-                }
-            }
-            let lin = frames::interpolate(g.view(), &m, &[0.0; 6]);
             let o = HankelOptions { variance: 0.9, ..Default::default() };
-            let z = hankel_fill(g.view(), &m, &lin, 4, &o).unwrap();
-            let (e, e0) = (rmse(&z, &x, &m), rmse(&lin, &x, &m));
-            prop_assert!(e <= 0.02 * e0 + 1e-9, "hankel {e} vs linear {e0}");
-            for ((t, j), &v) in g.indexed_iter() {
-                if !m[[t, j]] {
-                    prop_assert_eq!(z[[t, j]], v);
-                }
-            }
+            filled_within(&x, &m, &o)?;
         }
     }
 
@@ -371,22 +383,8 @@ mod tests {
             m.slice_mut(s![a..a + len, 0..3]).fill(true);
             let c = 3 + 3 * second;
             m.slice_mut(s![a + 130..(a + 130 + len).min(300), c..c + 3]).fill(true);
-            let mut g = x.clone();
-            for ((t, j), v) in g.indexed_iter_mut() {
-                if m[[t, j]] {
-                    *v = f64::NAN;
-                }
-            }
-            let lin = frames::interpolate(g.view(), &m, &[0.0; 9]);
             let o = HankelOptions { iters: 400, ..Default::default() };
-            let z = hankel_fill(g.view(), &m, &lin, 4, &o).unwrap();
-            let (e, e0) = (rmse(&z, &x, &m), rmse(&lin, &x, &m));
-            prop_assert!(e <= 0.02 * e0 + 1e-9, "hankel {e} vs linear {e0}");
-            for ((t, j), &v) in g.indexed_iter() {
-                if !m[[t, j]] {
-                    prop_assert_eq!(z[[t, j]], v);
-                }
-            }
+            filled_within(&x, &m, &o)?;
         }
     }
 

@@ -55,21 +55,22 @@ fn with_gap(
     g
 }
 
+/// The kernel fill's settings with the iteration cap `max_iter` and step tolerance `tol`.
+pub(super) fn fill_opts(max_iter: usize, tol: f64) -> FillOptions {
+    FillOptions {
+        max_iter,
+        tol,
+        ..Default::default()
+    }
+}
+
 #[test]
 fn a_long_gap_is_filled_better_than_linear_interpolation() {
     let train = motion(400, 0.0);
     let test = motion(200, 0.37);
     let m = kpca(&train);
     let gappy = with_gap(&test, 60..110, 3..6);
-    let f = KernelFill::kpca(
-        &m,
-        &FillOptions {
-            max_iter: 300,
-            tol: 1e-9,
-            ..Default::default()
-        },
-    )
-    .unwrap();
+    let f = KernelFill::kpca(&m, &fill_opts(300, 1e-9)).unwrap();
     let out = complete(&f, gappy.view(), &CompleteOptions::default()).unwrap();
     let lin = interpolate(gappy.view()).unwrap();
     let lin_out = Completed {
@@ -97,15 +98,7 @@ fn greedy_and_pca_models_fill_too_and_whole_frames_and_ends() {
     let mut gappy = with_gap(&test, 60..70, 0..9);
     gappy = with_gap(&gappy, 0..15, 0..3);
     gappy = with_gap(&gappy, 130..150, 6..9);
-    let f = KernelFill::greedy(
-        &g,
-        &FillOptions {
-            max_iter: 300,
-            tol: 1e-9,
-            ..Default::default()
-        },
-    )
-    .unwrap();
+    let f = KernelFill::greedy(&g, &fill_opts(300, 1e-9)).unwrap();
     let out = complete(&f, gappy.view(), &CompleteOptions::default()).unwrap();
     assert!(out.poses.iter().all(|v| v.is_finite()));
     let lin = Completed {
@@ -136,15 +129,7 @@ fn windows_of_frames_are_filled() {
     let stacked = frames::stack(&train, w);
     let m = kpca(&stacked);
     let gappy = with_gap(&test, 40..80, 0..3);
-    let f = KernelFill::kpca(
-        &m,
-        &FillOptions {
-            max_iter: 300,
-            tol: 1e-9,
-            ..Default::default()
-        },
-    )
-    .unwrap();
+    let f = KernelFill::kpca(&m, &fill_opts(300, 1e-9)).unwrap();
     let opts = CompleteOptions {
         window: w,
         ..Default::default()
@@ -173,15 +158,7 @@ fn spikes_are_flagged_and_replaced_and_clean_joints_are_not() {
         }
     }
     let m = kpca(&train);
-    let f = KernelFill::kpca(
-        &m,
-        &FillOptions {
-            max_iter: 300,
-            tol: 1e-9,
-            ..Default::default()
-        },
-    )
-    .unwrap();
+    let f = KernelFill::kpca(&m, &fill_opts(300, 1e-9)).unwrap();
     let opts = CompleteOptions {
         robust: Some(RobustOptions::new(vec![noise; 9])),
         ..Default::default()
@@ -209,15 +186,7 @@ fn spikes_are_flagged_and_replaced_and_clean_joints_are_not() {
 fn bad_input_is_refused_with_a_clear_error() {
     let train = motion(100, 0.0);
     let m = kpca(&train);
-    let f = KernelFill::kpca(
-        &m,
-        &FillOptions {
-            max_iter: 100,
-            tol: 1e-9,
-            ..Default::default()
-        },
-    )
-    .unwrap();
+    let f = KernelFill::kpca(&m, &fill_opts(100, 1e-9)).unwrap();
     let all_nan = Array2::from_elem((10, 9), f64::NAN);
     let e = complete(&f, all_nan.view(), &CompleteOptions::default()).unwrap_err();
     assert!(e.to_string().contains("missing"), "{e}");
@@ -234,17 +203,7 @@ fn bad_input_is_refused_with_a_clear_error() {
         },
     )
     .unwrap();
-    assert!(
-        KernelFill::kpca(
-            &lin,
-            &FillOptions {
-                max_iter: 100,
-                tol: 1e-9,
-                ..Default::default()
-            }
-        )
-        .is_err()
-    );
+    assert!(KernelFill::kpca(&lin, &fill_opts(100, 1e-9)).is_err());
 }
 
 proptest! {
@@ -261,7 +220,7 @@ proptest! {
         let test = motion(180, phase);
         let end = (start + len).min(180);
         let gappy = with_gap(&test, start..end, j0 * 3..j0 * 3 + 3);
-        let f = KernelFill::kpca(&m, &FillOptions { tol: 1e-9, ..Default::default() }).unwrap();
+        let f = KernelFill::kpca(&m, &fill_opts(200, 1e-9)).unwrap();
         let o = CompleteOptions::default();
         let a = crate::parallel::with_threads(Some(1), || complete(&f, gappy.view(), &o)).unwrap().unwrap();
         let b = crate::parallel::with_threads(Some(2), || complete(&f, gappy.view(), &o)).unwrap().unwrap();

@@ -117,8 +117,7 @@ def test_each_candidate_forced_alone_carries_the_weight_at_its_index(setup):
     names = _core.fill_candidates()
     assert "spline" in names and len(set(names)) == len(names)
     lam = _missing._kernel_lambda(est)
-    # (the Hankel fills need whole frames missing; alone on one joint they are the spline)
-    for name in (n for n in names if not n.startswith("hankel")):
+    for name in names:
         _, info = _missing.complete(est._model, Y, lam=lam, choose=(name,))
         (f,) = info.fill_methods
         assert f.method == name and len(f.weights) == len(names)

@@ -178,7 +178,7 @@ pub(crate) fn hankel_fill(
     };
     let r = v.ncols();
     let mut sc = (&out - &mu).dot(&v); // n × r; the gaps start from `init`'s
-    let mut xf = out.clone(); // the take with the current fill
+    let mut xf = out.clone(); // the take with the current fill (kept when refitting)
     // the embedding: offsets -h..=h with a stride
     let stride = (2 * h).div_ceil(o.max_offsets.max(2) - 1).max(1);
     let mut offs: Vec<isize> = (0..=h)
@@ -256,17 +256,19 @@ pub(crate) fn hankel_fill(
                 size += nv * nv;
                 sc[[t, qq]] = nv;
             }
-            // the frame's missing values from its new scores
-            let est = sc.row(t).dot(&v.t()) + &mu;
-            for j in 0..d {
-                if mask[[t, j]] {
-                    xf[[t, j]] = est[j];
+            if refit {
+                // the frame's missing values from its new scores (the basis is refitted to
+                // them), and a partly observed frame's scores from the frame
+                let est = sc.row(t).dot(&v.t()) + &mu;
+                for j in 0..d {
+                    if mask[[t, j]] {
+                        xf[[t, j]] = est[j];
+                    }
                 }
-            }
-            if !full[t] {
-                // a partly observed frame: its scores from the frame
-                let row = (&xf.row(t) - &mu).dot(&v);
-                sc.row_mut(t).assign(&row);
+                if !full[t] {
+                    let row = (&xf.row(t) - &mu).dot(&v);
+                    sc.row_mut(t).assign(&row);
+                }
             }
         }
         if ch <= 1e-10 * size.max(1e-300) {

@@ -1,6 +1,8 @@
 """The user's path through the command line: gkpca fit on one clip with the defaults, gkpca noise
 (written as BVH), gkpca denoise, error against the clean clip over the noisy file's error.
-Run in a scratch folder: GKPCA_DATA=DIR python bench/user_path.py (writes m.gkpca, n.bvh, c.bvh)."""
+Run in a scratch folder: GKPCA_DATA=DIR python bench/user_path.py [SEEDS] (writes m.gkpca, n.bvh,
+c.bvh). SEEDS: comma-separated noise seeds (default 1); with more than one, each seed's figure
+is printed and then the range over them."""
 
 import os
 import subprocess
@@ -22,6 +24,8 @@ def run(*a):
     subprocess.run([sys.executable, "-m", "gkpca", "-q", *a], check=True, capture_output=True)
 
 
+SEEDS = [int(s) for s in (sys.argv[1] if len(sys.argv) > 1 else "1").split(",")]
+
 for name, train, test in [
     ("CMU walk", f"{D}/cmu/35_01.bvh", f"{D}/cmu/35_02.bvh"),
     (
@@ -34,8 +38,13 @@ for name, train, test in [
     clean = mocap.load(test).poses
     sd = float(mocap.load(train).poses.std(0).mean())
     for lv in (0.02, 0.5):
-        run("noise", test, "--std", str(lv * sd), "--seed", "1", "-o", "n.bvh")
-        run("denoise", "n.bvh", "-m", "m.gkpca", "-o", "c.bvh")
-        N = mocap.load("n.bvh").poses
-        C = mocap.load("c.bvh").poses
-        print(f"{name} {lv} x sd: error/noisy = {_mse(C, clean) / _mse(N, clean):.3f}")
+        ratios = []
+        for seed in SEEDS:
+            run("noise", test, "--std", str(lv * sd), "--seed", str(seed), "-o", "n.bvh")
+            run("denoise", "n.bvh", "-m", "m.gkpca", "-o", "c.bvh")
+            N = mocap.load("n.bvh").poses
+            C = mocap.load("c.bvh").poses
+            ratios.append(_mse(C, clean) / _mse(N, clean))
+            print(f"{name} {lv} x sd, seed {seed}: error/noisy = {ratios[-1]:.3f}", flush=True)
+        if len(ratios) > 1:
+            print(f"{name} {lv} x sd: {min(ratios):.3f} to {max(ratios):.3f} over {len(ratios)} seeds")

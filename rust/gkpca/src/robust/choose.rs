@@ -12,7 +12,10 @@
 //! with `context` observed frames on both sides), fills them with every candidate and keeps
 //! the non-negative convex combination of the candidates (weights summing to 1) with the
 //! least squared error on the hidden values (the exact minimum over the simplex). So the fill
-//! is never worse than the spline on those hidden runs. A gap with nothing to hide falls back
+//! is never worse than the spline on those hidden runs. A gap at the take's start or end is an
+//! extrapolation from one side: for one joint its runs are the same frames of other joints;
+//! for whole frames, the frames next to it and at the take's other end, each hidden in a
+//! round of its own and weighed alike with the runs of that length inside the take. A gap with nothing to hide falls back
 //! to the spline (gaps up to `short` frames) or the model.
 //!
 //! Observed values are never changed (the choice replaces missing values only), and a take
@@ -227,7 +230,9 @@ pub struct GapChoice {
     pub weights: Vec<f64>,
     /// Hidden runs the choice was fitted on (0: the fallback).
     pub n_hidden: usize,
-    /// RMSE of every candidate on the hidden values (`NaN` when none or not allowed).
+    /// RMSE of every candidate on the hidden values (`NaN` when none or not allowed; for
+    /// whole frames at an edge of the take, the mean square of its own runs and of the runs
+    /// inside the take count alike).
     pub cv_rmse: Vec<f64>,
     /// RMSE of the chosen fill on the hidden values (`NaN` when none).
     pub chosen_rmse: f64,
@@ -804,18 +809,81 @@ fn train_frames<F: RowFill + ?Sized>(fill: &F, d: usize) -> Option<Array2<f64>> 
 /// take, 1 at its start, 2 at its end).
 type Key = (bool, usize, usize, u8);
 
-/// Where a gap is: 1 when it starts the take, 2 when it ends it, else 0 (whole-frame gaps: 0,
-/// nothing at the edge can be hidden on every value).
+/// Where a gap is: 1 when it starts the take, 2 when it ends it, else 0.
 fn edge(u: &Unit, n: usize) -> u8 {
-    if u.whole {
-        0
-    } else if u.a == 0 {
+    if u.a == 0 {
         1
     } else if u.b == n {
         2
     } else {
         0
     }
+}
+
+/// Hidden runs for a run of `len` whole frames at an edge of the take (`side` 1: its start,
+/// 2: its end): the `len` frames next to the gap and the same frames at the other edge, where
+/// observed with `context` more frames on their observed side. Filling either is an
+/// extrapolation from one side, as the gap's own fill is; the runs [`hidden_starts`] picks
+/// inside the take have the motion on both sides. Each is hidden in a round of its own, so
+/// they need not keep clear of other hidden runs.
+fn edge_hidden_whole(
+    unavail: &Array2<bool>,
+    len: usize,
+    context: usize,
+    side: u8,
+) -> Vec<(usize, usize)> {
+    let n = unavail.nrows();
+    let span = len + context;
+    if 2 * len + context > n {
+        return Vec::new();
+    }
+    // (first hidden frame, frames that must be observed)
+    let runs = if side == 1 {
+        [(len, len..len + span), (n - len, n - span..n)]
+    } else {
+        [(n - 2 * len, n - len - span..n - len), (0, 0..span)]
+    };
+    runs.into_iter()
+        .filter(|(_, seen)| seen.clone().all(|t| !unavail.row(t).iter().any(|&m| m)))
+        .map(|(start, _)| (0, start))
+        .collect()
+}
+
+/// Hidden runs inside the take for a gap of `len` frames of the values `c0..c0 + group` (or,
+/// `whole`, of every value): up to `k` observed runs of those values with `context` observed
+/// frames on both sides, not `occupied` (marked now), as `(first column, first frame)`.
+#[allow(clippy::too_many_arguments)]
+fn inner_hidden(
+    unavail: &Array2<bool>,
+    occupied: &mut [Vec<bool>],
+    group: usize,
+    whole: bool,
+    c0: usize,
+    len: usize,
+    context: usize,
+    k: usize,
+) -> Vec<(usize, usize)> {
+    let (n, d) = unavail.dim();
+    let (cols, groups) = if whole {
+        (0..d, 0..occupied.len())
+    } else {
+        (c0..c0 + group, c0 / group..c0 / group + 1)
+    };
+    let ok: Vec<bool> = (0..n)
+        .map(|t| cols.clone().all(|j| !unavail[[t, j]]))
+        .collect();
+    let mut occ: Vec<bool> = (0..n)
+        .map(|t| groups.clone().any(|g| occupied[g][t]))
+        .collect();
+    let starts = hidden_starts(&ok, &mut occ, len, context, k);
+    for g in groups {
+        for &s in &starts {
+            for o in &mut occupied[g][s - context..s + len + context] {
+                *o = true;
+            }
+        }
+    }
+    starts.into_iter().map(|s| (c0, s)).collect()
 }
 
 /// Hidden runs for a gap of `len` frames at an edge of the take: the same frames of up to `k`
@@ -904,46 +972,47 @@ pub fn complete_chosen<F: RowFill + ?Sized>(
     let n_groups = d / group;
     let mut occupied = vec![vec![false; n]; n_groups];
     // hidden runs per key: (first column, first frame)
-    let mut hidden: Vec<Vec<(usize, usize)>> = Vec::with_capacity(keys.len());
-    // the edge gaps' first: they need the take's ends of other joints
-    let mut order: Vec<usize> = (0..keys.len()).collect();
-    order.sort_by_key(|&k| keys[k].3 == 0);
-    hidden.resize(keys.len(), Vec::new());
-    for ki in order {
-        let (whole, c0, len, side) = keys[ki];
-        if side != 0 {
-            hidden[ki] = edge_hidden(
-                &unavail,
-                &mut occupied,
-                group,
-                len,
-                copts.context,
-                side,
-                copts.n_hidden,
-            );
-            continue;
-        }
-        let (cols, groups) = if whole {
-            (0..d, 0..n_groups)
-        } else {
-            (c0..c0 + group, c0 / group..c0 / group + 1)
-        };
-        let ok: Vec<bool> = (0..n)
-            .map(|t| cols.clone().all(|j| !unavail[[t, j]]))
-            .collect();
-        let mut occ: Vec<bool> = (0..n)
-            .map(|t| groups.clone().any(|g| occupied[g][t]))
-            .collect();
-        let starts = hidden_starts(&ok, &mut occ, len, copts.context, copts.n_hidden);
-        for g in groups {
-            for &s in &starts {
-                let lo = s - copts.context;
-                for o in &mut occupied[g][lo..s + len + copts.context] {
-                    *o = true;
+    let mut hidden: Vec<Vec<(usize, usize)>> = vec![Vec::new(); keys.len()];
+    // whole-frame edge keys: their runs, each hidden in a round of its own (so they take no
+    // room from the others), and whether they fall back to runs inside the take
+    let mut edge_runs: Vec<Vec<(usize, usize)>> = vec![Vec::new(); keys.len()];
+    let mut edge_free = vec![false; keys.len()];
+    // first the edge gaps of one joint (they need the take's ends of other joints), then the
+    // gaps inside the take, then whole-frame edge gaps with no edge run (runs inside it)
+    for phase in 0..3 {
+        for (ki, &(whole, c0, len, side)) in keys.iter().enumerate() {
+            let ctx = copts.context;
+            match (phase, side != 0, whole) {
+                (0, true, false) => {
+                    hidden[ki] = edge_hidden(
+                        &unavail,
+                        &mut occupied,
+                        group,
+                        len,
+                        ctx,
+                        side,
+                        copts.n_hidden,
+                    );
                 }
+                (0, true, true) => {
+                    edge_runs[ki] = edge_hidden_whole(&unavail, len, ctx, side);
+                    edge_free[ki] = edge_runs[ki].is_empty();
+                }
+                (1, false, _) | (2, true, true) if phase == 1 || edge_free[ki] => {
+                    hidden[ki] = inner_hidden(
+                        &unavail,
+                        &mut occupied,
+                        group,
+                        whole,
+                        c0,
+                        len,
+                        ctx,
+                        copts.n_hidden,
+                    );
+                }
+                _ => {}
             }
         }
-        hidden[ki] = starts.into_iter().map(|s| (c0, s)).collect();
     }
     // the rounds: every candidate fills the take with the hidden runs of the round removed
     let c = Candidate::ALL.len();
@@ -951,7 +1020,9 @@ pub fn complete_chosen<F: RowFill + ?Sized>(
     let mut classes: Vec<Key> = Vec::new();
     let class_of: Vec<usize> = keys
         .iter()
-        .map(|&(whole, c0, len, side)| {
+        .zip(&edge_free)
+        .map(|(&(whole, c0, len, side), &free)| {
+            let side = if free { 0 } else { side };
             let k = (whole, if copts.pool { 0 } else { c0 }, len, side);
             classes.iter().position(|&q| q == k).unwrap_or_else(|| {
                 classes.push(k);
@@ -981,48 +1052,52 @@ pub fn complete_chosen<F: RowFill + ?Sized>(
     } else {
         0
     };
-    for round in 0..rounds {
+    // each round: (key, first column, first frame) of the runs it hides
+    let mut round_runs: Vec<Vec<(usize, usize, usize)>> = (0..rounds)
+        .map(|round| {
+            (0..keys.len())
+                .flat_map(|ki| {
+                    hidden[ki]
+                        .iter()
+                        .enumerate()
+                        .filter(|&(h, _)| h % copts.rounds == round)
+                        .map(move |(_, &(c0, s))| (ki, c0, s))
+                })
+                .collect()
+        })
+        .collect();
+    if rounds > 0 {
+        for (ki, runs) in edge_runs.iter().enumerate() {
+            round_runs.extend(runs.iter().map(|&(c0, s)| vec![(ki, c0, s)]));
+        }
+    }
+    for runs in round_runs.iter().filter(|r| !r.is_empty()) {
         let mut mask = unavail.clone();
-        let mut any = false;
-        for (ki, &(whole, _, len, _)) in keys.iter().enumerate() {
-            for (h, &(c0, s)) in hidden[ki].iter().enumerate() {
-                let cols = if whole { 0..d } else { c0..c0 + group };
-                if h % copts.rounds == round {
-                    any = true;
-                    for t in s..s + len {
-                        for j in cols.clone() {
-                            mask[[t, j]] = true;
-                        }
-                    }
+        let cols_of = |ki: usize, c0: usize| if keys[ki].0 { 0..d } else { c0..c0 + group };
+        for &(ki, c0, s) in runs {
+            for t in s..s + keys[ki].2 {
+                for j in cols_of(ki, c0) {
+                    mask[[t, j]] = true;
                 }
             }
         }
-        if !any {
-            continue;
-        }
         let cands = candidates(&shared, &mask, None)?;
-        for (ki, &(whole, _, len, _)) in keys.iter().enumerate() {
-            for (h, &(c0, s)) in hidden[ki].iter().enumerate() {
-                let cols = if whole { 0..d } else { c0..c0 + group };
-                if h % copts.rounds != round {
-                    continue;
-                }
-                let ci = class_of[ki];
-                count[ci] += 1;
-                for t in s..s + len {
-                    for j in cols.clone() {
-                        nvals[ci] += 1;
-                        let y = x[[t, j]];
-                        let p: Vec<f64> = cands
-                            .iter()
-                            .map(|o| o.as_ref().map_or(0.0, |a| a[[t, j]]))
-                            .collect();
-                        yy[ci] += y * y;
-                        for a in 0..c {
-                            bty[ci][a] += p[a] * y;
-                            for b in 0..c {
-                                gram[ci][[a, b]] += p[a] * p[b];
-                            }
+        for &(ki, c0, s) in runs {
+            let ci = class_of[ki];
+            count[ci] += 1;
+            for t in s..s + keys[ki].2 {
+                for j in cols_of(ki, c0) {
+                    nvals[ci] += 1;
+                    let y = x[[t, j]];
+                    let p: Vec<f64> = cands
+                        .iter()
+                        .map(|o| o.as_ref().map_or(0.0, |a| a[[t, j]]))
+                        .collect();
+                    yy[ci] += y * y;
+                    for a in 0..c {
+                        bty[ci][a] += p[a] * y;
+                        for b in 0..c {
+                            gram[ci][[a, b]] += p[a] * p[b];
                         }
                     }
                 }
@@ -1032,8 +1107,20 @@ pub fn complete_chosen<F: RowFill + ?Sized>(
     // the candidates on the take itself
     let real = candidates(&shared, &unavail, Some(base.poses.clone()))?;
     let on: Vec<usize> = (0..c).filter(|&a| real[a].is_some()).collect();
+    // a class of whole-frame gaps at an edge weighs its own runs (extrapolations, as its
+    // gaps are, but at most two) and the runs of the same length inside the take alike: the
+    // sums of squares of each, over its count of values
+    let inner_of: Vec<Option<usize>> = (0..nc)
+        .map(|ki| {
+            let (whole, c0, len, side) = classes[ki];
+            (whole && side != 0 && count[ki] > 0)
+                .then(|| (0..nc).find(|&kj| classes[kj] == (whole, c0, len, 0) && count[kj] > 0))
+                .flatten()
+        })
+        .collect();
     let mut weights_of: Vec<(Vec<f64>, Vec<f64>, f64)> = Vec::with_capacity(nc);
-    for (ki, &(_, _, len, _)) in classes.iter().enumerate() {
+    for ki in 0..nc {
+        let len = classes[ki].2;
         if count[ki] == 0 {
             let mut w = vec![0.0; c];
             let pref = if len <= copts.short { 1 } else { 0 };
@@ -1041,14 +1128,22 @@ pub fn complete_chosen<F: RowFill + ?Sized>(
             weights_of.push((w, vec![f64::NAN; c], f64::NAN));
             continue;
         }
-        let (w, best) = simplex_ls(&gram[ki], &bty[ki], yy[ki], &on, copts.combine);
-        let m = nvals[ki] as f64;
+        let (mut g, mut bt, mut y2, mut m) =
+            (gram[ki].clone(), bty[ki].clone(), yy[ki], nvals[ki] as f64);
+        if let Some(kj) = inner_of[ki] {
+            let f = m / nvals[kj] as f64;
+            g.scaled_add(f, &gram[kj]);
+            bt.iter_mut().zip(&bty[kj]).for_each(|(a, b)| *a += f * b);
+            y2 += f * yy[kj];
+            m *= 2.0;
+        }
+        let (w, best) = simplex_ls(&g, &bt, y2, &on, copts.combine);
         let cv: Vec<f64> = (0..c)
             .map(|a| {
                 if real[a].is_none() {
                     return f64::NAN;
                 }
-                let s = yy[ki] - 2.0 * bty[ki][a] + gram[ki][[a, a]];
+                let s = y2 - 2.0 * bt[a] + g[[a, a]];
                 (s.max(0.0) / m).sqrt()
             })
             .collect();
@@ -1083,7 +1178,7 @@ pub fn complete_chosen<F: RowFill + ?Sized>(
             frames: (u.a, u.b),
             whole: u.whole,
             weights: w.clone(),
-            n_hidden: count[ci],
+            n_hidden: count[ci] + inner_of[ci].map_or(0, |kj| count[kj]),
             cv_rmse: cv.clone(),
             chosen_rmse: *chosen,
         });
@@ -1349,6 +1444,85 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn whole_frame_gaps_at_an_edge_are_chosen_from_runs_at_the_edges() {
+        // inside the take the delay-embedded fill is near exact, at its ends it is not (few
+        // embedded rows reach the last frames): the choice for a gap that ends (or, the take
+        // reversed, starts) the take comes from runs hidden next to it and at the other end.
+        // Choosing it from the runs inside the take fills the end gap no better than the spline
+        for (x, len) in [
+            (cyclic(480), 20),
+            (take(480, 0.0), 20),
+            (take(480, 0.0), 40),
+        ] {
+            for reversed in [false, true] {
+                let x = if reversed {
+                    x.slice(ndarray::s![..;-1, ..]).to_owned()
+                } else {
+                    x.clone()
+                };
+                let (n, d) = x.dim();
+                let edge = if reversed { 0..len } else { n - len..n };
+                let mut g = x.clone();
+                let mut at_edge = x.clone();
+                for t in (200..200 + len).chain(edge.clone()) {
+                    for j in 0..d {
+                        g[[t, j]] = f64::NAN;
+                        if edge.contains(&t) {
+                            at_edge[[t, j]] = f64::NAN;
+                        }
+                    }
+                }
+                let m = kpca(&x);
+                let fill = KernelFill::kpca(&m, &fill_opts(100, 1e-6)).unwrap();
+                let out = complete_chosen(
+                    &fill,
+                    g.view(),
+                    &CompleteOptions::default(),
+                    &ChooseOptions::default(),
+                )
+                .unwrap();
+                let mask = g.mapv(|v| v.is_nan());
+                let lin = frames::interpolate(g.view(), &mask, &vec![0.0; d]);
+                let sp = spline(g.view(), &mask, &lin);
+                let (e, es) = (
+                    err(&out.completed.poses, &x, &at_edge),
+                    err(&sp, &x, &at_edge),
+                );
+                assert!(
+                    e <= 0.5 * es,
+                    "len {len} reversed {reversed}: {e} vs spline {es}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn the_runs_hidden_for_a_whole_frame_edge_gap_are_next_to_it_and_at_the_other_end() {
+        let mut unavail = Array2::from_elem((100, 6), false);
+        for t in 90..100 {
+            unavail.row_mut(t).fill(true);
+        }
+        // an end gap of 10 frames: frames 80..90 and 0..10, each with 4 frames of context
+        assert_eq!(edge_hidden_whole(&unavail, 10, 4, 2), vec![(0, 80), (0, 0)]);
+        // a value missing in the context of the run at the start: that run is left out
+        unavail[[12, 3]] = true;
+        assert_eq!(edge_hidden_whole(&unavail, 10, 4, 2), vec![(0, 80)]);
+        // a start gap of 10 frames: frames 10..20 and 90..100, here with a value missing
+        let mut unavail = Array2::from_elem((100, 6), false);
+        for t in 0..10 {
+            unavail.row_mut(t).fill(true);
+        }
+        assert_eq!(
+            edge_hidden_whole(&unavail, 10, 2, 1),
+            vec![(0, 10), (0, 90)]
+        );
+        unavail[[95, 0]] = true;
+        assert_eq!(edge_hidden_whole(&unavail, 10, 2, 1), vec![(0, 10)]);
+        // too short a take for the run next to the gap and its context
+        assert!(edge_hidden_whole(&unavail, 48, 5, 2).is_empty());
     }
 
     proptest! {

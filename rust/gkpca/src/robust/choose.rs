@@ -679,7 +679,7 @@ fn candidates<F: RowFill + ?Sized>(
                     variance,
                     ..HankelOptions::default()
                 };
-                hankel_fill(x, mask, &spline(x, mask, &lin), opts.margin, &o)?
+                hankel_fill(x, mask, &spline(x, mask, &lin), opts.margin, &o)?.0
             }
         });
     }

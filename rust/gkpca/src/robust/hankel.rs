@@ -48,6 +48,9 @@ pub(crate) struct HankelOptions {
     pub max_offsets: usize,
     /// Iterations at most.
     pub iters: usize,
+    /// The iteration stops when the squared change of the filled values (whole frames only:
+    /// of their scores) over their squared size (about the mean) falls to `tol`.
+    pub tol: f64,
 }
 
 impl Default for HankelOptions {
@@ -60,6 +63,7 @@ impl Default for HankelOptions {
             partial_span: Some(0.25),
             max_offsets: 9,
             iters: 60,
+            tol: 1e-8,
         }
     }
 }
@@ -85,6 +89,13 @@ fn pose_basis(
     Ok((mu, vecs.slice(s![.., ..r]).to_owned()))
 }
 
+fn tmp_tol() -> f64 {
+    std::env::var("GKPCA_TMP_TOL")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(1e-8)
+}
+
 /// The number of leading eigenvalues (sorted, non-negative) that reach `share` of their sum.
 fn rank_for(vals: &Array1<f64>, share: f64) -> usize {
     let tot: f64 = vals.iter().map(|v| v.max(0.0)).sum();
@@ -107,14 +118,15 @@ fn rank_for(vals: &Array1<f64>, share: f64) -> usize {
 /// masked values it does not fill (every value when there are too few frames to fill from)
 /// are returned from it. Observed values are returned as in `x`. The fill of each gap is
 /// joined to the motion at its ends (the offsets of the reconstruction on `margin` observed
-/// frames on both sides, ramped across the gap).
+/// frames on both sides, ramped across the gap). Also returns the iterations run (0: no fill
+/// from the embedding).
 pub(crate) fn hankel_fill(
     x: ArrayView2<'_, f64>,
     mask: &Array2<bool>,
     init: &Array2<f64>,
     margin: usize,
     o: &HankelOptions,
-) -> Result<Array2<f64>> {
+) -> Result<(Array2<f64>, usize)> {
     let (n, d) = x.dim();
     let mut out = init.clone();
     for ((t, j), v) in out.indexed_iter_mut() {
@@ -148,7 +160,7 @@ pub(crate) fn hankel_fill(
         .collect();
     let h_max = n.saturating_sub(1) / 2;
     if h == 0 || h_max == 0 || d == 0 {
-        return Ok(out);
+        return Ok((out, 0));
     }
     let h = h.clamp(1, h_max);
     // the principal scores of the frames: the basis from the complete frames, or refitted
@@ -167,9 +179,9 @@ pub(crate) fn hankel_fill(
         )
     };
     let (mut mu, mut v) = match (refit, enough) {
-        (false, false) => return Ok(out),
+        (false, false) => return Ok((out, 0)),
         (false, true) => from_complete()?,
-        (true, _) if n < 8 => return Ok(out),
+        (true, _) if n < 8 => return Ok((out, 0)),
         (true, true) => {
             let r = from_complete()?.1.ncols();
             pose_basis(&out, r, o.pose_variance, o.max_scores)?
@@ -194,7 +206,7 @@ pub(crate) fn hankel_fill(
     // rows τ with every τ + o in range
     let rows: Vec<usize> = (h..n - h).collect();
     if rows.len() < 4 {
-        return Ok(out);
+        return Ok((out, 0));
     }
     let holds_gap = |tau: usize| offs.iter().any(|&k| target[(tau as isize + k) as usize]);
     let fixed: Vec<usize> = rows.iter().copied().filter(|&t| !holds_gap(t)).collect();
@@ -212,7 +224,9 @@ pub(crate) fn hankel_fill(
     let (mut f1, mut f2) = moments(&sc);
     let total = rows.len() as f64;
     let missing: Vec<usize> = (0..n).filter(|&t| target[t]).collect();
+    let mut done = 0;
     for it in 0..o.iters {
+        done = it + 1;
         if refit && it > 0 {
             (mu, v) = pose_basis(&xf, r, o.pose_variance, o.max_scores)?;
             sc = (&xf - &mu).dot(&v);
@@ -246,6 +260,7 @@ pub(crate) fn hankel_fill(
             }
         }
         let (mut ch, mut size) = (0.0, 0.0);
+        let (mut chx, mut sizex) = (0.0, 0.0);
         for &t in &missing {
             if cnt[t] == 0 {
                 continue;
@@ -262,6 +277,8 @@ pub(crate) fn hankel_fill(
                 let est = sc.row(t).dot(&v.t()) + &mu;
                 for j in 0..d {
                     if mask[[t, j]] {
+                        chx += (est[j] - xf[[t, j]]).powi(2);
+                        sizex += (est[j] - mu[j]).powi(2);
                         xf[[t, j]] = est[j];
                     }
                 }
@@ -271,7 +288,10 @@ pub(crate) fn hankel_fill(
                 }
             }
         }
-        if ch <= 1e-10 * size.max(1e-300) {
+        // refitting, the scores of partly observed frames are re-projected from the frame, so
+        // they never settle on the embedding's estimate: the filled values' change decides
+        let (ch, size) = if refit { (chx, sizex) } else { (ch, size) };
+        if ch <= o.tol * size.max(1e-300) {
             break;
         }
     }
@@ -282,7 +302,7 @@ pub(crate) fn hankel_fill(
         recon.row_mut(t).assign(&xf.row(t));
     }
     let tmask = Array2::from_shape_fn((n, d), |(t, j)| target[t] && mask[[t, j]]);
-    Ok(frames::joined(out.view(), &recon, &tmask, margin))
+    Ok((frames::joined(out.view(), &recon, &tmask, margin), done))
 }
 
 #[cfg(test)]
@@ -334,7 +354,7 @@ mod tests {
             }
         }
         let lin = frames::interpolate(g.view(), m, &vec![0.0; x.ncols()]);
-        let z = hankel_fill(g.view(), m, &lin, 4, o).unwrap();
+        let (z, _) = hankel_fill(g.view(), m, &lin, 4, o).unwrap();
         let (e, e0) = (rmse(&z, x, m), rmse(&lin, x, m));
         prop_assert!(e <= 0.02 * e0 + 1e-9, "hankel {e} vs linear {e0}");
         for ((t, j), &v) in g.indexed_iter() {
@@ -405,10 +425,40 @@ mod tests {
             partial_span: None,
             ..HankelOptions::default()
         };
-        let z = hankel_fill(x.view(), &m, &init, 4, &o).unwrap();
+        let (z, _) = hankel_fill(x.view(), &m, &init, 4, &o).unwrap();
         for t in 120..130 {
             assert_eq!(z[[t, 2]], 7.0);
         }
         assert!(rmse(&z, &x, &remove(&x, &[(60, 12)])) < 0.05);
+    }
+
+    #[test]
+    fn the_fill_of_partly_observed_frames_stops_once_its_values_settle() {
+        // refitting, the scores of partly observed frames are re-projected from the frame at
+        // each step and never settle on the embedding's estimate (here the take is noisy, as
+        // a real one: its observed values are off the embedding's model): the filled values
+        // decide
+        let clean = periodic(300, 9, 37.0, 0.4);
+        let x = Array2::from_shape_fn(clean.dim(), |(t, j)| {
+            clean[[t, j]] + 0.02 * ((t * 7919 + j * 104_729) as f64 * 0.618).sin()
+        });
+        let mut m = Array2::from_elem(x.dim(), false);
+        m.slice_mut(s![100..130, 0..3]).fill(true);
+        m.slice_mut(s![200..230, 3..6]).fill(true);
+        let mut g = x.clone();
+        for ((t, j), v) in g.indexed_iter_mut() {
+            if m[[t, j]] {
+                *v = f64::NAN;
+            }
+        }
+        let lin = frames::interpolate(g.view(), &m, &[0.0; 9]);
+        let o = HankelOptions {
+            iters: 3000,
+            ..Default::default()
+        };
+        let (z, its) = hankel_fill(g.view(), &m, &lin, 4, &o).unwrap();
+        assert!(its > 1 && its < o.iters, "{its} iterations");
+        let (e, e0) = (rmse(&z, &clean, &m), rmse(&lin, &clean, &m));
+        assert!(e <= 0.1 * e0, "hankel {e} vs linear {e0}");
     }
 }

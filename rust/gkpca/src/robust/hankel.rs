@@ -89,13 +89,6 @@ fn pose_basis(
     Ok((mu, vecs.slice(s![.., ..r]).to_owned()))
 }
 
-fn tmp_tol() -> f64 {
-    std::env::var("GKPCA_TMP_TOL")
-        .ok()
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(1e-8)
-}
-
 /// The number of leading eigenvalues (sorted, non-negative) that reach `share` of their sum.
 fn rank_for(vals: &Array1<f64>, share: f64) -> usize {
     let tot: f64 = vals.iter().map(|v| v.max(0.0)).sum();

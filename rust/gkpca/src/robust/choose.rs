@@ -849,20 +849,31 @@ fn edge_hidden_whole(
         .collect()
 }
 
+/// What the choice of hidden runs reads: the values not observed, the group size (values per
+/// joint), the observed frames a hidden run needs on each side and the runs wanted per gap.
+struct Room<'a> {
+    unavail: &'a Array2<bool>,
+    group: usize,
+    context: usize,
+    k: usize,
+}
+
 /// Hidden runs inside the take for a gap of `len` frames of the values `c0..c0 + group` (or,
 /// `whole`, of every value): up to `k` observed runs of those values with `context` observed
 /// frames on both sides, not `occupied` (marked now), as `(first column, first frame)`.
-#[allow(clippy::too_many_arguments)]
 fn inner_hidden(
-    unavail: &Array2<bool>,
+    room: &Room<'_>,
     occupied: &mut [Vec<bool>],
-    group: usize,
     whole: bool,
     c0: usize,
     len: usize,
-    context: usize,
-    k: usize,
 ) -> Vec<(usize, usize)> {
+    let Room {
+        unavail,
+        group,
+        context,
+        k,
+    } = *room;
     let (n, d) = unavail.dim();
     let (cols, groups) = if whole {
         (0..d, 0..occupied.len())
@@ -889,16 +900,14 @@ fn inner_hidden(
 /// Hidden runs for a gap of `len` frames at an edge of the take: the same frames of up to `k`
 /// other joints observed there with `context` more frames (spread over the joints).
 fn edge_hidden(
-    unavail: &Array2<bool>,
+    room: &Room<'_>,
     occupied: &mut [Vec<bool>],
-    group: usize,
     len: usize,
-    context: usize,
     side: u8,
-    k: usize,
 ) -> Vec<(usize, usize)> {
-    let (n, _) = unavail.dim();
-    let span = len + context;
+    let (unavail, group) = (room.unavail, room.group);
+    let n = unavail.nrows();
+    let span = len + room.context;
     if span > n {
         return Vec::new();
     }
@@ -910,7 +919,7 @@ fn edge_hidden(
                 .all(|t| !occupied[g][t] && (g * group..(g + 1) * group).all(|j| !unavail[[t, j]]))
         })
         .collect();
-    let m = valid.len().min(k);
+    let m = valid.len().min(room.k);
     let picks: Vec<usize> = (0..m)
         .map(|i| valid[(2 * i + 1) * valid.len() / (2 * m)])
         .collect();
@@ -979,36 +988,22 @@ pub fn complete_chosen<F: RowFill + ?Sized>(
     let mut edge_free = vec![false; keys.len()];
     // first the edge gaps of one joint (they need the take's ends of other joints), then the
     // gaps inside the take, then whole-frame edge gaps with no edge run (runs inside it)
+    let room = Room {
+        unavail: &unavail,
+        group,
+        context: copts.context,
+        k: copts.n_hidden,
+    };
     for phase in 0..3 {
         for (ki, &(whole, c0, len, side)) in keys.iter().enumerate() {
-            let ctx = copts.context;
             match (phase, side != 0, whole) {
-                (0, true, false) => {
-                    hidden[ki] = edge_hidden(
-                        &unavail,
-                        &mut occupied,
-                        group,
-                        len,
-                        ctx,
-                        side,
-                        copts.n_hidden,
-                    );
-                }
+                (0, true, false) => hidden[ki] = edge_hidden(&room, &mut occupied, len, side),
                 (0, true, true) => {
-                    edge_runs[ki] = edge_hidden_whole(&unavail, len, ctx, side);
+                    edge_runs[ki] = edge_hidden_whole(&unavail, len, copts.context, side);
                     edge_free[ki] = edge_runs[ki].is_empty();
                 }
                 (1, false, _) | (2, true, true) if phase == 1 || edge_free[ki] => {
-                    hidden[ki] = inner_hidden(
-                        &unavail,
-                        &mut occupied,
-                        group,
-                        whole,
-                        c0,
-                        len,
-                        ctx,
-                        copts.n_hidden,
-                    );
+                    hidden[ki] = inner_hidden(&room, &mut occupied, whole, c0, len);
                 }
                 _ => {}
             }

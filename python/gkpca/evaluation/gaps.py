@@ -176,26 +176,48 @@ def _try(f: Any, *args: Any) -> tuple[NDArray[np.float64] | None, Any, str, floa
 
 
 def _filters(X: NDArray[np.float64], case: Case, config: GapConfig) -> dict[str, Any]:
-    """The main section's temporal filters on ``X``; when one raises (the RTS smoother on a
-    long interpolated gap), the test-tuned Butterworth alone and an error row for the rest."""
+    """The main section's temporal filters on ``X``. When one of them raises, each filter
+    is run again on its own (the same calls and grids as ``temporal_outputs``), so the
+    error is reported in that filter's row only and the others keep their output."""
     try:
         filt, _ = temporal_outputs(X, case.test, case.fps, config.base)
         return {f: (filt[f].poses, None, "", 0.0) for f in FILTERS}
-    except Exception as exc:  # reported per row
-        err = f"{type(exc).__name__}: {str(exc).splitlines()[0][:160]}"
-    from .. import temporal
+    except Exception:  # find the one that raised: below, row by row
+        pass
+    from .. import temporal as T
     from .methods import _best
 
-    cuts = sorted({c for c in config.base.butterworth_cutoffs if c < 0.45 * case.fps})
-    out: dict[str, Any] = {f: (None, None, f"the filters raised ({err})", 0.0) for f in FILTERS}
-    bw, _ = _best(
-        X,
-        case.test,
-        lambda c: temporal.butterworth(X, case.fps, cutoff=float(c), order=2),
-        cuts,
-        str,
+    fps, base, clean = case.fps, config.base, case.test
+
+    def pick(apply: Any, grid: list[Any]) -> NDArray[np.float64]:
+        return _best(X, clean, apply, grid, str)[0].poses
+
+    winter = _try(lambda: float(T.winter_cutoff(X, fps, order=2)))[0]
+    cuts = sorted(
+        {c for c in base.butterworth_cutoffs if c < 0.45 * fps}
+        | (set() if winter is None else {float(winter)})
     )
-    out["Butterworth (test-tuned)"] = (bw.poses, None, "", 0.0)
+    po = base.savgol_polyorder
+    wins = [w for w in base.savgol_windows if po < w <= X.shape[0] and w % 2 == 1]
+    runs = {
+        "Butterworth (Winter)": lambda: T.butterworth(
+            X, fps, cutoff=float(T.winter_cutoff(X, fps, order=2)), order=2
+        ),
+        "Butterworth (test-tuned)": lambda: pick(
+            lambda c: T.butterworth(X, fps, cutoff=float(c), order=2), cuts
+        ),
+        "Savitzky-Golay (test-tuned)": lambda: pick(
+            lambda w: T.savgol(X, int(w), polyorder=po), wins
+        ),
+        "Gaussian (test-tuned)": lambda: pick(
+            lambda g: T.gaussian(X, float(g)), list(base.gaussian_sigmas)
+        ),
+        "RTS smoother": lambda: T.rts_smooth(X, fps),
+    }
+    out: dict[str, Any] = {}
+    for f in FILTERS:
+        Z, _, err, _ = _try(runs[f])
+        out[f] = (Z, None, err, 0.0)
     return out
 
 

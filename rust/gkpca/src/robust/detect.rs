@@ -211,21 +211,42 @@ pub fn detect(x: ArrayView2<'_, f64>, r: &RobustOptions) -> Result<Detection> {
                 }
             }
         }
+        // the flags and motion before the single joints of this pass (a joint flagged in this
+        // pass scores at least `rigid_threshold`, so it is not alone either)
+        let flagged = flags.clone();
+        let before = work.clone();
+        let ctx = Lone {
+            work: &before,
+            raw: &raw,
+            local: &local,
+            flagged: &flagged,
+            radius: &radius,
+            group,
+            observed: &observed,
+        };
         for t in 0..n {
             for g in 0..ng {
                 let s = score[[t, g]];
-                if flags[[t, g]]
-                    || near_pair[[t, g]]
-                    || s < lengths.threshold_of(g, r)
-                    || !lengths.changed(x, t, g)
-                {
+                if flags[[t, g]] || near_pair[[t, g]] || s < lengths.threshold_of(g, r) {
                     continue;
                 }
                 let lo = t.saturating_sub(2);
                 let hi = (t + 3).min(n);
-                // (a neighbour whose length rules it out does not count)
-                if (lo..hi).any(|u| u != t && score[[u, g]] > s && lengths.changed(x, u, g)) {
-                    continue;
+                if lengths.changed(x, t, g) {
+                    // (a neighbour whose length rules it out does not count)
+                    if (lo..hi).any(|u| u != t && score[[u, g]] > s && lengths.changed(x, u, g)) {
+                        continue;
+                    }
+                } else {
+                    // a rigid joint whose length is not off: a lone one-frame excursion or a
+                    // swap, the largest score within two frames
+                    if (lo..hi).any(|u| u != t && score[[u, g]] > s) {
+                        continue;
+                    }
+                    let lone = s >= r.turn_threshold && ctx.excursion(t, g) && ctx.alone(t, g);
+                    if !lone && !ctx.swapped(t, g) {
+                        continue;
+                    }
                 }
                 flags[[t, g]] = true;
                 any = true;
@@ -254,6 +275,87 @@ pub fn detect(x: ArrayView2<'_, f64>, r: &RobustOptions) -> Result<Detection> {
         replaced,
         n_passes,
     })
+}
+
+/// Both one-sided extrapolations of a lone excursion miss the joint by this many noise radii
+/// (scaled as the score); a velocity change (a heel strike) meets one of them.
+const ONE_SIDED: f64 = 2.0;
+/// A lone excursion's frame has no other joint this many noise radii off its prediction (raw
+/// score), nor flagged.
+const ALONE: f64 = 2.0;
+/// A swapped joint is within this many noise radii (of the pair) of another joint's vector...
+const SWAP_NEAR: f64 = 1.5;
+/// ...which is at least this many away on both neighbouring frames.
+const SWAP_APART: f64 = 3.0;
+
+/// What the second evidences of a rigid joint whose length is not off look at.
+struct Lone<'a, F: Fn(usize, usize) -> bool> {
+    work: &'a Array2<f64>,
+    raw: &'a Array2<f64>,
+    local: &'a Array2<f64>,
+    flagged: &'a Array2<bool>,
+    radius: &'a [f64],
+    group: usize,
+    observed: &'a F,
+}
+
+impl<F: Fn(usize, usize) -> bool> Lone<'_, F> {
+    fn cols(&self, g: usize) -> std::ops::Range<usize> {
+        g * self.group..(g + 1) * self.group
+    }
+
+    /// Whether joint `g` of frame `t` is off both its extrapolations from the left (the line
+    /// through `t - 2, t - 1`) and from the right (`t + 1, t + 2`), by `ONE_SIDED` noise radii
+    /// times their noise factor `sqrt(6)` and the running median: a one-frame excursion that
+    /// returns; at a velocity change the joint lies on one of the two lines.
+    fn excursion(&self, t: usize, g: usize) -> bool {
+        let n = self.work.nrows();
+        if t < 2 || t + 2 >= n || (t - 2..t + 3).any(|u| !(self.observed)(u, g)) {
+            return false;
+        }
+        let w = self.work;
+        let (mut l2, mut r2) = (0.0, 0.0);
+        for j in self.cols(g) {
+            l2 += (w[[t, j]] - 2.0 * w[[t - 1, j]] + w[[t - 2, j]]).powi(2);
+            r2 += (w[[t, j]] - 2.0 * w[[t + 1, j]] + w[[t + 2, j]]).powi(2);
+        }
+        let unit = self.radius[g] * 6f64.sqrt() * self.local[[t, g]];
+        l2.min(r2).max(0.0).sqrt() >= ONE_SIDED * unit
+    }
+
+    /// Whether no other joint of frame `t` is flagged or off its prediction by `ALONE` noise
+    /// radii (the raw score, not scaled down where the motion is fast): a spike moves one
+    /// joint, a turn of a joint of the body also turns the segments below it.
+    fn alone(&self, t: usize, g: usize) -> bool {
+        (0..self.raw.ncols()).all(|h| h == g || (!self.flagged[[t, h]] && self.raw[[t, h]] < ALONE))
+    }
+
+    /// Whether joint `g` of frame `t` took another joint's vector: within `SWAP_NEAR` noise
+    /// radii of it, while the two are `SWAP_APART` apart on frames `t - 1` and `t + 1`.
+    fn swapped(&self, t: usize, g: usize) -> bool {
+        let n = self.work.nrows();
+        if t == 0 || t + 1 >= n || (t - 1..t + 2).any(|u| !(self.observed)(u, g)) {
+            return false;
+        }
+        let w = self.work;
+        let dist = |u: usize, h: usize| -> f64 {
+            self.cols(g)
+                .zip(self.cols(h))
+                .map(|(a, b)| (w[[u, a]] - w[[u, b]]).powi(2))
+                .sum::<f64>()
+                .max(0.0)
+                .sqrt()
+        };
+        (0..self.raw.ncols()).any(|h| {
+            let rr = self.radius[g].hypot(self.radius[h]);
+            h != g
+                && rr > 0.0
+                && (t - 1..t + 2).all(|u| (self.observed)(u, h))
+                && dist(t, h) <= SWAP_NEAR * rr
+                && dist(t - 1, h) >= SWAP_APART * rr
+                && dist(t + 1, h) >= SWAP_APART * rr
+        })
+    }
 }
 
 /// Per joint the running median of the scores `raw` over `2 * LOCAL_HALF + 1` frames (those
@@ -510,6 +612,169 @@ mod tests {
             let rms = (e2 / m.max(1) as f64).sqrt();
             prop_assert!(rms < 2.0 * sigma * 3f64.sqrt(), "replaced spikes {rms} off");
         }
+    }
+
+    /// `v` turned by `angle` about the unit axis perpendicular to `v` and to `(0, 0, 1)` (or
+    /// `(1, 0, 0)`): its length kept.
+    fn turned(v: [f64; 3], angle: f64) -> [f64; 3] {
+        let l = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
+        let u = [v[0] / l, v[1] / l, v[2] / l];
+        let e = if u[2].abs() < 0.9 {
+            [0.0, 0.0, 1.0]
+        } else {
+            [1.0, 0.0, 0.0]
+        };
+        // w: the unit vector in the plane of u and e, perpendicular to u
+        let d = e[0] * u[0] + e[1] * u[1] + e[2] * u[2];
+        let w = [e[0] - d * u[0], e[1] - d * u[1], e[2] - d * u[2]];
+        let wl = (w[0] * w[0] + w[1] * w[1] + w[2] * w[2]).sqrt();
+        let (c, s) = (angle.cos(), angle.sin());
+        [0, 1, 2].map(|k| l * (c * u[k] + s * w[k] / wl))
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig {
+            cases: 12,
+            rng_seed: proptest::test_runner::RngSeed::Fixed(15),
+            ..ProptestConfig::default()
+        })]
+
+        /// Segments (joints of constant length) turned at one frame by a large angle keep
+        /// their length, so the length rule cannot see them: on 2 % of the frames, one joint
+        /// each, at least 75 % are flagged as lone one-frame excursions (a turned segment is
+        /// not alone when noise puts another joint of its frame 2 radii off), and at most 1 %
+        /// of the clean joints.
+        #[test]
+        fn segments_turned_at_one_frame_are_flagged(
+            chord in 12.0f64..30.0,
+            seed in any::<u64>(),
+        ) {
+            let (n, sigma) = (1200, 0.01);
+            let clean = motion(n, true, 150.0, 0.2);
+            let mut rng = Normal(seed);
+            let mut x = clean.mapv(|v| v + sigma * rng.next());
+            let mut spikes = Array2::<bool>::from_elem((n, JOINTS), false);
+            // every 50th frame from a random start, a random joint
+            let start = 5 + (rng.uniform() * 40.0) as usize;
+            for t in (start..n - 5).step_by(50) {
+                let g = (rng.uniform() * JOINTS as f64) as usize % JOINTS;
+                let v = [x[[t, 3 * g]], x[[t, 3 * g + 1]], x[[t, 3 * g + 2]]];
+                let l = length(&x, t, g);
+                // the chord of the turn, in noise radii of the joint
+                let w = turned(v, 2.0 * (chord * sigma * 3f64.sqrt() / (2.0 * l)).asin());
+                for k in 0..3 {
+                    x[[t, 3 * g + k]] = w[k];
+                }
+                prop_assert!((length(&x, t, g) - l).abs() < 1e-9);
+                spikes[[t, g]] = true;
+            }
+            let det = detect(x.view(), &RobustOptions::new(vec![sigma; 3 * JOINTS])).unwrap();
+            let flags = joint_flags(&det);
+            let (mut hit, mut total, mut false_flags) = (0, 0, 0);
+            for ((t, g), &s) in spikes.indexed_iter() {
+                if s {
+                    total += 1;
+                    hit += usize::from(flags[[t, g]]);
+                } else {
+                    false_flags += usize::from(flags[[t, g]]);
+                }
+            }
+            prop_assert!(hit as f64 >= 0.75 * total as f64, "{hit} of {total} turned segments flagged");
+            prop_assert!(false_flags as f64 <= 0.01 * (n * JOINTS) as f64, "{false_flags} clean joints flagged");
+        }
+
+        /// A segment whose turning reverses at one frame (a velocity change, as a foot at a heel
+        /// strike) is far from the cubic through its neighbours (its score above the turn
+        /// threshold), but it lies on the lines extrapolated from either side: nothing is
+        /// flagged.
+        #[test]
+        fn a_sharp_reversal_of_a_segment_is_not_flagged(
+            t0 in 30usize..370,
+            g in 0usize..JOINTS,
+            omega in 0.08f64..0.11,
+            seed in any::<u64>(),
+        ) {
+            let sigma = 0.01;
+            let mut clean = motion(400, true, 150.0, 0.4);
+            // joint g: a segment of length 3 turning at `omega` rad a frame towards frame t0
+            // and back
+            for i in 0..400 {
+                let phi = 0.3 + omega * (i as f64 - t0 as f64).abs();
+                let theta = 1.1 + 0.002 * i as f64;
+                clean[[i, 3 * g]] = 3.0 * theta.sin() * phi.cos();
+                clean[[i, 3 * g + 1]] = 3.0 * theta.sin() * phi.sin();
+                clean[[i, 3 * g + 2]] = 3.0 * theta.cos();
+            }
+            let mut rng = Normal(seed);
+            let x = clean.mapv(|v| v + sigma * rng.next());
+            // the length rule off (a noise draw may put the length off): the turn rule alone
+            let r = RobustOptions {
+                length_threshold: 1e9,
+                ..RobustOptions::new(vec![sigma; 3 * JOINTS])
+            };
+            let det = detect(x.view(), &r).unwrap();
+            let n_flag = joint_flags(&det).iter().filter(|&&f| f).count();
+            prop_assert_eq!(n_flag, 0);
+            // and the reversal is one the score alone would flag
+            prop_assert!(det.score[[t0, g]] >= r.turn_threshold, "score {}", det.score[[t0, g]]);
+        }
+    }
+
+    #[test]
+    fn segments_turning_together_at_one_frame_are_not_flagged() {
+        // a joint of the body that turns for one frame turns the segments below it too; two
+        // segments off at the same frame by as much as a lone turned one (which is flagged)
+        // are left to the de-noiser
+        let sigma = 0.01;
+        let clean = motion(400, true, 150.0, 0.2);
+        let mut rng = Normal(3);
+        let noisy = clean.mapv(|v| v + sigma * rng.next());
+        let chord = 20.0 * sigma * 3f64.sqrt();
+        let turn = |x: &mut Array2<f64>, t: usize, g: usize| {
+            let v = [x[[t, 3 * g]], x[[t, 3 * g + 1]], x[[t, 3 * g + 2]]];
+            let w = turned(v, 2.0 * (chord / (2.0 * length(x, t, g))).asin());
+            for k in 0..3 {
+                x[[t, 3 * g + k]] = w[k];
+            }
+        };
+        let opts = RobustOptions::new(vec![sigma; 3 * JOINTS]);
+        let mut lone = noisy.clone();
+        turn(&mut lone, 200, 4);
+        let det = detect(lone.view(), &opts).unwrap();
+        assert!(joint_flags(&det)[[200, 4]]);
+        let mut together = lone.clone();
+        turn(&mut together, 200, 5);
+        let det = detect(together.view(), &opts).unwrap();
+        assert!(det.score[[200, 4]] >= opts.turn_threshold);
+        let fl = joint_flags(&det);
+        assert!(!fl[[200, 4]] && !fl[[200, 5]], "{:?}", det.score.row(200));
+    }
+
+    #[test]
+    fn a_swap_between_segments_of_one_length_is_flagged() {
+        // joints 2 and 5 of the same length; at frame 150 joint 5 takes joint 2's vector
+        let sigma = 0.01;
+        let mut clean = motion(300, true, 150.0, 0.0);
+        let f = length(&clean, 0, 2) / length(&clean, 0, 5);
+        for i in 0..300 {
+            for j in 15..18 {
+                clean[[i, j]] *= f;
+            }
+        }
+        let mut rng = Normal(8);
+        let mut x = clean.mapv(|v| v + sigma * rng.next());
+        for k in 0..3 {
+            x[[150, 15 + k]] = x[[150, 6 + k]];
+        }
+        // the swap rule alone: no turn rule
+        let opts = RobustOptions {
+            turn_threshold: 1e9,
+            ..RobustOptions::new(vec![sigma; 3 * JOINTS])
+        };
+        let det = detect(x.view(), &opts).unwrap();
+        let flags = joint_flags(&det);
+        assert!(flags[[150, 5]]);
+        assert_eq!(flags.iter().filter(|&&f| f).count(), 1);
     }
 
     #[test]

@@ -95,14 +95,18 @@ pub struct RobustOptions {
     /// Length deviation (in noise stds of the length) from which a joint of constant length
     /// (a segment of a pose vector) may be a spike ([`detect`]; default 2).
     pub length_threshold: f64,
+    /// Score from which a joint of constant length whose length is not off may still be a
+    /// spike, when it is a lone one-frame excursion: both one-sided extrapolations miss it
+    /// and no other joint of its frame is off ([`detect`]; default 4.5).
+    pub turn_threshold: f64,
     /// Reweigh the observed joints by the loss in the refill passes (IRLS; default off: the
     /// flagged joints are filled as gaps and the rest kept).
     pub reweight: bool,
 }
 
 impl RobustOptions {
-    /// Tukey loss, thresholds 4 and 3 (rigid joints), length threshold 2, groups of 3 (or 1
-    /// when 3 does not divide `d`), no reweighting.
+    /// Tukey loss, thresholds 4 and 3 (rigid joints), length threshold 2, turn threshold 4.5,
+    /// groups of 3 (or 1 when 3 does not divide `d`), no reweighting.
     pub fn new(noise_std: Vec<f64>) -> Self {
         let group = if noise_std.len().is_multiple_of(3) {
             3
@@ -116,6 +120,7 @@ impl RobustOptions {
             group,
             rigid_threshold: 3.0,
             length_threshold: 2.0,
+            turn_threshold: 4.5,
             reweight: false,
         }
     }
@@ -126,6 +131,7 @@ impl RobustOptions {
             ("threshold", self.threshold),
             ("rigid_threshold", self.rigid_threshold),
             ("length_threshold", self.length_threshold),
+            ("turn_threshold", self.turn_threshold),
         ] {
             if !(v.is_finite() && v > 0.0) {
                 return Err(invalid(name, format!("must be finite and > 0, got {v}")));

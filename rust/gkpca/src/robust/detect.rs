@@ -17,7 +17,24 @@
 //! vector, its robust spread within `RIGID_SPREAD` noise stds) needs a second piece of
 //! evidence, as fast motion turns a segment without changing its length: its length must be
 //! `length_threshold` noise stds off its median; such joints use `rigid_threshold` instead
-//! of `threshold`, and a neighbour whose length is not off does not outrank them. Flagged joints are replaced by their predictions and the scores recomputed,
+//! of `threshold`, and a neighbour whose length is not off does not outrank them.
+//!
+//! A spike can also turn a segment without changing its length (a displacement across the
+//! segment, a marker taking the place of one at the same distance). A rigid joint whose
+//! length is not off, the largest score within two frames, is flagged still when either
+//! - it is a **lone one-frame excursion**: its score reaches `turn_threshold`; both one-sided
+//!   extrapolations (the line through `t - 2, t - 1` and the one through `t + 1, t + 2`)
+//!   miss it by `ONE_SIDED` noise radii (times their factor `sqrt(6)` and the running
+//!   median), where at a velocity change (a foot at a heel strike) the joint lies on one of
+//!   them; and no other joint of its frame is flagged or `ALONE` noise radii off its
+//!   prediction (unscaled), where a joint of the body that turns also turns the segments
+//!   below it (measured on the evaluation's takes, such turns, real or glitches of the
+//!   capture, are what flagging them without this condition lost); or
+//! - it is a **swap**: its score reaches `rigid_threshold` and its vector is within
+//!   `SWAP_NEAR` noise radii of another joint's, the two `SWAP_APART` apart on frames
+//!   `t - 1` and `t + 1`.
+//!
+//! Flagged joints are replaced by their predictions and the scores recomputed,
 //! until nothing new is flagged (at most `MAX_PASSES`). Last, two neighbouring frames of a
 //! joint that are both spikes hide each other from the cubic: each such pair is predicted from
 //! `t - 2, t - 1, t + 2, t + 3` and flagged when both scores reach `threshold`.

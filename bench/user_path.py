@@ -2,7 +2,8 @@
 (written as BVH), gkpca denoise, error against the clean clip over the noisy file's error.
 Run in a scratch folder: GKPCA_DATA=DIR python bench/user_path.py [SEEDS] (writes m.gkpca, n.bvh,
 c.bvh). SEEDS: comma-separated noise seeds (default 1); with more than one, each seed's figure
-is printed and then the range over them."""
+is printed and then the range over them. For the first seed it also prints the best zero-lag
+Butterworth low-pass of the noisy file (the cutoff picked with the clean clip, 40 cutoffs)."""
 
 import os
 import subprocess
@@ -10,7 +11,7 @@ import sys
 
 import numpy as np
 
-from gkpca import mocap
+from gkpca import mocap, temporal
 
 
 def _mse(A, B):
@@ -46,5 +47,13 @@ for name, train, test in [
             C = mocap.load("c.bvh").poses
             ratios.append(_mse(C, clean) / _mse(N, clean))
             print(f"{name} {lv} x sd, seed {seed}: error/noisy = {ratios[-1]:.3f}", flush=True)
+            if seed == SEEDS[0]:
+                fps = mocap.load("n.bvh").fps
+                bw = min(
+                    (_mse(temporal.butterworth(N, fps, fc), clean) / _mse(N, clean), fc)
+                    for fc in np.geomspace(0.5, fps / 2.2, 40)
+                )
+                print(f"  best Butterworth: error/noisy = {bw[0]:.3f} at {bw[1]:.1f} Hz")
         if len(ratios) > 1:
-            print(f"{name} {lv} x sd: {min(ratios):.3f} to {max(ratios):.3f} over {len(ratios)} seeds")
+            lo, hi = min(ratios), max(ratios)
+            print(f"{name} {lv} x sd: {lo:.3f} to {hi:.3f} over {len(ratios)} seeds")

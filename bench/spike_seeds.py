@@ -23,33 +23,13 @@ import time
 import numpy as np
 
 import gkpca
-from gkpca import noise as gnoise
 from gkpca import temporal
-from gkpca.evaluation.gaps import GapConfig, _bone_joints, _derive, _robust, _whole
+from gkpca.evaluation.gaps import GapConfig, _bone_joints, _robust, _whole, spike_take
 from gkpca.evaluation.protocol import cases_from_data
 
 
 def _ints(arg: str | None, n: int) -> list[int]:
     return list(range(n)) if arg is None else [int(a) for a in arg.split(",")]
-
-
-def spike_take(case, index: int, cell: int, config: GapConfig, joints: list[int], draw: int = 0):
-    """The spiked test take of spike cell ``cell`` of the case at ``index`` as the evaluation
-    builds it (``draw`` 0), or drawn again from seed + 1000 ``draw``: seed, take, mask."""
-    swaps = config.spike_swaps[cell]
-    seed = _derive(config.seed, 14, 2, index, cell) + 1000 * draw
-    sstd = config.spike_level * case.train.sd
-    noisy = gnoise.add_gaussian(case.test, sstd, seed=seed)
-    Xs, smask = gnoise.add_spikes(
-        noisy,
-        config.spike_rate,
-        config.spike_magnitude,
-        swaps=swaps,
-        seed=seed + 1,
-        scale=sstd,
-        joints=joints,
-    )
-    return seed, Xs, smask
 
 
 def butterworth_mse(case, X: np.ndarray, config: GapConfig) -> float:

@@ -318,6 +318,28 @@ def gap_take(
     return seed, noisy, Xg, mask
 
 
+def spike_take(
+    case: Case, index: int, cell: int, config: GapConfig, joints: list[int], draw: int = 0
+) -> tuple[int, NDArray[np.float64], NDArray[np.bool_]]:
+    """The spiked test take of spike cell ``cell`` (``config.spike_swaps[cell]``) of the case at
+    ``index``: its seed, the take (noise and spikes) and the mask of the spiked values.
+    ``joints``: the joints spikes may hit; ``draw`` k > 0 draws again from seed + 1000 k (the
+    evaluation uses draw 0; ``bench/spike_seeds.py`` the others)."""
+    seed = _derive(config.seed, 14, 2, index, cell) + 1000 * draw
+    sstd = config.spike_level * case.train.sd
+    noisy = gnoise.add_gaussian(case.test, sstd, seed=seed)
+    Xs, smask = gnoise.add_spikes(
+        noisy,
+        config.spike_rate,
+        config.spike_magnitude,
+        swaps=config.spike_swaps[cell],
+        seed=seed + 1,
+        scale=sstd,
+        joints=joints,
+    )
+    return seed, Xs, smask
+
+
 def _run_gaps(
     out_dir: Any, data_dir: Any, config: GapConfig, progress: bool, stream: Any, command: str
 ) -> dict[str, Any]:
@@ -404,21 +426,11 @@ def _run_gaps(
         # ---------------------------------------------------------------- spikes
         sstd = config.spike_level * sd
         for si, swaps in enumerate(config.spike_swaps):
-            seed = _derive(config.seed, 14, 2, ci, si)
             cell = f"spikes {config.spike_rate:g}, {config.spike_magnitude:g}× std" + (
                 f", {swaps:g} swaps" if swaps else ""
             )
             log(f"{case.name}: {cell}")
-            noisy = gnoise.add_gaussian(case.test, sstd, seed=seed)
-            Xs, smask = gnoise.add_spikes(
-                noisy,
-                config.spike_rate,
-                config.spike_magnitude,
-                swaps=swaps,
-                seed=seed + 1,
-                scale=sstd,
-                joints=joints,
-            )
+            seed, Xs, smask = spike_take(case, ci, si, config, joints)
             kp = m.kpca[config.spike_level]
             outs = {"noisy": (Xs, None, "", 0.0)}
             outs.update(_filters(Xs, case, config))

@@ -1,13 +1,15 @@
 """The user's path through the command line: gkpca fit on one clip with the defaults, gkpca noise
 (written as BVH), gkpca denoise, error against the clean clip over the noisy file's error.
-Run in a scratch folder: GKPCA_DATA=DIR python bench/user_path.py [SEEDS] (writes m.gkpca, n.bvh,
-c.bvh). SEEDS: comma-separated noise seeds (default 1); with more than one, each seed's figure
-is printed and then the range over them. For the first seed it also prints the best zero-lag
-Butterworth low-pass of the noisy file (the cutoff picked with the clean clip, 40 cutoffs)."""
+Run as GKPCA_DATA=DIR python bench/user_path.py [SEEDS]; the model and the noisy and de-noised
+files go to a temporary folder, removed at the end. SEEDS: comma-separated noise seeds
+(default 1); with more than one, each seed's figure is printed and then the range over them.
+For the first seed it also prints the best zero-lag Butterworth low-pass of the noisy file (the
+cutoff picked with the clean clip, 40 cutoffs)."""
 
 import os
 import subprocess
 import sys
+import tempfile
 
 import numpy as np
 
@@ -26,6 +28,8 @@ def run(*a):
 
 
 SEEDS = [int(s) for s in (sys.argv[1] if len(sys.argv) > 1 else "1").split(",")]
+TMP = tempfile.TemporaryDirectory()
+MODEL, NOISY, OUT = (os.path.join(TMP.name, f) for f in ("m.gkpca", "n.bvh", "c.bvh"))
 
 for name, train, test in [
     ("CMU walk", f"{D}/cmu/35_01.bvh", f"{D}/cmu/35_02.bvh"),
@@ -35,25 +39,26 @@ for name, train, test in [
         f"{D}/bandai/dataset-1_walk_happy_001.bvh",
     ),
 ]:
-    run("fit", train, "-o", "m.gkpca")
+    run("fit", train, "-o", MODEL)
     clean = mocap.load(test).poses
     sd = float(mocap.load(train).poses.std(0).mean())
     for lv in (0.02, 0.5):
         ratios = []
         for seed in SEEDS:
-            run("noise", test, "--std", str(lv * sd), "--seed", str(seed), "-o", "n.bvh")
-            run("denoise", "n.bvh", "-m", "m.gkpca", "-o", "c.bvh")
-            N = mocap.load("n.bvh").poses
-            C = mocap.load("c.bvh").poses
+            run("noise", test, "--std", str(lv * sd), "--seed", str(seed), "-o", NOISY)
+            run("denoise", NOISY, "-m", MODEL, "-o", OUT)
+            noisy = mocap.load(NOISY)
+            N = noisy.poses
+            C = mocap.load(OUT).poses
             ratios.append(_mse(C, clean) / _mse(N, clean))
             print(f"{name} {lv} x sd, seed {seed}: error/noisy = {ratios[-1]:.3f}", flush=True)
             if seed == SEEDS[0]:
-                fps = mocap.load("n.bvh").fps
                 bw = min(
-                    (_mse(temporal.butterworth(N, fps, fc), clean) / _mse(N, clean), fc)
-                    for fc in np.geomspace(0.5, fps / 2.2, 40)
+                    (_mse(temporal.butterworth(N, noisy.fps, fc), clean) / _mse(N, clean), fc)
+                    for fc in np.geomspace(0.5, noisy.fps / 2.2, 40)
                 )
                 print(f"  best Butterworth: error/noisy = {bw[0]:.3f} at {bw[1]:.1f} Hz")
         if len(ratios) > 1:
             lo, hi = min(ratios), max(ratios)
             print(f"{name} {lv} x sd: {lo:.3f} to {hi:.3f} over {len(ratios)} seeds")
+TMP.cleanup()

@@ -333,13 +333,8 @@ mod tests {
         (s / c.max(1) as f64).sqrt()
     }
 
-    /// Fills the gaps `m` of `x` from the linear interpolation and checks the fill within
-    /// 0.02 × the interpolation's error and every observed value returned as it is.
-    fn filled_within(
-        x: &Array2<f64>,
-        m: &Array2<bool>,
-        o: &HankelOptions,
-    ) -> std::result::Result<(), TestCaseError> {
+    /// `x` with `NaN` where `m`, and its linear interpolation across those gaps.
+    fn gapped(x: &Array2<f64>, m: &Array2<bool>) -> (Array2<f64>, Array2<f64>) {
         let mut g = x.clone();
         for ((t, j), v) in g.indexed_iter_mut() {
             if m[[t, j]] {
@@ -347,6 +342,17 @@ mod tests {
             }
         }
         let lin = frames::interpolate(g.view(), m, &vec![0.0; x.ncols()]);
+        (g, lin)
+    }
+
+    /// Fills the gaps `m` of `x` from the linear interpolation and checks the fill within
+    /// 0.02 × the interpolation's error and every observed value returned as it is.
+    fn filled_within(
+        x: &Array2<f64>,
+        m: &Array2<bool>,
+        o: &HankelOptions,
+    ) -> std::result::Result<(), TestCaseError> {
+        let (g, lin) = gapped(x, m);
         let (z, _) = hankel_fill(g.view(), m, &lin, 4, o).unwrap();
         let (e, e0) = (rmse(&z, x, m), rmse(&lin, x, m));
         prop_assert!(e <= 0.02 * e0 + 1e-9, "hankel {e} vs linear {e0}");
@@ -438,13 +444,7 @@ mod tests {
         let mut m = Array2::from_elem(x.dim(), false);
         m.slice_mut(s![100..130, 0..3]).fill(true);
         m.slice_mut(s![200..230, 3..6]).fill(true);
-        let mut g = x.clone();
-        for ((t, j), v) in g.indexed_iter_mut() {
-            if m[[t, j]] {
-                *v = f64::NAN;
-            }
-        }
-        let lin = frames::interpolate(g.view(), &m, &[0.0; 9]);
+        let (g, lin) = gapped(&x, &m);
         let o = HankelOptions {
             iters: 3000,
             ..Default::default()

@@ -249,21 +249,18 @@ pub fn detect(x: ArrayView2<'_, f64>, r: &RobustOptions) -> Result<Detection> {
                 }
                 let lo = t.saturating_sub(2);
                 let hi = (t + 3).min(n);
-                if lengths.changed(x, t, g) {
-                    // (a neighbour whose length rules it out does not count)
-                    if (lo..hi).any(|u| u != t && score[[u, g]] > s && lengths.changed(x, u, g)) {
-                        continue;
-                    }
-                } else {
-                    // a rigid joint whose length is not off: a lone one-frame excursion or a
-                    // swap, the largest score within two frames
-                    if (lo..hi).any(|u| u != t && score[[u, g]] > s) {
-                        continue;
-                    }
-                    let lone = s >= r.turn_threshold && ctx.excursion(t, g) && ctx.alone(t, g);
-                    if !lone && !ctx.swapped(t, g) {
-                        continue;
-                    }
+                // the largest score within two frames (for a joint whose length is off, a
+                // neighbour whose length rules it out does not count)
+                let changed = lengths.changed(x, t, g);
+                if (lo..hi)
+                    .any(|u| u != t && score[[u, g]] > s && (!changed || lengths.changed(x, u, g)))
+                {
+                    continue;
+                }
+                // a rigid joint whose length is not off: a lone one-frame excursion or a swap
+                let lone = || s >= r.turn_threshold && ctx.excursion(t, g) && ctx.alone(t, g);
+                if !changed && !lone() && !ctx.swapped(t, g) {
+                    continue;
                 }
                 flags[[t, g]] = true;
                 any = true;

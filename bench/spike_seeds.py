@@ -63,7 +63,7 @@ def main(argv: list[str]) -> int:
             for k in range(1 + extra):
                 seed, Xs, smask = spike_take(case, ci, si, cfg, joints, draw=k)
                 t0 = time.perf_counter()
-                Z, info = _robust(m, Xs)
+                Z, info = _robust(m, Xs, case.layout.pose_parents)
                 secs = time.perf_counter() - t0
                 f = np.asarray(info.outliers, bool).reshape(len(Xs), -1, 3).any(axis=2)
                 s = smask.reshape(len(Xs), -1, 3).any(axis=2)

@@ -500,6 +500,7 @@ def fill_gaps(
     reweight: bool | None = None,
     choose: bool = False,
     candidates: list[str] | None = None,
+    parents: list[int] | None = None,
 ) -> tuple[
     _F64,
     NDArray[np.bool_],
@@ -516,6 +517,7 @@ def detect_outliers(
     length_threshold: float | None = None,
     group: int | None = None,
     n_jobs: int | None = None,
+    parents: list[int] | None = None,
 ) -> tuple[NDArray[np.bool_], _F64, int]: ...
 def fill_candidates() -> list[str]: ...
 def interpolate_gaps(x: _F64, n_jobs: int | None = None) -> _F64: ...

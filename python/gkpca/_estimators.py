@@ -309,14 +309,17 @@ class PCADenoiser(_Persistent):
         A = self._rows(X)  # first: raises NotFittedError before _model is read
         return self._model.transform(A)
 
-    def denoise(self, X: ArrayLike, robust: bool = False) -> NDArray[np.float64]:
+    def denoise(
+        self, X: ArrayLike, robust: bool = False, parents: Any = None
+    ) -> NDArray[np.float64]:
         """Reconstruct the poses from their top principal coordinates (same shape as ``X``).
 
         ``NaN`` marks missing values: they are filled first by masked least squares on the
-        axes, and ``robust=True`` also flags and fills spikes (``docs/gaps.md``);
-        ``denoise_info_`` (a :class:`gkpca.GapInfo`) holds the masks ``filled`` and
-        ``outliers``."""
-        X, gaps = _missing.estimator_fill(self, X, robust)
+        axes, and ``robust=True`` also flags and fills spikes (``docs/gaps.md``; ``parents``,
+        the rig's parent of every joint, -1 for none, e.g. ``Motion.pose_parents``, sharpens
+        the detector); ``denoise_info_`` (a :class:`gkpca.GapInfo`) holds the masks
+        ``filled`` and ``outliers``."""
+        X, gaps = _missing.estimator_fill(self, X, robust, parents=parents)
         Z, _ = self._denoise_frames(X, lambda W: (self._model.denoise(W), None))
         _missing.attach(self, None, gaps, Z.shape)
         return Z
@@ -693,7 +696,9 @@ class KernelPCADenoiser(_Persistent):
         k = None if n_components is None else check_int(n_components, "n_components", 0)
         return self._model.feature_space_error(A, k, n_jobs=self._n_jobs())
 
-    def denoise(self, X: ArrayLike, return_info: bool = False, robust: bool = False) -> Any:
+    def denoise(
+        self, X: ArrayLike, return_info: bool = False, robust: bool = False, parents: Any = None
+    ) -> Any:
         """De-noise poses: project in feature space, then the pre-image ``preimage``.
 
         ``NaN`` marks missing values: they are filled first from the learned motion (masked
@@ -709,12 +714,18 @@ class KernelPCADenoiser(_Persistent):
         X : array_like of shape (n_poses, n_features_in_)
         return_info : bool, default=False
             Also return the per-pose :class:`DenoiseInfo` (always kept in ``denoise_info_``).
+        robust : bool, default=False
+            Also flag and fill spikes.
+        parents : sequence of int, optional
+            The rig's parent of every joint (3-value block), -1 for none, e.g.
+            ``Motion.pose_parents``: the spike detector then tells a lone spike from a turn
+            of the body by the joints a turn would move with it.
 
         Returns
         -------
         ndarray of the shape of ``X`` (and a DenoiseInfo if ``return_info``)
         """
-        X, gaps = _missing.estimator_fill(self, X, robust)
+        X, gaps = _missing.estimator_fill(self, X, robust, parents=parents)
         Z, raws = self._denoise_frames(X, self._denoise_samples)
         info = DenoiseInfo(**{key: np.concatenate([r[key] for r in raws]) for key in raws[0]})
         info = _missing.attach(self, info, gaps, Z.shape)

@@ -214,12 +214,14 @@ class GapDenoiseInfo(DenoiseInfo, _MaskCounts):
     __str__ = __repr__
 
 
-def gap_line(info: Any) -> str:
+def gap_line(info: Any, always: bool = False) -> str:
     """What ``gkpca denoise`` prints about the gaps and spikes of ``info`` ("" when nothing
-    was filled or flagged)."""
+    was filled or flagged, unless ``always``: the spikes were looked for)."""
     filled = getattr(info, "filled", None)
     outliers = getattr(info, "outliers", None)
-    if filled is None or outliers is None or not (np.any(filled) or np.any(outliers)):
+    if filled is None or outliers is None:
+        return ""
+    if not (always or np.any(filled) or np.any(outliers)):
         return ""
     fills = tuple(getattr(info, "fill_methods", ()) or ())
     return GapInfo(np.asarray(filled), np.asarray(outliers), 0, fills).summary()
@@ -300,15 +302,18 @@ def complete(
     fps: float = 120.0,
     n_jobs: int | None = None,
     choose: bool | tuple[str, ...] = True,
+    parents: Any = None,
 ) -> tuple[NDArray[np.float64], GapInfo]:
     """Complete ``A`` (``NaN`` = missing) with the engine model ``model`` (a ``_core`` model);
     ``choose``: every gap's fill chosen by cross-validation on the take (the engine's), among
     the named candidates when a tuple (``GapFill.method`` names; one name forces it), not at
     all when False (the model's fill). ``window`` and ``lam`` left ``None`` take the engine's
-    defaults (``CompleteOptions`` / ``FillOptions``)."""
+    defaults (``CompleteOptions`` / ``FillOptions``); ``parents``: the rig's parent of every
+    joint (``-1``: none), for the spike detector."""
     kw: dict[str, Any] = {}
     if robust:
         kw["noise_std"] = noise_of(A, noise_std, fps)
+        kw["parents"] = parents_of(parents)
     poses, filled, outliers, _, n_outer, choices = _core.fill_gaps(
         model,
         np.ascontiguousarray(A),
@@ -337,8 +342,19 @@ def _kernel_lambda(est: Any) -> float:
     return 1.0 / (sigma * sigma) if sigma > 0 else 1.0
 
 
+def parents_of(parents: Any) -> list[int] | None:
+    """``parents`` (a rig's parent of every joint, ``-1``: none) as a list of ints for the
+    engine, which checks its length and that it has no cycle; ``None`` stays ``None``."""
+    if parents is None:
+        return None
+    a = np.asarray(parents)
+    if a.ndim != 1 or not (a.size == 0 or np.issubdtype(a.dtype, np.integer)):
+        raise InputError(f"parents must be a sequence of joint indices (-1: none), got {parents!r}")
+    return [int(p) for p in a]
+
+
 def estimator_fill(
-    est: Any, X: ArrayLike, robust: bool, noise_std: Any = None
+    est: Any, X: ArrayLike, robust: bool, noise_std: Any = None, parents: Any = None
 ) -> tuple[Any, GapInfo | None]:
     """The hook at the start of an estimator's ``denoise``: ``(X, None)`` unchanged when
     nothing is missing and ``robust`` is off, else the completed motion and its
@@ -358,6 +374,7 @@ def estimator_fill(
         noise_std=noise_std,
         n_jobs=getattr(est, "n_jobs", None),
         choose=_CHOICE.get(),
+        parents=parents,
     )
 
 
@@ -414,7 +431,7 @@ class _MotionGaps:
 
 
 def motion_fill(
-    est: Any, X: ArrayLike, robust: bool, noise_std: Any = None
+    est: Any, X: ArrayLike, robust: bool, noise_std: Any = None, parents: Any = None
 ) -> tuple[Any, _MotionGaps | None]:
     """The hook at the start of :meth:`MotionDenoiser.denoise`: the motion completed by the
     kernel model of the rung its (interpolated) noise level picks, with bones scaled to the
@@ -455,6 +472,7 @@ def motion_fill(
         fps=fps,
         n_jobs=est.n_jobs,
         choose=_CHOICE.get(),
+        parents=parents,
     )
     filled = filled / scale_cols
     if lengths is not None:

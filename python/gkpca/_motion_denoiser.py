@@ -379,16 +379,20 @@ class MotionDenoiser(_Persistent):
         i = int(np.argmin(np.abs(np.log(stds) - np.log(max(level, 1e-300)))))
         return dict(self.rungs_[i])
 
-    def denoise(self, X: ArrayLike, return_info: bool = False, robust: bool = False) -> Any:
+    def denoise(
+        self, X: ArrayLike, return_info: bool = False, robust: bool = False, parents: Any = None
+    ) -> Any:
         """De-noise the motion ``X`` (frames × values, in time order); same shape.
 
         The noise level is estimated from ``X``; ``denoise_info_`` reports it, the setting
         used and the frames that fell back to the temporal stage. ``NaN`` marks missing
         values and ``robust=True`` flags spikes: both are filled from the learned motion
         first, filled bones keep the input's lengths, and ``denoise_info_.filled`` /
-        ``.outliers`` are their masks (``docs/gaps.md``).
+        ``.outliers`` are their masks (``docs/gaps.md``). ``parents``: the rig's parent of
+        every joint (-1 for none, e.g. ``Motion.pose_parents``), which lets the spike
+        detector tell a lone spike from a turn of the body.
         """
-        X, gaps = _missing.motion_fill(self, X, robust)
+        X, gaps = _missing.motion_fill(self, X, robust, parents=parents)
         A = self._check_input(X)
         n, d = A.shape
         if n < MIN_FRAMES:

@@ -133,6 +133,7 @@ class Task:
     twist: str = "original"
     check_skeleton: bool = True
     joint_map: tuple[tuple[str, str], ...] = ()
+    robust: bool = False
     error: str = ""
 
 
@@ -230,6 +231,7 @@ def plan(
     twist: str = "original",
     check_skeleton: bool = True,
     joint_map: dict[str, str] | None = None,
+    robust: bool = False,
 ) -> list[Task]:
     """The tasks of a batch: each input's output is ``outdir / (its path below its base)``
     with the suffix ``.bvh``; an AMC whose BVH name another input already takes gets
@@ -263,6 +265,7 @@ def plan(
                 twist=twist,
                 check_skeleton=check_skeleton,
                 joint_map=tuple(sorted((joint_map or {}).items())),
+                robust=robust,
                 error=err,
             )
         )
@@ -284,6 +287,7 @@ def _task_key(task: Task, model_sha: str) -> dict[str, Any]:
         "twist": task.twist,
         "check_skeleton": task.check_skeleton,
         "joint_map": [list(p) for p in task.joint_map],
+        "robust": task.robust,
         **_input_signature(task.input),
     }
 
@@ -420,6 +424,7 @@ def denoise_file(
     check_skeleton: bool = True,
     joint_map: dict[str, str] | None = None,
     report: Callable[[str], None] | None = None,
+    robust: bool = False,
 ) -> FileResult:
     """De-noise one motion file with a fitted de-noiser and write the result (atomically) as
     its suffix says (:func:`save_motion`). The one owner of the per-file work: ``gkpca
@@ -437,6 +442,7 @@ def denoise_file(
         the input's, after renaming the input's joints by ``joint_map``; a mismatch raises
     report : called with each line worth telling a user (the de-noiser's summary, the
         reference frame, skeleton warnings)
+    robust : also flag and fill spikes (``denoise(X, robust=True)``, with the file's rig)
 
     Returns
     -------
@@ -462,7 +468,7 @@ def denoise_file(
     if dst.exists() and dst.resolve() == src.resolve():
         raise ValueError(f"refusing to overwrite the input file {src}")
     if src.suffix.lower() == ".npz":
-        return _denoise_take(est, src, dst, model_name=model_name, report=say, t0=t0)
+        return _denoise_take(est, src, dst, model_name=model_name, report=say, t0=t0, robust=robust)
     motion = mocap.load(src, skeleton=asf, drop_reference_frame=drop_reference_frame)
     X = motion.poses
     _check_width(est, X, model_name, src, "a different skeleton?")
@@ -477,10 +483,18 @@ def denoise_file(
             say(f"warning: {note}")
         if order is not None:
             X = X[:, order]
-    Z = est.denoise(X)
+    if robust:
+        parents = motion.pose_parents
+        if order is not None:  # in the model's joint order: each joint's parent by its place
+            src = order[::3] // 3
+            par = parents[src]
+            parents = np.where(par < 0, -1, np.argsort(src)[par])
+        Z = est.denoise(X, robust=True, parents=parents)
+    else:
+        Z = est.denoise(X)
     if order is not None:
         Z = Z[:, np.argsort(order)]
-    info = _report_info(est, say)
+    info = _report_info(est, say, robust)
     dst.parent.mkdir(parents=True, exist_ok=True)
     if dst.suffix.lower() == ".npz":  # keep the de-noiser's record of what it filled
         from .mocap.npz import take_of
@@ -501,15 +515,16 @@ def _check_width(est: Any, X: NDArray[np.float64], model_name: str, src: Path, h
         )
 
 
-def _report_info(est: Any, say: Callable[[str], None]) -> Any:
+def _report_info(est: Any, say: Callable[[str], None], robust: bool = False) -> Any:
     """Say what the last ``denoise`` did (its summary, then the values filled and the spikes
-    flagged); returns its ``denoise_info_``."""
+    flagged, even none when ``robust``); returns its ``denoise_info_``."""
     from ._missing import gap_line
 
     info = getattr(est, "denoise_info_", None)
-    if hasattr(info, "summary"):
-        say(info.summary())
-    if gap := gap_line(info):
+    said = info.summary() if hasattr(info, "summary") else ""
+    if said:
+        say(said)
+    if (gap := gap_line(info, always=robust)) and gap != said:  # a GapInfo says it already
         say(gap)
     return info
 
@@ -564,6 +579,7 @@ def _run_task(task: Task, est: Any, model_sha: str, outdir: str, force: bool) ->
             twist=task.twist,
             check_skeleton=task.check_skeleton,
             joint_map=dict(task.joint_map),
+            robust=task.robust,
         )
         _append_journal(
             outdir,
@@ -714,6 +730,7 @@ def denoise_files(
     twist: str = "original",
     check_skeleton: bool = True,
     joint_map: dict[str, str] | None = None,
+    robust: bool = False,
     summary: str | os.PathLike[str] | None = None,
     progress: bool = False,
     stream: IO[str] | None = None,
@@ -739,7 +756,7 @@ def denoise_files(
         De-noise files the journal records as done too.
     client : dask.distributed.Client or None
         Run the files as tasks on this Dask cluster.
-    asf, drop_reference_frame, twist, check_skeleton, joint_map :
+    asf, drop_reference_frame, twist, check_skeleton, joint_map, robust :
         As in :func:`denoise_file`.
     summary : path or None
         Where to write the summary CSV (default ``outdir/summary.csv``).
@@ -790,6 +807,7 @@ def denoise_files(
         twist=twist,
         check_skeleton=check_skeleton,
         joint_map=joint_map,
+        robust=robust,
     )
     if not tasks:
         raise FileNotFoundError("no .bvh or .amc file among the inputs")
@@ -946,6 +964,7 @@ def _denoise_take(
     model_name: str = "the model",
     report: Any = None,
     t0: float | None = None,
+    robust: bool = False,
 ) -> Any:
     """De-noise (and fill) an ``.npz`` take with a fitted de-noiser and write ``dst`` (``.npz``
     with the mask of what was filled, or the pose matrix as ``.npy`` / ``.csv``; BVH is
@@ -966,10 +985,10 @@ def _denoise_take(
     take = load_npz(src)
     X = take.poses
     _check_width(est, X, model_name, src, "a different skeleton or marker set?")
-    Z = np.asarray(est.denoise(X), dtype=np.float64)
+    Z = np.asarray(est.denoise(X, robust=True) if robust else est.denoise(X), dtype=np.float64)
     if np.isnan(Z).any():
         raise ValueError(f"{model_name} left NaN in the de-noised {src} (it cannot fill gaps)")
-    info = _report_info(est, say)
+    info = _report_info(est, say, robust)
     masks = _masks(info, Z.shape)
     if not masks["mask"].any():
         masks["mask"] = take.mask.copy()  # at least: what was missing is what got filled

@@ -277,7 +277,10 @@ def cmd_denoise(args: argparse.Namespace) -> int:
     drop = _drop_option(args.drop_reference_frame)
     if args.input.startswith(PROCEDURAL_PREFIX):
         motion = _load_motion(args.input, args.asf, drop)
-        Z = _denoise_chunked(est, motion.poses, "de-noising", args.quiet)
+        if args.robust:  # the spike detector needs the whole take, in time order
+            Z = est.denoise(motion.poses, robust=True, parents=motion.pose_parents)
+        else:
+            Z = _denoise_chunked(est, motion.poses, "de-noising", args.quiet)
         _save_motion(motion.with_poses(Z, twist=args.twist), out)
     else:
         lines: list[str] = []
@@ -293,6 +296,7 @@ def cmd_denoise(args: argparse.Namespace) -> int:
                 check_skeleton=not args.ignore_skeleton,
                 joint_map=parse_joint_map(args.map_joints),
                 report=lines.append,
+                robust=args.robust,
             )
             bar.advance()
         for line in lines:  # what was done is said even with -q; only the frame note is not
@@ -321,6 +325,7 @@ def _denoise_batch(args: argparse.Namespace) -> int:
             twist=args.twist,
             check_skeleton=not args.ignore_skeleton,
             joint_map=parse_joint_map(args.map_joints),
+            robust=args.robust,
             summary=args.summary,
             progress=not args.quiet,
         )
@@ -791,6 +796,12 @@ def build_parser() -> argparse.ArgumentParser:
         "--ignore-skeleton",
         action="store_true",
         help="de-noise even if the input's joint names or units differ from the model's",
+    )
+    p.add_argument(
+        "--robust",
+        action="store_true",
+        help="also find spikes (joints far from the motion around them, swapped markers), "
+        "replace them from the learned motion and say how many (docs/gaps.md)",
     )
     p.add_argument(
         "--twist",

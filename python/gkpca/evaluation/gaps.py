@@ -226,11 +226,12 @@ def _with_info(est: Any, X: NDArray[np.float64], **kw: Any) -> Any:
     return Z, getattr(est, "denoise_info_", None)
 
 
-def _robust(est: Any, X: NDArray[np.float64]) -> Any:
-    """gkpca's robust path: ``denoise(X, robust=True)``, or the estimator's ``robust``
-    parameter set for the call."""
+def _robust(est: Any, X: NDArray[np.float64], parents: Any = None) -> Any:
+    """gkpca's robust path: ``denoise(X, robust=True, parents=parents)`` (``parents``: the
+    take's rig, ``Motion.pose_parents``), or the estimator's ``robust`` parameter set for
+    the call."""
     try:
-        return _with_info(est, X, robust=True)
+        return _with_info(est, X, robust=True, parents=parents)
     except TypeError:
         params = est.get_params()
         if "robust" not in params:
@@ -436,8 +437,9 @@ def _run_gaps(
             outs.update(_filters(Xs, case, config))
             outs["KPCA (per frame)"] = _try(kp.denoise, Xs)
             outs["MotionDenoiser"] = _try(_with_info, m.default, Xs)
-            outs[KPCA_ROBUST] = _try(_robust, kp, Xs)
-            outs[ROBUST] = _try(_robust, m.default, Xs)
+            rig = case.layout.pose_parents
+            outs[KPCA_ROBUST] = _try(_robust, kp, Xs, rig)
+            outs[ROBUST] = _try(_robust, m.default, Xs, rig)
             for meth, (Z, info, err, secs) in outs.items():
                 row = {
                     **base,

@@ -12,10 +12,11 @@ use crate::{PyRes, compute, owned2};
 type Detected<'py> = (Bound<'py, PyArray2<bool>>, Bound<'py, PyArray2<f64>>, usize);
 
 /// Flags the spikes of a motion (frames × values, NaN = missing): (outliers, score, n_passes),
-/// the flags per value and the score per frame and joint (noise radii).
+/// the flags per value and the score per frame and joint (noise radii). `parents`: the rig's
+/// parent of every joint (-1: none), when known.
 #[pyfunction]
 #[allow(clippy::too_many_arguments)]
-#[pyo3(signature = (x, noise_std, threshold=None, rigid_threshold=None, length_threshold=None, group=None, n_jobs=None))]
+#[pyo3(signature = (x, noise_std, threshold=None, rigid_threshold=None, length_threshold=None, group=None, n_jobs=None, parents=None))]
 fn detect_outliers<'py>(
     py: Python<'py>,
     x: PyReadonlyArray2<'py, f64>,
@@ -25,10 +26,11 @@ fn detect_outliers<'py>(
     length_threshold: Option<f64>,
     group: Option<usize>,
     n_jobs: Option<usize>,
+    parents: Option<Vec<i64>>,
 ) -> PyRes<Detected<'py>> {
     let x = owned2(&x);
     let thresholds = [threshold, rigid_threshold, length_threshold];
-    let r = robust_options(noise_std.as_array().to_vec(), thresholds, group);
+    let r = robust_options(noise_std.as_array().to_vec(), thresholds, group, parents);
     let d = compute(py, n_jobs, || robust::detect(x.view(), &r))?;
     Ok((
         d.outliers.into_pyarray(py),
@@ -38,12 +40,13 @@ fn detect_outliers<'py>(
 }
 
 /// The engine's [`RobustOptions`] for `noise_std` with the thresholds (`threshold`,
-/// `rigid_threshold`, `length_threshold`) and the group that are given; the rest keep the
-/// engine's defaults.
+/// `rigid_threshold`, `length_threshold`), the group and the rig's parents (a negative
+/// parent: none) that are given; the rest keep the engine's defaults.
 pub(crate) fn robust_options(
     noise_std: Vec<f64>,
     [threshold, rigid_threshold, length_threshold]: [Option<f64>; 3],
     group: Option<usize>,
+    parents: Option<Vec<i64>>,
 ) -> RobustOptions {
     let mut r = RobustOptions::new(noise_std);
     for (field, v) in [
@@ -56,6 +59,7 @@ pub(crate) fn robust_options(
         }
     }
     r.group = group.unwrap_or(r.group);
+    r.parents = parents.map(|ps| ps.into_iter().map(|p| usize::try_from(p).ok()).collect());
     r
 }
 

@@ -35,14 +35,15 @@ type Filled<'py> = (
 
 /// Completes a motion with NaN for missing values: (poses, filled, outliers, weights,
 /// n_outer, choices). `model` is a KernelPcaModel, GreedyKpcaModel or PcaModel; `noise_std`
-/// turns the spike detection on; `choose` picks every gap's fill by cross-validation on the
-/// take (`gkpca::robust::complete_chosen`; `choices` is empty without it), among
-/// `candidates` (names; given: implies `choose`). An option left `None` takes the engine's
+/// turns the spike detection on (`parents`: the rig's parent of every joint, -1: none);
+/// `choose` picks every gap's fill by cross-validation on the take
+/// (`gkpca::robust::complete_chosen`; `choices` is empty without it), among `candidates`
+/// (names; given: implies `choose`). An option left `None` takes the engine's
 /// default: `lam`, `max_iter`, `tol` from `FillOptions::default()`, `window`, `max_outer`,
 /// `outer_tol` (its `tol`), `fill_weight`, `margin`, `smooth` from `CompleteOptions::default()`,
 /// `loss`, `reweight` and the thresholds from `RobustOptions::new`.
 #[pyfunction]
-#[pyo3(signature = (model, x, n_components=None, window=None, lam=None, max_iter=None, tol=None, max_outer=None, outer_tol=None, fill_weight=None, margin=None, smooth=None, noise_std=None, loss=None, threshold=None, group=None, rigid_threshold=None, length_threshold=None, n_jobs=None, reweight=None, choose=false, candidates=None))]
+#[pyo3(signature = (model, x, n_components=None, window=None, lam=None, max_iter=None, tol=None, max_outer=None, outer_tol=None, fill_weight=None, margin=None, smooth=None, noise_std=None, loss=None, threshold=None, group=None, rigid_threshold=None, length_threshold=None, n_jobs=None, reweight=None, choose=false, candidates=None, parents=None))]
 #[allow(clippy::too_many_arguments)]
 fn fill_gaps<'py>(
     py: Python<'py>,
@@ -68,6 +69,7 @@ fn fill_gaps<'py>(
     reweight: Option<bool>,
     choose: bool,
     candidates: Option<Vec<String>>,
+    parents: Option<Vec<i64>>,
 ) -> PyResult<Filled<'py>> {
     let copts = match candidates {
         None => choose.then(ChooseOptions::default),
@@ -87,7 +89,8 @@ fn fill_gaps<'py>(
         None => None,
         Some(s) => {
             let thresholds = [threshold, rigid_threshold, length_threshold];
-            let mut r = crate::detect::robust_options(s.as_array().to_vec(), thresholds, group);
+            let mut r =
+                crate::detect::robust_options(s.as_array().to_vec(), thresholds, group, parents);
             if let Some(loss) = loss {
                 r.loss = Loss::parse(loss).map_err(crate::PyGkpcaErr::from)?;
             }

@@ -135,6 +135,7 @@ pub fn detect(x: ArrayView2<'_, f64>, r: &RobustOptions) -> Result<Detection> {
     // rigid joints (a segment of constant length, as the blocks of a pose vector): a spike
     // changes the length, fast motion does not
     let lengths = Lengths::of(x, &nan, group, &radius, r.length_threshold);
+    let related = related_joints(r.parents.as_deref(), ng);
     let mut flags = Array2::<bool>::from_elem((n, ng), false);
     let mut score = Array2::<f64>::zeros((n, ng));
     let mut local;
@@ -238,6 +239,7 @@ pub fn detect(x: ArrayView2<'_, f64>, r: &RobustOptions) -> Result<Detection> {
             local: &local,
             flagged: &flagged,
             radius: &radius,
+            related: &related,
             group,
             observed: &observed,
         };
@@ -309,6 +311,7 @@ struct Lone<'a, F: Fn(usize, usize) -> bool> {
     local: &'a Array2<f64>,
     flagged: &'a Array2<bool>,
     radius: &'a [f64],
+    related: &'a Array2<bool>,
     group: usize,
     observed: &'a F,
 }
@@ -337,11 +340,14 @@ impl<F: Fn(usize, usize) -> bool> Lone<'_, F> {
         l2.min(r2).max(0.0).sqrt() >= ONE_SIDED * unit
     }
 
-    /// Whether no other joint of frame `t` is flagged or off its prediction by `ALONE` noise
-    /// radii (the raw score, not scaled down where the motion is fast): a spike moves one
-    /// joint, a turn of a joint of the body also turns the segments below it.
+    /// Whether no other joint of frame `t` that a turn would move with `g` (all, when the rig
+    /// is unknown) is flagged or off its prediction by `ALONE` noise radii (the raw score,
+    /// not scaled down where the motion is fast): a spike moves one joint, a turn of a joint
+    /// of the body also turns the segments below it.
     fn alone(&self, t: usize, g: usize) -> bool {
-        (0..self.raw.ncols()).all(|h| h == g || (!self.flagged[[t, h]] && self.raw[[t, h]] < ALONE))
+        (0..self.raw.ncols()).all(|h| {
+            h == g || !self.related[[g, h]] || (!self.flagged[[t, h]] && self.raw[[t, h]] < ALONE)
+        })
     }
 
     /// Whether joint `g` of frame `t` took another joint's vector: within `SWAP_NEAR` noise
@@ -370,6 +376,26 @@ impl<F: Fn(usize, usize) -> bool> Lone<'_, F> {
                 && dist(t + 1, h) >= SWAP_APART * rr
         })
     }
+}
+
+/// `related[[g, h]]`: whether a turn that moves joint `g` may move joint `h`, given the
+/// rig's `parents`: `h` is an ancestor of `g`, or below `g`'s parent (`g`'s own segments and
+/// its siblings', which a turn at the parent moves too). With no rig, or for a joint with no
+/// parent, every joint.
+fn related_joints(parents: Option<&[Option<usize>]>, ng: usize) -> Array2<bool> {
+    let mut out = Array2::<bool>::from_elem((ng, ng), true);
+    let Some(parents) = parents else {
+        return out;
+    };
+    // a chain is at most ng long (validated: no cycle)
+    let ancestors = |g: usize| std::iter::successors(parents[g], |&q| parents[q]).take(ng);
+    for g in 0..ng {
+        let Some(p) = parents[g] else { continue };
+        for h in 0..ng {
+            out[[g, h]] = ancestors(g).any(|a| a == h) || ancestors(h).any(|a| a == p);
+        }
+    }
+    out
 }
 
 /// Per joint the running median of the scores `raw` over `2 * LOCAL_HALF + 1` frames (those
@@ -744,13 +770,7 @@ mod tests {
         let mut rng = Normal(3);
         let noisy = clean.mapv(|v| v + sigma * rng.next());
         let chord = 20.0 * sigma * 3f64.sqrt();
-        let turn = |x: &mut Array2<f64>, t: usize, g: usize| {
-            let v = [x[[t, 3 * g]], x[[t, 3 * g + 1]], x[[t, 3 * g + 2]]];
-            let w = turned(v, 2.0 * (chord / (2.0 * length(x, t, g))).asin());
-            for k in 0..3 {
-                x[[t, 3 * g + k]] = w[k];
-            }
-        };
+        let turn = |x: &mut Array2<f64>, t: usize, g: usize| turn_at(x, t, g, chord);
         let opts = RobustOptions::new(vec![sigma; 3 * JOINTS]);
         let mut lone = noisy.clone();
         turn(&mut lone, 200, 4);
@@ -762,6 +782,101 @@ mod tests {
         assert!(det.score[[200, 4]] >= opts.turn_threshold);
         let fl = joint_flags(&det);
         assert!(!fl[[200, 4]] && !fl[[200, 5]], "{:?}", det.score.row(200));
+    }
+
+    /// A lone turn of `chord` (in absolute units) of joint `g` at frame `t`, its length kept.
+    fn turn_at(x: &mut Array2<f64>, t: usize, g: usize, chord: f64) {
+        let v = [x[[t, 3 * g]], x[[t, 3 * g + 1]], x[[t, 3 * g + 2]]];
+        let w = turned(v, 2.0 * (chord / (2.0 * length(x, t, g))).asin());
+        for k in 0..3 {
+            x[[t, 3 * g + k]] = w[k];
+        }
+    }
+
+    /// Two chains: 0 → 1 → 2 → 3 and 4 → 5 → 6 → 7.
+    fn two_chains() -> Vec<Option<usize>> {
+        vec![
+            None,
+            Some(0),
+            Some(1),
+            Some(2),
+            None,
+            Some(4),
+            Some(5),
+            Some(6),
+        ]
+    }
+
+    #[test]
+    fn with_the_rig_known_a_turn_elsewhere_in_the_body_does_not_hide_a_lone_one() {
+        // joints 2 and 5, on different chains, turned at the same frame: without the rig each
+        // is "not alone" and neither is flagged; with it both are
+        let sigma = 0.01;
+        let clean = motion(400, true, 150.0, 0.2);
+        let mut rng = Normal(3);
+        let mut x = clean.mapv(|v| v + sigma * rng.next());
+        let chord = 20.0 * sigma * 3f64.sqrt();
+        turn_at(&mut x, 200, 2, chord);
+        turn_at(&mut x, 200, 5, chord);
+        let plain = RobustOptions::new(vec![sigma; 3 * JOINTS]);
+        let fl = joint_flags(&detect(x.view(), &plain).unwrap());
+        assert!(!fl[[200, 2]] && !fl[[200, 5]]);
+        let rig = RobustOptions {
+            parents: Some(two_chains()),
+            ..plain.clone()
+        };
+        let fl = joint_flags(&detect(x.view(), &rig).unwrap());
+        assert!(fl[[200, 2]] && fl[[200, 5]]);
+        assert_eq!(fl.iter().filter(|&&f| f).count(), 2);
+        // a turn that moves a joint and the one below it (5 and 6) stays unflagged
+        let mut y = clean.mapv(|v| v + sigma * rng.next());
+        turn_at(&mut y, 200, 5, chord);
+        turn_at(&mut y, 200, 6, chord);
+        let det = detect(y.view(), &rig).unwrap();
+        assert!(det.score[[200, 5]] >= rig.turn_threshold);
+        let fl = joint_flags(&det);
+        assert!(!fl[[200, 5]] && !fl[[200, 6]], "{:?}", det.score.row(200));
+    }
+
+    #[test]
+    fn a_rig_that_relates_every_joint_flags_as_no_rig() {
+        // one chain 0 → 1 → ... → 7: every joint an ancestor of, or below the parent of,
+        // every other, as when the rig is unknown
+        let chain: Vec<Option<usize>> = (0..JOINTS).map(|g| g.checked_sub(1)).collect();
+        for seed in 0..4 {
+            let (x, _) = spiked(&motion(300, true, 60.0, 0.1), 0.01, 0.05, 8.0, seed);
+            let plain = RobustOptions::new(vec![0.01; 3 * JOINTS]);
+            let rig = RobustOptions {
+                parents: Some(chain.clone()),
+                ..plain.clone()
+            };
+            let (a, b) = (
+                detect(x.view(), &plain).unwrap(),
+                detect(x.view(), &rig).unwrap(),
+            );
+            assert_eq!(a.outliers, b.outliers);
+        }
+    }
+
+    #[test]
+    fn a_rig_with_the_wrong_joints_or_a_cycle_is_refused() {
+        let x = motion(50, true, 60.0, 0.0);
+        for (parents, what) in [
+            (vec![None; JOINTS - 1], "one entry per joint"),
+            (vec![Some(JOINTS); JOINTS], "not another joint"),
+            ((0..JOINTS).map(Some).collect(), "not another joint"),
+            (
+                (0..JOINTS).map(|g| Some((g + 1) % JOINTS)).collect(),
+                "its own ancestor",
+            ),
+        ] {
+            let r = RobustOptions {
+                parents: Some(parents),
+                ..RobustOptions::new(vec![0.01; 3 * JOINTS])
+            };
+            let err = detect(x.view(), &r).unwrap_err().to_string();
+            assert!(err.contains("parents") && err.contains(what), "{err}");
+        }
     }
 
     #[test]

@@ -99,6 +99,11 @@ pub struct RobustOptions {
     /// spike, when it is a lone one-frame excursion: both one-sided extrapolations miss it
     /// and no other joint of its frame is off ([`detect`]; default 4.5).
     pub turn_threshold: f64,
+    /// The parent of every joint (group) when the rig is known (`None`: a joint below the
+    /// root, or the rig unknown when the whole field is `None`). A lone excursion is then
+    /// only checked against the joints a real turn would move with it: its ancestors, and
+    /// every joint below its parent ([`detect`]; default `None`: every joint of the frame).
+    pub parents: Option<Vec<Option<usize>>>,
     /// Reweigh the observed joints by the loss in the refill passes (IRLS; default off: the
     /// flagged joints are filled as gaps and the rest kept).
     pub reweight: bool,
@@ -121,11 +126,13 @@ impl RobustOptions {
             rigid_threshold: 3.0,
             length_threshold: 2.0,
             turn_threshold: 4.5,
+            parents: None,
             reweight: false,
         }
     }
 
-    /// Checks the threshold (> 0), the noise (`d` finite values ≥ 0) and the group.
+    /// Checks the threshold (> 0), the noise (`d` finite values ≥ 0), the group and the
+    /// parents (one per joint, each another joint, no cycle).
     pub fn validate(&self, d: usize) -> Result<()> {
         for (name, v) in [
             ("threshold", self.threshold),
@@ -163,8 +170,50 @@ impl RobustOptions {
                 format!("must divide the {d} values per frame, got {}", self.group),
             ));
         }
+        if let Some(parents) = &self.parents {
+            check_parents(parents, d / self.group)?;
+        }
         Ok(())
     }
+}
+
+/// Checks a rig's parents: `ng` entries, each `None` or another joint, and no joint its own
+/// ancestor.
+fn check_parents(parents: &[Option<usize>], ng: usize) -> Result<()> {
+    if parents.len() != ng {
+        return Err(invalid(
+            "parents",
+            format!(
+                "needs one entry per joint ({ng}: values per frame / group), got {}",
+                parents.len()
+            ),
+        ));
+    }
+    for (g, p) in parents.iter().enumerate() {
+        if let Some(p) = *p
+            && (p >= ng || p == g)
+        {
+            return Err(invalid(
+                "parents",
+                format!("parents[{g}] = {p} is not another joint of the {ng} (or none)"),
+            ));
+        }
+        // walking up from g reaches a root within ng steps unless g is on a cycle
+        let mut at = *p;
+        for _ in 0..ng {
+            match at {
+                Some(q) if q == g => {
+                    return Err(invalid(
+                        "parents",
+                        format!("joint {g} is its own ancestor (a cycle)"),
+                    ));
+                }
+                Some(q) => at = parents[q],
+                None => break,
+            }
+        }
+    }
+    Ok(())
 }
 
 /// Options of [`complete`].

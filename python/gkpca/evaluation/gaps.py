@@ -659,8 +659,9 @@ def _markdown(
         f"`gkpca.noise.add_spikes`: {config.spike_rate:g} of the frames get one joint moved by "
         f"±{config.spike_magnitude:g} s per coordinate (or, in the swap cell, half of them "
         "take another joint's vector). Rows: the spiked take, the temporal filters, per-frame "
-        "KPCA, the default, and gkpca's robust path (`denoise(X, robust=True)`) with the "
-        "fraction of spiked joints it flags (`denoise_info_.outliers`) and of clean joints."
+        "KPCA, the default, and gkpca's robust path (`denoise(X, robust=True, parents=...)`, "
+        "with the test take's rig, `Motion.pose_parents`) with the fraction of spiked joints "
+        "it flags (`denoise_info_.outliers`) and of clean joints."
     )
     L.append("")
     for case in cases:

@@ -7,10 +7,13 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import gkpca
 from cli_helpers import run
 from gkpca import _core
+from gkpca._skeleton_check import parents_in_order
 from gkpca.mocap import procedural
 
 SIGMA = 0.002
@@ -134,3 +137,23 @@ def test_denoise_robust_on_the_command_line_flags_spikes_and_says_so(tmp_path, c
     # and --robust is checked like any option
     code, _, err = run(capsys, "denoise", noisy, "-m", model, "--robust=yes", "-o", out)
     assert code == 2 and "robust" in err
+
+
+@settings(derandomize=True, max_examples=60, deadline=None)
+@given(st.integers(1, 12).flatmap(
+    lambda n: st.tuples(
+        st.lists(st.integers(-1, n - 1), min_size=n, max_size=n),
+        st.permutations(list(range(n))),
+    )
+))  # fmt: skip
+def test_the_rig_follows_the_joints_into_the_models_order(case):
+    raw, perm = case
+    parents = [p if p < g else -1 for g, p in enumerate(raw)]  # a forest: parents come first
+    order = np.array([3 * j + c for j in perm for c in range(3)])
+    new = parents_in_order(parents, order)
+    for place, joint in enumerate(perm):
+        if parents[joint] < 0:
+            assert new[place] == -1
+        else:  # the new parent is the place the old parent went to
+            assert perm[new[place]] == parents[joint]
+    assert np.array_equal(parents_in_order(parents, None), parents)

@@ -131,3 +131,23 @@ def match_skeleton(
             f"{fps_m:g} fps"
         )
     return order, notes
+
+
+def parents_in_order(parents: Any, order: NDArray[np.int64] | None) -> NDArray[np.int64]:
+    """A rig's ``parents`` (per pose joint, ``-1``: none) for the pose columns taken in
+    ``order`` (:func:`match_skeleton`'s, ``None``: as they are): each joint's parent named by
+    its new place.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> order = np.array([3, 4, 5, 0, 1, 2, 6, 7, 8])  # the first two joints swapped
+    >>> parents_in_order([-1, 0, 1], order).tolist()
+    [1, -1, 0]
+    """
+    p = np.asarray(parents, dtype=np.int64)
+    if order is None:
+        return p
+    src = np.asarray(order)[::3] // 3  # the input joint at every new place
+    par = p[src]
+    return np.where(par < 0, -1, np.argsort(src)[par])

@@ -484,12 +484,9 @@ def denoise_file(
         if order is not None:
             X = X[:, order]
     if robust:
-        parents = motion.pose_parents
-        if order is not None:  # in the model's joint order: each joint's parent by its place
-            src = order[::3] // 3
-            par = parents[src]
-            parents = np.where(par < 0, -1, np.argsort(src)[par])
-        Z = est.denoise(X, robust=True, parents=parents)
+        from ._skeleton_check import parents_in_order
+
+        Z = est.denoise(X, robust=True, parents=parents_in_order(motion.pose_parents, order))
     else:
         Z = est.denoise(X)
     if order is not None:

@@ -13,11 +13,12 @@ from __future__ import annotations
 from types import SimpleNamespace
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from gkpca import NumericalError, estimate_noise, temporal
-from gkpca.evaluation import gaps
+from gkpca.evaluation import gaps, methods
 from gkpca.evaluation.methods import FILTERS, temporal_outputs
 
 
@@ -122,27 +123,53 @@ def test_rts_smooths_a_spline_filled_column_whose_noise_is_rounding_error():
     np.testing.assert_allclose(Y[:, 0], want, rtol=0, atol=1e-6)
 
 
-def test_gaps_filter_rows_are_independent_when_one_filter_raises(monkeypatch):
+#: Each temporal function and the filter rows that need it.
+NEEDED_BY = {
+    "winter_cutoff": {"Butterworth (Winter)"},
+    "butterworth": {"Butterworth (Winter)", "Butterworth (test-tuned)"},
+    "savgol": {"Savitzky-Golay (test-tuned)"},
+    "gaussian": {"Gaussian (test-tuned)"},
+    "rts_smooth": {"RTS smoother"},
+}
+
+
+@pytest.mark.parametrize("name", sorted(NEEDED_BY))
+def test_one_raising_filter_blanks_only_its_own_rows(monkeypatch, name):
     t = np.arange(240) / 120.0
     clean = np.c_[np.sin(2 * np.pi * t), np.cos(3 * t), t**2]
     X = clean + np.random.default_rng(3).normal(0, 0.05, clean.shape)
     case = SimpleNamespace(test=clean, fps=120.0)
     config = gaps.GapConfig()
-    want, _ = temporal_outputs(X, clean, 120.0, config.base)
+    want, want_grids = temporal_outputs(X, clean, 120.0, config.base)
+    butterworth = temporal.butterworth
 
     def broken(*args, **kwargs):
-        raise NumericalError("numerical failure in RTS smoother: test")
+        raise NumericalError(f"numerical failure in {name}: test\nsecond line")
 
-    monkeypatch.setattr(temporal, "rts_smooth", broken)
+    monkeypatch.setattr(temporal, name, broken)
+    runs = dict(methods.filter_runs(X, clean, 120.0, config.base))
     got = gaps._filters(X, case, config)
-    assert sorted(got) == sorted(FILTERS)
-    Z, _, err, _ = got["RTS smoother"]
-    assert Z is None and "NumericalError" in err and "RTS smoother" in err
+    assert list(runs) == list(got) == list(FILTERS)
     for f in FILTERS:
-        if f != "RTS smoother":
-            Z, _, err, _ = got[f]
-            assert err == "", f
-            np.testing.assert_array_equal(Z, want[f].poses)
+        Z, _, err, _ = got[f]
+        if f in NEEDED_BY[name]:
+            assert runs[f].output is None and runs[f].grid is None
+            assert isinstance(runs[f].exception, NumericalError)
+            assert Z is None and err == f"NumericalError: numerical failure in {name}: test"
+            continue
+        assert runs[f].exception is None and err == "", f
+        if name == "winter_cutoff" and f == "Butterworth (test-tuned)":
+            # the grid without Winter's cutoff; the output is its best value's
+            cuts = [c for c, _ in runs[f].grid]
+            assert cuts == sorted(c for c in config.base.butterworth_cutoffs if c < 0.45 * 120)
+            best = min(runs[f].grid, key=lambda g: g[1])[0]
+            np.testing.assert_array_equal(Z, butterworth(X, 120.0, cutoff=best, order=2))
+            continue
+        np.testing.assert_array_equal(Z, want[f].poses)
+        assert runs[f].output.params == want[f].params
+        assert runs[f].grid == want_grids.get(f)
+    with pytest.raises(NumericalError, match=name):  # the main section stops at it
+        temporal_outputs(X, clean, 120.0, config.base)
 
 
 def test_gaps_filter_rows_come_from_the_main_section_when_none_raises():

@@ -47,7 +47,7 @@ from .._missing import fill_choice, fill_counts
 from ..exceptions import InputError
 from ..experiments import _derive, _Log
 from .fill import fill_linear, fill_pca, fill_spline
-from .methods import FILTERS, temporal_outputs
+from .methods import FILTERS, filter_runs
 from .protocol import QUICK, Case, Config, cases_from_data, procedural_cases
 from .report import csv_bytes, measure
 
@@ -163,12 +163,17 @@ class _Models:
         ).fit(X)
 
 
+def _error_text(exc: Exception) -> str:
+    """A row's error: the exception's type and the first line of its message (160 chars)."""
+    return f"{type(exc).__name__}: {str(exc).splitlines()[0][:160]}"
+
+
 def _try(f: Any, *args: Any) -> tuple[NDArray[np.float64] | None, Any, str, float]:
     t0 = time.perf_counter()
     try:
         out = f(*args)
     except Exception as exc:  # reported in the row
-        return None, None, f"{type(exc).__name__}: {str(exc).splitlines()[0][:160]}", 0.0
+        return None, None, _error_text(exc), 0.0
     info = None
     if isinstance(out, tuple):
         out, info = out
@@ -176,48 +181,12 @@ def _try(f: Any, *args: Any) -> tuple[NDArray[np.float64] | None, Any, str, floa
 
 
 def _filters(X: NDArray[np.float64], case: Case, config: GapConfig) -> dict[str, Any]:
-    """The main section's temporal filters on ``X``. When one of them raises, each filter
-    is run again on its own (the same calls and grids as ``temporal_outputs``), so the
-    error is reported in that filter's row only and the others keep their output."""
-    try:
-        filt, _ = temporal_outputs(X, case.test, case.fps, config.base)
-        return {f: (filt[f].poses, None, "", 0.0) for f in FILTERS}
-    except Exception:  # find the one that raised: below, row by row
-        pass
-    from .. import temporal as T
-    from .methods import _best
-
-    fps, base, clean = case.fps, config.base, case.test
-
-    def pick(apply: Any, grid: list[Any]) -> NDArray[np.float64]:
-        return _best(X, clean, apply, grid, str)[0].poses
-
-    winter = _try(lambda: float(T.winter_cutoff(X, fps, order=2)))[0]
-    cuts = sorted(
-        {c for c in base.butterworth_cutoffs if c < 0.45 * fps}
-        | (set() if winter is None else {float(winter)})
-    )
-    po = base.savgol_polyorder
-    wins = [w for w in base.savgol_windows if po < w <= X.shape[0] and w % 2 == 1]
-    runs = {
-        "Butterworth (Winter)": lambda: T.butterworth(
-            X, fps, cutoff=float(T.winter_cutoff(X, fps, order=2)), order=2
-        ),
-        "Butterworth (test-tuned)": lambda: pick(
-            lambda c: T.butterworth(X, fps, cutoff=float(c), order=2), cuts
-        ),
-        "Savitzky-Golay (test-tuned)": lambda: pick(
-            lambda w: T.savgol(X, int(w), polyorder=po), wins
-        ),
-        "Gaussian (test-tuned)": lambda: pick(
-            lambda g: T.gaussian(X, float(g)), list(base.gaussian_sigmas)
-        ),
-        "RTS smoother": lambda: T.rts_smooth(X, fps),
-    }
+    """The main section's temporal filters on ``X`` (:func:`.methods.filter_runs`): a filter
+    that raises has its error in its own row only, the others keep their output."""
     out: dict[str, Any] = {}
-    for f in FILTERS:
-        Z, _, err, _ = _try(runs[f])
-        out[f] = (Z, None, err, 0.0)
+    for f, run in filter_runs(X, case.test, case.fps, config.base):
+        Z = None if run.output is None else run.output.poses
+        out[f] = (Z, None, "" if run.exception is None else _error_text(run.exception), 0.0)
     return out
 
 

@@ -16,7 +16,7 @@ is told nothing about the noise.
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -33,6 +33,8 @@ __all__ = [
     "MODELS",
     "DEFAULT",
     "TUNED_FILTERS",
+    "FilterRun",
+    "filter_runs",
     "temporal_outputs",
     "ModelBank",
 ]
@@ -82,10 +84,106 @@ def _best(
     return Output(Z, fmt(g)), [(t[0], t[1]) for t in tried]
 
 
+@dataclass
+class FilterRun:
+    """One temporal filter run on its own: its output and, for a test-tuned filter, the grid
+    scores (``(value, pose MSE)`` per grid value); or the exception it raised (then
+    ``output`` is None)."""
+
+    output: Output | None = None
+    grid: list[tuple[Any, float]] | None = None
+    exception: Exception | None = None
+
+
+def filter_runs(
+    noisy: NDArray[np.float64], clean: NDArray[np.float64], fps: float, config: Config
+) -> Iterator[tuple[str, FilterRun]]:
+    """Each temporal filter of :data:`FILTERS` on one noisy clip, run on its own and yielded
+    in table order with its :class:`FilterRun`.
+
+    A filter that raises yields its exception and the next ones still run. Winter's cutoff
+    is computed once, for the Winter Butterworth and as a value on the tuned Butterworth's
+    grid (cutoffs below ``0.45 × fps``); when it raises, the Winter row has its exception
+    and the tuned grid is the configured cutoffs alone.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> t = np.linspace(0, 4 * np.pi, 240)
+    >>> clean = np.c_[np.sin(t), np.cos(t)]
+    >>> noisy = clean + np.random.default_rng(0).normal(0, 0.1, clean.shape)
+    >>> runs = dict(filter_runs(noisy, clean, 120.0, Config()))
+    >>> list(runs) == list(FILTERS), runs["RTS smoother"].exception is None
+    (True, True)
+    >>> runs["Butterworth (Winter)"].output.params.startswith("cutoff=")
+    True
+    """
+    T = temporal
+    n = noisy.shape[0]
+    winter: float | None = None
+    try:
+        winter = float(T.winter_cutoff(noisy, fps, order=2))
+    except Exception as exc:  # the Winter row's error
+        winter_error = exc
+
+    def butterworth_winter() -> tuple[Output, None]:
+        if winter is None:
+            raise winter_error
+        Z = np.asarray(T.butterworth(noisy, fps, cutoff=winter, order=2), dtype=float)
+        return Output(Z, f"cutoff={winter:.3g} Hz"), None
+
+    cut = sorted(
+        {c for c in config.butterworth_cutoffs if c < 0.45 * fps}
+        | (set() if winter is None else {winter})
+    )
+    po = config.savgol_polyorder
+    wins = [w for w in config.savgol_windows if po < w <= n and w % 2 == 1]
+
+    def rts() -> tuple[Output, None]:
+        Z = np.asarray(T.rts_smooth(noisy, fps), dtype=float)
+        return Output(Z, "noise std estimated, process std from Winter's cutoff"), None
+
+    runs: dict[str, Callable[[], tuple[Output, list[tuple[Any, float]] | None]]] = {
+        "Butterworth (Winter)": butterworth_winter,
+        "Butterworth (test-tuned)": lambda: _best(
+            noisy,
+            clean,
+            lambda c: T.butterworth(noisy, fps, cutoff=float(c), order=2),
+            cut,
+            lambda c: f"cutoff={c:.3g} Hz",
+        ),
+        "Savitzky-Golay (test-tuned)": lambda: _best(
+            noisy,
+            clean,
+            lambda w: T.savgol(noisy, int(w), polyorder=po),
+            wins,
+            lambda w: f"window={w}, polyorder={po}",
+        ),
+        "Gaussian (test-tuned)": lambda: _best(
+            noisy,
+            clean,
+            lambda s: T.gaussian(noisy, float(s)),
+            list(config.gaussian_sigmas),
+            lambda s: f"sigma={s:g} frames",
+        ),
+        "RTS smoother": rts,
+    }
+    for name in FILTERS:
+        try:
+            out, grid = runs[name]()
+        except Exception as exc:  # this filter's row only
+            yield name, FilterRun(exception=exc)
+            continue
+        yield name, FilterRun(out, grid)
+
+
 def temporal_outputs(
     noisy: NDArray[np.float64], clean: NDArray[np.float64], fps: float, config: Config
 ) -> tuple[dict[str, Output], dict[str, list[tuple[Any, float]]]]:
     """Every temporal method's output on one noisy clip; also each tuned filter's grid scores.
+
+    The filters are :func:`filter_runs`'s; the first one that raises ends the call with its
+    exception.
 
     Examples
     --------
@@ -97,41 +195,15 @@ def temporal_outputs(
     >>> sorted(out) == sorted(FILTERS)
     True
     """
-    T = temporal
-    n = noisy.shape[0]
     out: dict[str, Output] = {}
     grids: dict[str, list[tuple[Any, float]]] = {}
-    winter = float(T.winter_cutoff(noisy, fps, order=2))
-    out["Butterworth (Winter)"] = Output(
-        np.asarray(T.butterworth(noisy, fps, cutoff=winter, order=2), dtype=float),
-        f"cutoff={winter:.3g} Hz",
-    )
-    cut = sorted({c for c in config.butterworth_cutoffs if c < 0.45 * fps} | {winter})
-    out["Butterworth (test-tuned)"], grids["Butterworth (test-tuned)"] = _best(
-        noisy,
-        clean,
-        lambda c: T.butterworth(noisy, fps, cutoff=float(c), order=2),
-        cut,
-        lambda c: f"cutoff={c:.3g} Hz",
-    )
-    po = config.savgol_polyorder
-    wins = [w for w in config.savgol_windows if po < w <= n and w % 2 == 1]
-    out["Savitzky-Golay (test-tuned)"], grids["Savitzky-Golay (test-tuned)"] = _best(
-        noisy,
-        clean,
-        lambda w: T.savgol(noisy, int(w), polyorder=po),
-        wins,
-        lambda w: f"window={w}, polyorder={po}",
-    )
-    out["Gaussian (test-tuned)"], grids["Gaussian (test-tuned)"] = _best(
-        noisy,
-        clean,
-        lambda s: T.gaussian(noisy, float(s)),
-        list(config.gaussian_sigmas),
-        lambda s: f"sigma={s:g} frames",
-    )
-    Z = np.asarray(T.rts_smooth(noisy, fps), dtype=float)
-    out["RTS smoother"] = Output(Z, "noise std estimated, process std from Winter's cutoff")
+    for name, run in filter_runs(noisy, clean, fps, config):
+        if run.exception is not None:
+            raise run.exception
+        assert run.output is not None
+        out[name] = run.output
+        if run.grid is not None:
+            grids[name] = run.grid
     return out, grids
 
 

@@ -567,29 +567,14 @@ fn segment(
         let Some((_, s0)) = best else { continue };
         let m = margin.max(1);
         for j in u.c0..u.c1 {
-            let side = |r: std::ops::Range<usize>| {
-                let (mut sum, mut k) = (0.0, 0usize);
-                for t in r {
-                    if !mask[[t, j]] {
-                        sum += x[[t, j]] - x[[t + s0 - u.a, j]];
-                        k += 1;
-                    }
-                }
-                (k > 0).then(|| sum / k as f64)
-            };
-            let before = side(u.a.saturating_sub(m).max(lo)..u.a);
-            let after = side(u.b..(u.b + m).min(hi));
+            let offset = |t: usize| (!mask[[t, j]]).then(|| x[[t, j]] - x[[t + s0 - u.a, j]]);
+            let before = frames::side_mean(u.a.saturating_sub(m).max(lo)..u.a, offset);
+            let after = frames::side_mean(u.b..(u.b + m).min(hi), offset);
             for t in u.a..u.b {
-                if !mask[[t, j]] {
-                    continue;
+                if mask[[t, j]] {
+                    let off = frames::ramp(before, after, t - u.a, len).unwrap_or(0.0);
+                    out[[t, j]] = x[[t + s0 - u.a, j]] + off;
                 }
-                let off = match (before, after) {
-                    (Some(p), Some(q)) => p + (t + 1 - u.a) as f64 / (len + 1) as f64 * (q - p),
-                    (Some(p), None) => p,
-                    (None, Some(q)) => q,
-                    (None, None) => 0.0,
-                };
-                out[[t, j]] = x[[t + s0 - u.a, j]] + off;
             }
         }
     }

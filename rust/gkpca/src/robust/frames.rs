@@ -102,19 +102,42 @@ pub(crate) fn interpolate(
             let left = (s > 0).then(|| x[[s - 1, j]]);
             let right = (e < n).then(|| x[[e, j]]);
             for t in s..e {
-                out[[t, j]] = match (left, right) {
-                    (Some(a), Some(b)) => {
-                        let f = (t + 1 - s) as f64 / (e - s + 1) as f64;
-                        a + f * (b - a)
-                    }
-                    (Some(a), None) => a,
-                    (None, Some(b)) => b,
-                    (None, None) => fallback[j],
-                };
+                out[[t, j]] = ramp(left, right, t - s, e - s).unwrap_or(fallback[j]);
             }
         }
     }
     out
+}
+
+/// The mean of `value(t)` over the frames `t` of `frames` where it is `Some`, summed in frame
+/// order; `None` when there is none (a gap side's mean offset, [`join_offsets`]).
+pub(crate) fn side_mean(
+    frames: std::ops::Range<usize>,
+    value: impl Fn(usize) -> Option<f64>,
+) -> Option<f64> {
+    let (mut sum, mut cnt) = (0.0, 0usize);
+    for v in frames.filter_map(value) {
+        sum += v;
+        cnt += 1;
+    }
+    (cnt > 0).then(|| sum / cnt as f64)
+}
+
+/// The value at frame `i` (from 0) of a run of `len` frames, ramped linearly from `before`
+/// (the value one frame before the run) to `after` (one frame after):
+/// `before + (i + 1) / (len + 1) · (after - before)`; the one side's value when the other is
+/// `None`, and `None` without either. The linear fill ([`interpolate`]) and the offset joins
+/// ([`join_offsets`], the segment fill) share it.
+pub(crate) fn ramp(before: Option<f64>, after: Option<f64>, i: usize, len: usize) -> Option<f64> {
+    match (before, after) {
+        (Some(p), Some(q)) => {
+            let f = (i + 1) as f64 / (len + 1) as f64;
+            Some(p + f * (q - p))
+        }
+        (Some(p), None) => Some(p),
+        (None, Some(q)) => Some(q),
+        (None, None) => None,
+    }
 }
 
 /// `missing` widened by `margin` frames on both sides of each run, per column.
@@ -159,32 +182,13 @@ pub(crate) fn join_offsets(
             let (Some(a), Some(b)) = (first_miss, last_miss) else {
                 continue;
             };
-            let side = |lo: usize, hi: usize| {
-                let (mut sum, mut cnt) = (0.0, 0usize);
-                for t in lo..hi {
-                    if !missing[[t, j]] {
-                        sum += x[[t, j]] - z[[t, j]];
-                        cnt += 1;
-                    }
-                }
-                (cnt > 0).then(|| sum / cnt as f64)
-            };
-            let before = side(s, a);
-            let after = side(b + 1, e);
+            let offset = |t: usize| (!missing[[t, j]]).then(|| x[[t, j]] - z[[t, j]]);
+            let before = side_mean(s..a, offset);
+            let after = side_mean(b + 1..e, offset);
             for t in a..=b {
-                if !missing[[t, j]] {
-                    continue;
+                if missing[[t, j]] {
+                    out[[t, j]] += ramp(before, after, t - a, b + 1 - a).unwrap_or(0.0);
                 }
-                let off = match (before, after) {
-                    (Some(p), Some(q)) => {
-                        let f = (t + 1 - a) as f64 / (b - a + 2) as f64;
-                        p + f * (q - p)
-                    }
-                    (Some(p), None) => p,
-                    (None, Some(q)) => q,
-                    (None, None) => 0.0,
-                };
-                out[[t, j]] += off;
             }
         }
     }
@@ -303,6 +307,22 @@ mod tests {
         let j = join_offsets(x.view(), &z, &miss, &est);
         assert!((j[[2, 0]] - (2.0 - (1.0 + 2.0 / 3.0))).abs() < 1e-12);
         assert!((j[[3, 0]] - (2.0 - (1.0 + 4.0 / 3.0))).abs() < 1e-12);
+    }
+
+    #[test]
+    fn ramp_is_the_line_between_the_sides_or_the_one_side() {
+        // the line through (-1, 2) and (len, -4): frame i of a run of 5 at 2 - (i + 1)
+        for i in 0..5 {
+            let want = 2.0 - (i + 1) as f64;
+            assert!((ramp(Some(2.0), Some(-4.0), i, 5).unwrap() - want).abs() < 1e-12);
+            assert_eq!(ramp(Some(2.0), None, i, 5), Some(2.0));
+            assert_eq!(ramp(None, Some(-4.0), i, 5), Some(-4.0));
+            assert_eq!(ramp(None, None, i, 5), None);
+        }
+        let v = [1.0, f64::NAN, 4.0, 7.0];
+        let obs = |t: usize| (!v[t].is_nan()).then_some(v[t]);
+        assert_eq!(side_mean(0..4, obs), Some(4.0));
+        assert_eq!(side_mean(1..2, obs), None);
     }
 
     #[test]

@@ -75,9 +75,14 @@ const FILL_BATCH: usize = 128;
 ///
 /// # Example
 /// ```
-/// let r = gkpca::robust::RobustOptions::new(vec![0.01; 6]);
+/// let mut r = gkpca::robust::RobustOptions::new(vec![0.01; 6]);
 /// assert!(r.validate(6).is_ok());
 /// assert!(r.validate(5).is_err());
+/// // the rig: two joints of 3 values, joint 1 below joint 0
+/// r.parents = Some(vec![None, Some(0)]);
+/// assert!(r.validate(6).is_ok());
+/// r.parents = Some(vec![Some(1), Some(0)]); // a cycle
+/// assert!(r.validate(6).is_err());
 /// ```
 #[derive(Debug, Clone)]
 pub struct RobustOptions {

@@ -188,12 +188,10 @@ def temporal_outputs(
     Examples
     --------
     >>> import numpy as np
-    >>> t = np.linspace(0, 4 * np.pi, 240)
-    >>> clean = np.c_[np.sin(t), np.cos(t)]
-    >>> noisy = clean + np.random.default_rng(0).normal(0, 0.1, clean.shape)
-    >>> out, grids = temporal_outputs(noisy, clean, 120.0, Config())
-    >>> sorted(out) == sorted(FILTERS)
-    True
+    >>> drift = np.cumsum(np.random.default_rng(1).normal(0, 0.01, (200, 3)), axis=0)
+    >>> out, grids = temporal_outputs(drift + 0.001, drift, 60.0, Config())
+    >>> sorted(out) == sorted(FILTERS), sorted(grids) == sorted(TUNED_FILTERS)
+    (True, True)
     """
     out: dict[str, Output] = {}
     grids: dict[str, list[tuple[Any, float]]] = {}

@@ -387,12 +387,11 @@ fn related_joints(parents: Option<&[Option<usize>]>, ng: usize) -> Array2<bool> 
     let Some(parents) = parents else {
         return out;
     };
-    // a chain is at most ng long (validated: no cycle)
-    let ancestors = |g: usize| std::iter::successors(parents[g], |&q| parents[q]).take(ng);
     for g in 0..ng {
         let Some(p) = parents[g] else { continue };
         for h in 0..ng {
-            out[[g, h]] = ancestors(g).any(|a| a == h) || ancestors(h).any(|a| a == p);
+            out[[g, h]] = super::ancestors(parents, g).any(|a| a == h)
+                || super::ancestors(parents, h).any(|a| a == p);
         }
     }
     out
@@ -864,6 +863,13 @@ mod tests {
         for (parents, what) in [
             (vec![None; JOINTS - 1], "one entry per joint"),
             (vec![Some(JOINTS); JOINTS], "not another joint"),
+            // a bad entry that an earlier joint's chain reaches
+            (
+                (0..JOINTS)
+                    .map(|g| Some(if g == 1 { 99 } else { 1 }))
+                    .collect(),
+                "parents[1] = 99",
+            ),
             ((0..JOINTS).map(Some).collect(), "not another joint"),
             (
                 (0..JOINTS).map(|g| Some((g + 1) % JOINTS)).collect(),

@@ -183,7 +183,7 @@ impl RobustOptions {
 }
 
 /// Checks a rig's parents: `ng` entries, each `None` or another joint, and no joint its own
-/// ancestor.
+/// ancestor. Every entry is checked before any chain is walked.
 fn check_parents(parents: &[Option<usize>], ng: usize) -> Result<()> {
     if parents.len() != ng {
         return Err(invalid(
@@ -194,31 +194,29 @@ fn check_parents(parents: &[Option<usize>], ng: usize) -> Result<()> {
             ),
         ));
     }
-    for (g, p) in parents.iter().enumerate() {
-        if let Some(p) = *p
-            && (p >= ng || p == g)
-        {
-            return Err(invalid(
-                "parents",
-                format!("parents[{g}] = {p} is not another joint of the {ng} (or none)"),
-            ));
-        }
-        // walking up from g reaches a root within ng steps unless g is on a cycle
-        let mut at = *p;
-        for _ in 0..ng {
-            match at {
-                Some(q) if q == g => {
-                    return Err(invalid(
-                        "parents",
-                        format!("joint {g} is its own ancestor (a cycle)"),
-                    ));
-                }
-                Some(q) => at = parents[q],
-                None => break,
-            }
-        }
+    if let Some((g, p)) = parents
+        .iter()
+        .enumerate()
+        .find_map(|(g, p)| p.filter(|&p| p >= ng || p == g).map(|p| (g, p)))
+    {
+        return Err(invalid(
+            "parents",
+            format!("parents[{g}] = {p} is not another joint of the {ng} (or none)"),
+        ));
+    }
+    if let Some(g) = (0..ng).find(|&g| ancestors(parents, g).any(|a| a == g)) {
+        return Err(invalid(
+            "parents",
+            format!("joint {g} is its own ancestor (a cycle)"),
+        ));
     }
     Ok(())
+}
+
+/// The ancestors of joint `g` in a rig's `parents` (every entry a joint index), nearest
+/// first; at most `parents.len()` of them, so a cycle ends too.
+pub(crate) fn ancestors(parents: &[Option<usize>], g: usize) -> impl Iterator<Item = usize> + '_ {
+    std::iter::successors(parents[g], |&q| parents[q]).take(parents.len())
 }
 
 /// Options of [`complete`].

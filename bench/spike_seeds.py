@@ -23,8 +23,8 @@ import time
 import numpy as np
 
 import gkpca
-from gkpca import temporal
 from gkpca.evaluation.gaps import GapConfig, _bone_joints, _robust, _whole, spike_take
+from gkpca.evaluation.methods import filter_runs
 from gkpca.evaluation.protocol import cases_from_data
 
 
@@ -33,12 +33,13 @@ def _ints(arg: str | None, n: int) -> list[int]:
 
 
 def butterworth_mse(case, X: np.ndarray, config: GapConfig) -> float:
-    """The whole-take MSE of the test-tuned Butterworth (order 2, the evaluation's cutoffs)."""
-    cuts = sorted({c for c in config.base.butterworth_cutoffs if c < 0.45 * case.fps})
-    return min(
-        _whole(case, temporal.butterworth(X, case.fps, cutoff=float(c), order=2))["mse"]
-        for c in cuts
-    )
+    """The whole-take MSE of the evaluation's test-tuned Butterworth (``filter_runs``, which
+    runs the filters lazily: only the Winter cutoff and this one)."""
+    name = "Butterworth (test-tuned)"
+    run = next(r for f, r in filter_runs(X, case.test, case.fps, config.base) if f == name)
+    if run.exception is not None:
+        raise run.exception
+    return _whole(case, run.output.poses)["mse"]
 
 
 def main(argv: list[str]) -> int:

@@ -117,8 +117,10 @@ def test_each_candidate_forced_alone_carries_the_weight_at_its_index(setup):
     names = _core.fill_candidates()
     assert "spline" in names and len(set(names)) == len(names)
     lam = _missing._kernel_lambda(est)
+    # the prior (MotionDenoiser's motion_prior_) is given here: the kernel estimators keep none
+    prior = _core.MotionPrior.fit(setup["test"])
     for name in names:
-        _, info = _missing.complete(est._model, Y, lam=lam, choose=(name,))
+        _, info = _missing.complete(est._model, Y, lam=lam, choose=(name,), prior=prior)
         (f,) = info.fill_methods
         assert f.method == name and len(f.weights) == len(names)
         assert f.weights[names.index(name)] == pytest.approx(1.0), (name, f.weights)

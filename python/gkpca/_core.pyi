@@ -44,6 +44,7 @@ __all__ = [
     "window_counts",
     "denoise_windowed",
     "fill_candidates",
+    "MotionPrior",
     "fill_gaps",
     "interpolate_gaps",
     "detect_outliers",
@@ -477,6 +478,26 @@ def select_stop(
     tol: float | None = None,
     tol_mean: float | None = None,
 ) -> str | None: ...
+
+@final
+class MotionPrior:
+    """The training motion's dynamics for runs of whole missing frames."""
+
+    @staticmethod
+    def fit(
+        poses: _F64, variance: float | None = None, max_lag: int | None = None
+    ) -> MotionPrior: ...
+    @staticmethod
+    def from_parts(mean: _F64, axes: _F64, autocov: _F64, frames: int) -> MotionPrior: ...
+    @property
+    def mean(self) -> _F64: ...
+    @property
+    def axes(self) -> _F64: ...
+    @property
+    def autocov(self) -> _F64: ...
+    @property
+    def frames(self) -> int: ...
+
 def fill_gaps(
     model: KernelPcaModel | GreedyKpcaModel | PcaModel,
     x: _F64,
@@ -501,6 +522,7 @@ def fill_gaps(
     choose: bool = False,
     candidates: list[str] | None = None,
     parents: list[int] | None = None,
+    prior: MotionPrior | None = None,
 ) -> tuple[
     _F64,
     NDArray[np.bool_],

@@ -85,7 +85,8 @@ class GapFill:
         take's own components), ``train_pca`` (from the take's and the training poses'),
         ``segment`` (the take's most similar stretch), ``hankel`` and ``hankel_low``
         (the delay-embedded, singular-spectrum fill from the take's dynamics, with many or
-        few components), or
+        few components), ``prior`` (runs of whole frames from the training motion's
+        dynamics, ``MotionDenoiser.motion_prior_``), or
         ``mix`` (a convex combination, see ``weights``).
     weights : tuple of float
         Weight of each candidate in the engine's order, ``_core.fill_candidates()``
@@ -303,13 +304,15 @@ def complete(
     n_jobs: int | None = None,
     choose: bool | tuple[str, ...] = True,
     parents: Any = None,
+    prior: Any = None,
 ) -> tuple[NDArray[np.float64], GapInfo]:
     """Complete ``A`` (``NaN`` = missing) with the engine model ``model`` (a ``_core`` model);
     ``choose``: every gap's fill chosen by cross-validation on the take (the engine's), among
     the named candidates when a tuple (``GapFill.method`` names; one name forces it), not at
     all when False (the model's fill). ``window`` and ``lam`` left ``None`` take the engine's
     defaults (``CompleteOptions`` / ``FillOptions``); ``parents``: the rig's parent of every
-    joint (``-1``: none), for the spike detector."""
+    joint (``-1``: none), for the spike detector; ``prior``: a ``_core.MotionPrior`` of the
+    training motion (the candidate ``prior`` for runs of whole frames)."""
     kw: dict[str, Any] = {}
     if robust:
         kw["noise_std"] = noise_of(A, noise_std, fps)
@@ -323,6 +326,7 @@ def complete(
         n_jobs=n_jobs,
         choose=bool(choose),
         candidates=list(choose) if isinstance(choose, (list, tuple)) else None,
+        prior=prior,
         **kw,
     )
     fills = tuple(
@@ -473,6 +477,7 @@ def motion_fill(
         n_jobs=est.n_jobs,
         choose=_CHOICE.get(),
         parents=parents,
+        prior=getattr(est, "motion_prior_", None),
     )
     filled = filled / scale_cols
     if lengths is not None:

@@ -62,7 +62,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from . import _missing, temporal
+from . import _core, _missing, temporal
 from ._base import check_array, check_float, check_int, check_n_jobs
 from ._estimators import _Persistent
 from ._greedy import GreedyKernelPCADenoiser
@@ -300,6 +300,10 @@ class MotionDenoiser(_Persistent):
         The kernel models the rungs use, fitted on all of the training motion.
     bone_lengths_ : ndarray or None
         The training skeleton's median bone lengths.
+    motion_prior_ : _core.MotionPrior or None
+        The training motion's dynamics (its principal axes and their scores'
+        autocovariance over up to 128 frames), the gap fill's candidate ``prior`` for runs of
+        whole missing frames; ``None`` for a model file written before it.
     fit_time_ : float
         Seconds ``fit`` took, tuning included.
     denoise_info_ : MotionDenoiseInfo
@@ -369,6 +373,8 @@ class MotionDenoiser(_Persistent):
         rungs, models = tune_rungs(A, self.train_sd_, p)
         self.rungs_ = rungs
         self.models_ = models
+        # the training motion's dynamics, for runs of whole missing frames (gkpca::robust)
+        self.motion_prior_ = _core.MotionPrior.fit(A)
         self.n_features_in_ = d
         self.fit_time_ = time.perf_counter() - t0
         return self
@@ -594,6 +600,10 @@ class MotionDenoiser(_Persistent):
             out["bone_lengths"] = self.bone_lengths_
         if self.noise_floor_ is not None:
             out["noise_floor"] = self.noise_floor_
+        prior = getattr(self, "motion_prior_", None)
+        if prior is not None:
+            out["prior.mean"], out["prior.axes"] = prior.mean, prior.axes
+            out["prior.autocov"] = prior.autocov
         for i, m in enumerate(self.models_):
             for key, a in m._state_arrays().items():
                 out[f"m{i}.{key}"] = a
@@ -602,11 +612,13 @@ class MotionDenoiser(_Persistent):
     def _state_scalars(self) -> dict[str, Any]:
         from ._io import _json_params
 
+        prior = getattr(self, "motion_prior_", None)
         return {
             "fps": self.fps_,
             "train_sd": self.train_sd_,
             "n_features": self.n_features_in_,
             "fit_time": self.fit_time_,
+            "prior_frames": prior.frames if prior is not None else None,
             "rungs": [_jsonable(r) for r in self.rungs_],
             "models": [
                 {"params": _json_params(m), "scalars": m._state_scalars()} for m in self.models_
@@ -619,6 +631,14 @@ class MotionDenoiser(_Persistent):
         self.fit_time_ = float(scalars.get("fit_time", float("nan")))
         self.bone_lengths_ = arrays.get("bone_lengths")
         self.noise_floor_ = arrays.get("noise_floor")
+        # a model file written before the prior has none: whole-frame gaps go without it
+        parts = [arrays.get(f"prior.{k}") for k in ("mean", "axes", "autocov")]
+        frames = scalars.get("prior_frames")
+        self.motion_prior_ = (
+            _core.MotionPrior.from_parts(*parts, int(frames))
+            if frames is not None and all(p is not None for p in parts)
+            else None
+        )
         models = []
         for i, m in enumerate(scalars["models"]):
             est = GreedyKernelPCADenoiser(**m["params"])

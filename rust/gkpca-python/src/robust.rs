@@ -1,8 +1,15 @@
 //! Bindings of the gap filling and spike detection (`gkpca::robust`): conversion, GIL release
 //! through `compute`, errors only.
 
-use gkpca::robust::{self, ChooseOptions, CompleteOptions, FillOptions, KernelFill, Loss, PcaFill};
-use numpy::{IntoPyArray, PyArray2, PyReadonlyArray1, PyReadonlyArray2};
+use std::sync::Arc;
+
+use gkpca::robust::{
+    self, ChooseOptions, CompleteOptions, FillOptions, KernelFill, Loss, MotionPrior, PcaFill,
+    PriorOptions,
+};
+use numpy::{
+    IntoPyArray, PyArray1, PyArray2, PyArray3, PyReadonlyArray1, PyReadonlyArray2, PyReadonlyArray3,
+};
 use pyo3::prelude::*;
 
 use crate::greedy::PyGreedyKpca;
@@ -33,17 +40,87 @@ type Filled<'py> = (
     Vec<Choice>,
 );
 
+/// The training motion's dynamics for runs of whole missing frames
+/// (`gkpca::robust::MotionPrior`).
+#[pyclass(module = "gkpca._core", name = "MotionPrior", frozen)]
+pub(crate) struct PyMotionPrior {
+    inner: Arc<MotionPrior>,
+}
+
+#[pymethods]
+impl PyMotionPrior {
+    /// Fits the prior on `poses` (frames x values, in time order); `None` options take
+    /// `PriorOptions::default()`.
+    #[staticmethod]
+    #[pyo3(signature = (poses, variance=None, max_lag=None))]
+    fn fit(
+        py: Python<'_>,
+        poses: PyReadonlyArray2<'_, f64>,
+        variance: Option<f64>,
+        max_lag: Option<usize>,
+    ) -> PyRes<Self> {
+        let x = owned2(&poses);
+        let d = PriorOptions::default();
+        let opts = PriorOptions {
+            variance: variance.unwrap_or(d.variance),
+            max_lag: max_lag.unwrap_or(d.max_lag),
+        };
+        let inner = compute(py, None, || MotionPrior::fit(x.view(), &opts))?;
+        Ok(PyMotionPrior {
+            inner: Arc::new(inner),
+        })
+    }
+
+    /// Rebuilds a prior from its arrays (mean, axes, autocov) and its number of frames, as
+    /// stored in a model file.
+    #[staticmethod]
+    fn from_parts(
+        mean: PyReadonlyArray1<'_, f64>,
+        axes: PyReadonlyArray2<'_, f64>,
+        autocov: PyReadonlyArray3<'_, f64>,
+        frames: usize,
+    ) -> PyRes<Self> {
+        let inner = MotionPrior::from_parts(
+            crate::owned1(&mean),
+            owned2(&axes),
+            autocov.as_array().to_owned(),
+            frames,
+        )?;
+        Ok(PyMotionPrior {
+            inner: Arc::new(inner),
+        })
+    }
+
+    #[getter]
+    fn mean<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        self.inner.mean().to_owned().into_pyarray(py)
+    }
+    #[getter]
+    fn axes<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
+        self.inner.axes().to_owned().into_pyarray(py)
+    }
+    #[getter]
+    fn autocov<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray3<f64>> {
+        self.inner.autocov().to_owned().into_pyarray(py)
+    }
+    #[getter]
+    fn frames(&self) -> usize {
+        self.inner.frames()
+    }
+}
+
 /// Completes a motion with NaN for missing values: (poses, filled, outliers, weights,
 /// n_outer, choices). `model` is a KernelPcaModel, GreedyKpcaModel or PcaModel; `noise_std`
 /// turns the spike detection on (`parents`: the rig's parent of every joint, -1: none);
 /// `choose` picks every gap's fill by cross-validation on the take
 /// (`gkpca::robust::complete_chosen`; `choices` is empty without it), among `candidates`
-/// (names; given: implies `choose`). An option left `None` takes the engine's
+/// (names; given: implies `choose`); `prior` (a `MotionPrior`) adds the candidate `prior`
+/// for runs of whole frames. An option left `None` takes the engine's
 /// default: `lam`, `max_iter`, `tol` from `FillOptions::default()`, `window`, `max_outer`,
 /// `outer_tol` (its `tol`), `fill_weight`, `margin`, `smooth` from `CompleteOptions::default()`,
 /// `loss`, `reweight` and the thresholds from `RobustOptions::new`.
 #[pyfunction]
-#[pyo3(signature = (model, x, n_components=None, window=None, lam=None, max_iter=None, tol=None, max_outer=None, outer_tol=None, fill_weight=None, margin=None, smooth=None, noise_std=None, loss=None, threshold=None, group=None, rigid_threshold=None, length_threshold=None, n_jobs=None, reweight=None, choose=false, candidates=None, parents=None))]
+#[pyo3(signature = (model, x, n_components=None, window=None, lam=None, max_iter=None, tol=None, max_outer=None, outer_tol=None, fill_weight=None, margin=None, smooth=None, noise_std=None, loss=None, threshold=None, group=None, rigid_threshold=None, length_threshold=None, n_jobs=None, reweight=None, choose=false, candidates=None, parents=None, prior=None))]
 #[allow(clippy::too_many_arguments)]
 fn fill_gaps<'py>(
     py: Python<'py>,
@@ -70,9 +147,14 @@ fn fill_gaps<'py>(
     choose: bool,
     candidates: Option<Vec<String>>,
     parents: Option<Vec<i64>>,
+    prior: Option<PyRef<'py, PyMotionPrior>>,
 ) -> PyResult<Filled<'py>> {
+    let base = ChooseOptions {
+        prior: prior.map(|p| Arc::clone(&p.inner)),
+        ..ChooseOptions::default()
+    };
     let copts = match candidates {
-        None => choose.then(ChooseOptions::default),
+        None => choose.then_some(base),
         Some(names) => Some(ChooseOptions {
             candidates: Some(
                 names
@@ -81,7 +163,7 @@ fn fill_gaps<'py>(
                     .collect::<gkpca::Result<Vec<_>>>()
                     .map_err(crate::PyGkpcaErr::from)?,
             ),
-            ..ChooseOptions::default()
+            ..base
         }),
     };
     let x = owned2(&x);
@@ -196,6 +278,7 @@ fn fill_candidates() -> Vec<&'static str> {
 }
 
 pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<PyMotionPrior>()?;
     m.add_function(wrap_pyfunction!(fill_gaps, m)?)?;
     m.add_function(wrap_pyfunction!(fill_candidates, m)?)?;
     m.add_function(wrap_pyfunction!(interpolate_gaps, m)?)?;

@@ -6,7 +6,9 @@
 //! style) and the same with the model's training poses stacked under the take (both joined to
 //! the motion at the gap's ends like the model's fill), the take's most similar stretch, and
 //! the delay-embedded (singular-spectrum) fill from the take's dynamics at two ranks
-//! ([`Candidate::Hankel`], [`Candidate::HankelLow`]). For every gap (a joint — a group of
+//! ([`Candidate::Hankel`], [`Candidate::HankelLow`]), and, for runs of whole frames, the
+//! training motion's dynamics ([`Candidate::Prior`], when [`ChooseOptions::prior`] is given).
+//! For every gap (a joint — a group of
 //! values — over a run of frames, or a run of whole frames) it hides observed runs of the same
 //! joint and length elsewhere in the take (deterministic positions spread over the take, each
 //! with `context` observed frames on both sides), fills them with every candidate and keeps
@@ -41,6 +43,7 @@
 use ndarray::{Array1, Array2, ArrayView2, Axis};
 
 use super::hankel::{HankelOptions, hankel_fill};
+use super::prior::{MotionPrior, PRIOR_CONTEXT, prior_fill};
 use super::{CompleteOptions, Completed, RowFill, complete, frames};
 use crate::eigen::{EigenSolver, top_eigenpairs};
 use crate::error::{Result, invalid};
@@ -76,6 +79,10 @@ pub enum Candidate {
     /// As [`Candidate::Hankel`] with few components (90% of the embedded variance: the
     /// dominant cycle alone).
     HankelLow,
+    /// Runs of whole frames from the training motion's dynamics ([`super::MotionPrior`]:
+    /// the Gaussian conditional given the frames next to the run), joined; other gaps keep
+    /// the linear fill. Only with [`ChooseOptions::prior`].
+    Prior,
 }
 
 impl Candidate {
@@ -107,7 +114,7 @@ impl Candidate {
     }
 
     /// Every candidate, in the order of [`GapChoice::weights`].
-    pub const ALL: [Candidate; 8] = [
+    pub const ALL: [Candidate; 9] = [
         Candidate::Model,
         Candidate::Spline,
         Candidate::Linear,
@@ -116,10 +123,11 @@ impl Candidate {
         Candidate::Segment,
         Candidate::Hankel,
         Candidate::HankelLow,
+        Candidate::Prior,
     ];
 
     /// A short name (`model`, `spline`, `linear`, `take_pca`, `train_pca`, `segment`,
-    /// `hankel`, `hankel_low`).
+    /// `hankel`, `hankel_low`, `prior`).
     pub fn name(self) -> &'static str {
         match self {
             Candidate::Model => "model",
@@ -130,6 +138,7 @@ impl Candidate {
             Candidate::Segment => "segment",
             Candidate::Hankel => "hankel",
             Candidate::HankelLow => "hankel_low",
+            Candidate::Prior => "prior",
         }
     }
 }
@@ -164,6 +173,9 @@ pub struct ChooseOptions {
     pub pca_iter: usize,
     /// The candidates allowed (`None`: all of [`Candidate::ALL`]).
     pub candidates: Option<Vec<Candidate>>,
+    /// The training motion's dynamics, for [`Candidate::Prior`] (`None`: that candidate is
+    /// not run). Its width must be the take's.
+    pub prior: Option<std::sync::Arc<MotionPrior>>,
 }
 
 impl Default for ChooseOptions {
@@ -178,6 +190,7 @@ impl Default for ChooseOptions {
             pca_variance: 0.99,
             pca_iter: 150,
             candidates: None,
+            prior: None,
         }
     }
 }
@@ -653,6 +666,13 @@ fn candidates<F: RowFill + ?Sized>(
                 None => continue,
             },
             Candidate::Segment => segment(x, mask, group, opts.margin, &lin),
+            Candidate::Prior => match &copts.prior {
+                Some(p) => {
+                    let r = prior_fill(p, x, mask, PRIOR_CONTEXT, opts.margin, &lin);
+                    frames::joined(x, &r, mask, opts.margin)
+                }
+                None => continue,
+            },
             Candidate::Hankel | Candidate::HankelLow => {
                 // the two ranks: the CV finds which one (or which mix) fits the take
                 let variance = if *cand == Candidate::Hankel {
@@ -928,8 +948,16 @@ pub fn complete_chosen<F: RowFill + ?Sized>(
     copts: &ChooseOptions,
 ) -> Result<Chosen> {
     copts.validate()?;
-    let base = complete(fill, x, opts)?;
     let (n, d) = x.dim();
+    if let Some(p) = &copts.prior
+        && p.width() != d
+    {
+        return Err(invalid(
+            "prior",
+            format!("has {} values per pose, the take {d}", p.width()),
+        ));
+    }
+    let base = complete(fill, x, opts)?;
     let nan = &base.filled;
     if !nan.iter().any(|&m| m) {
         return Ok(Chosen {
@@ -1087,6 +1115,13 @@ pub fn complete_chosen<F: RowFill + ?Sized>(
     // the candidates on the take itself
     let real = candidates(&shared, &unavail, Some(base.poses.clone()))?;
     let on: Vec<usize> = (0..c).filter(|&a| real[a].is_some()).collect();
+    if on.is_empty() {
+        return Err(invalid(
+            "candidates",
+            "none of the fills allowed can run on this take (prior needs the training \
+             motion's MotionPrior, train_pca a model with training poses)",
+        ));
+    }
     // a class of whole-frame gaps at an edge weighs its own runs (extrapolations, as its
     // gaps are, but at most two) and the runs of the same length inside the take alike: the
     // sums of squares of each, over its count of values
@@ -1117,10 +1152,14 @@ pub fn complete_chosen<F: RowFill + ?Sized>(
             y2 += f * yy[kj];
             m *= 2.0;
         }
-        let (w, best) = simplex_ls(&g, &bt, y2, &on, copts.combine);
+        // the prior fills runs of whole frames only (elsewhere it is the linear fill)
+        let runs_for = |a: usize| classes[ki].0 || Candidate::ALL[a] != Candidate::Prior;
+        let on_k: Vec<usize> = on.iter().copied().filter(|&a| runs_for(a)).collect();
+        let on_k = if on_k.is_empty() { on.clone() } else { on_k };
+        let (w, best) = simplex_ls(&g, &bt, y2, &on_k, copts.combine);
         let cv: Vec<f64> = (0..c)
             .map(|a| {
-                if real[a].is_none() {
+                if real[a].is_none() || !on_k.contains(&a) {
                     return f64::NAN;
                 }
                 let s = y2 - 2.0 * bt[a] + g[[a, a]];

@@ -417,7 +417,7 @@ impl<'a> PcaFill<'a> {
 }
 
 /// Solves the symmetric positive definite `a y = b` by Cholesky; `None` when not positive.
-fn cholesky_solve(mut a: Array2<f64>, mut b: Array1<f64>) -> Option<Array1<f64>> {
+pub(super) fn cholesky_solve(mut a: Array2<f64>, mut b: Array1<f64>) -> Option<Array1<f64>> {
     let n = b.len();
     for j in 0..n {
         let mut s = a[[j, j]];

@@ -57,11 +57,13 @@ mod detect;
 mod fill;
 mod frames;
 mod hankel;
+mod prior;
 
 pub use choose::{Candidate, ChooseOptions, Chosen, GapChoice, complete_chosen};
 pub use detect::{Detection, detect};
 pub use fill::{FillOptions, KernelFill, PcaFill, RowFill};
 pub use frames::Loss;
+pub use prior::{MotionPrior, PriorOptions};
 
 use ndarray::{Array2, ArrayView2, Axis, s};
 use rayon::prelude::*;

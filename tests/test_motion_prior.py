@@ -11,7 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import gkpca
-from gkpca import _core
+from gkpca import _core, _missing
 from gkpca._missing import fill_choice
 from gkpca.mocap import procedural
 
@@ -147,3 +147,12 @@ def test_a_tampered_prior_in_a_model_file_is_refused(fitted):
     arrays["prior.autocov"] = arrays["prior.autocov"][:, :1]
     with pytest.raises(gkpca.InputError, match="autocovariance"):
         gkpca.MotionDenoiser(fps=120.0)._restore(est._state_scalars(), arrays)
+
+
+def test_a_prior_of_another_pose_width_is_refused(fitted):
+    est, take = fitted
+    m = est.models_[0]
+    other = _core.MotionPrior.fit(take[:, :6])
+    msg = f"prior`: has 6 values per pose, the take {take.shape[1]}"
+    with pytest.raises(gkpca.InputError, match=msg):
+        _missing.complete(m._model, _whole_gap(take), window=int(m.window_), prior=other)

@@ -456,12 +456,21 @@ mod tests {
         mask.slice_mut(s![200..230, ..]).fill(true);
         let lin = super::super::frames::interpolate(take.view(), &mask, &[0.0; 6]);
         let z = prior_fill(&p, take.view(), &mask, 4, 3, &lin);
-        let err = |f: &Array2<f64>| {
-            (f.slice(s![200..230, ..]).to_owned() - take.slice(s![200..230, ..]))
+        let err = |f: &Array2<f64>, a: usize, b: usize| {
+            (f.slice(s![a..b, ..]).to_owned() - take.slice(s![a..b, ..]))
                 .mapv(|v| v * v)
                 .sum()
         };
-        assert!(err(&z) < 0.05 * err(&lin), "{} vs {}", err(&z), err(&lin));
+        let (e, el) = (err(&z, 200, 230), err(&lin, 200, 230));
+        assert!(e < 0.05 * el, "{e} vs {el}");
+        // a run at the take's start has frames on one side only: still far closer than the
+        // constant the linear fill holds there
+        let mut start = Array2::from_elem(take.dim(), false);
+        start.slice_mut(s![..20, ..]).fill(true);
+        let lin0 = super::super::frames::interpolate(take.view(), &start, &[0.0; 6]);
+        let z0 = prior_fill(&p, take.view(), &start, 4, 3, &lin0);
+        let (e, el) = (err(&z0, 0, 20), err(&lin0, 0, 20));
+        assert!(e < 0.2 * el, "{e} vs {el}");
         // observed frames outside the run's margins keep the linear fill (= the input)
         assert_eq!(z.row(100), take.row(100));
     }

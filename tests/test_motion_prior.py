@@ -156,3 +156,14 @@ def test_a_prior_of_another_pose_width_is_refused(fitted):
     msg = f"prior`: has 6 values per pose, the take {take.shape[1]}"
     with pytest.raises(gkpca.InputError, match=msg):
         _missing.complete(m._model, _whole_gap(take), window=int(m.window_), prior=other)
+
+
+def test_a_forced_fill_that_cannot_run_is_an_input_error(fitted):
+    """PCA keeps no training poses, so ``train_pca`` cannot run for it: a clear error (the
+    choice indexed an empty list of candidates before)."""
+    _, take = fitted
+    est = gkpca.PCADenoiser(n_components=10).fit(take)
+    Y = take.copy()
+    Y[100:130, 6:9] = np.nan
+    with fill_choice(("train_pca",)), pytest.raises(gkpca.InputError, match="train_pca a model"):
+        est.denoise(Y)

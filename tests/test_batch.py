@@ -70,6 +70,26 @@ def test_folder_keeps_structure_and_matches_single_file_denoising(corpus, tmp_pa
     assert set(rows[0]) == set(batch.SUMMARY_COLUMNS)
 
 
+def test_a_killed_writers_temporary_file_is_removed(corpus, tmp_path):
+    """A worker killed while writing (SIGKILL cannot be caught) leaves save_atomic's temporary
+    file; the batch, once every writer has finished, removes those of the outputs it wrote,
+    and nothing else."""
+    root, takes, model, rels = corpus
+    out = tmp_path / "clean"
+    target = out / rels[0]
+    target.parent.mkdir(parents=True)
+    stale = target.parent / f".{target.name}.x1y2z3_q.tmp{target.suffix}"
+    stale.write_text("partial")
+    keep = [target.parent / f".{target.name}.notes.tmp{target.suffix}", target.parent / "a.tmp"]
+    for k in keep:
+        k.write_text("the user's")
+    res = gkpca.denoise_files(takes, model, out, jobs=1)
+    assert [f.status for f in res.files] == ["ok"] * len(rels)
+    assert not stale.exists()
+    assert all(k.read_text() == "the user's" for k in keep)
+    assert mocap.load(target).n_frames == mocap.load(takes / rels[0]).n_frames
+
+
 def test_rerun_skips_done_files_unless_forced_or_changed(corpus, tmp_path):
     root, takes, model, rels = corpus
     work = tmp_path / "takes"

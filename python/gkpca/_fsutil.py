@@ -41,6 +41,48 @@ def _on_signal(signum: int, frame: object) -> None:
     raise _Terminated(signum)
 
 
+def _affixes(out: Path) -> tuple[str, str]:
+    """The prefix and suffix of :func:`save_atomic`'s temporary files for ``out``."""
+    return f".{out.name}.", f".tmp{out.suffix}"
+
+
+def remove_leftovers(path: str | os.PathLike[str]) -> list[Path]:
+    """Remove the temporary files that :func:`save_atomic` for ``path`` left behind (a process
+    killed while writing, by SIGKILL or a lost machine, cannot remove its own) and return
+    them. Only names of exactly that form are touched; call it when no writer of ``path`` is
+    running.
+
+    Examples
+    --------
+    >>> import tempfile, pathlib
+    >>> d = pathlib.Path(tempfile.mkdtemp())
+    >>> _ = (d / ".w.bvh.k3j9x0a1.tmp.bvh").write_text("partial")
+    >>> _ = (d / ".w.bvh.notes.txt").write_text("kept")
+    >>> [p.name for p in remove_leftovers(d / "w.bvh")], sorted(p.name for p in d.iterdir())
+    (['.w.bvh.k3j9x0a1.tmp.bvh'], ['.w.bvh.notes.txt'])
+    """
+    out = Path(path)
+    prefix, suffix = _affixes(out)
+    directory = out.parent if str(out.parent) else Path(".")
+    gone = []
+    if not directory.is_dir():
+        return gone
+    for p in directory.iterdir():
+        name = p.name
+        # mkstemp's random part: 8 characters, no dot
+        middle = name[len(prefix) : len(name) - len(suffix)]
+        if (
+            name.startswith(prefix)
+            and name.endswith(suffix)
+            and len(middle) == 8
+            and "." not in middle
+            and p.is_file()
+        ):
+            p.unlink(missing_ok=True)
+            gone.append(p)
+    return gone
+
+
 def save_atomic(write: Callable[[Path], object], path: str | os.PathLike[str]) -> None:
     """Call ``write(tmp_path)`` for a temporary file beside ``path``, then rename it onto
     ``path``; on any failure the temporary file is removed and ``path`` is left as it was.
@@ -73,9 +115,8 @@ def save_atomic(write: Callable[[Path], object], path: str | os.PathLike[str]) -
                     pass
     tmp: str | None = None
     try:
-        fd, tmp = tempfile.mkstemp(
-            prefix=f".{out.name}.", suffix=f".tmp{out.suffix}", dir=directory
-        )
+        prefix, suffix = _affixes(out)
+        fd, tmp = tempfile.mkstemp(prefix=prefix, suffix=suffix, dir=directory)
         os.close(fd)
         write(Path(tmp))
         with open(tmp, "rb+") as fh:

@@ -6,8 +6,9 @@ structure, and records every finished file in a journal, ``outdir/.gkpca-denoise
 file counts as done when its output exists *and* the journal has a line for it made from the
 same input (size and modification time), the same model (SHA-256 of the model file) and the
 same options. Done files are skipped unless ``force``. Outputs are written atomically (a
-temporary file renamed onto the target), so a killed run never leaves a partial output, and an
-input file is never overwritten. A bad file does not stop the run: it is reported in the
+temporary file renamed onto the target), so a killed run never leaves a partial output (a
+worker killed while writing leaves its temporary file, which the run removes once every writer
+has finished), and an input file is never overwritten. A bad file does not stop the run: it is reported in the
 result, the summary table (``outdir/summary.csv``) and, on the command line, at the end with a
 non-zero exit status.
 
@@ -839,6 +840,12 @@ def denoise_files(
                     finish(i, _run_task(tasks[i], est, sha, outdir_s, force))
             else:
                 _run_pool(tasks, todo, blob, sha, outdir_s, force, n_jobs, finish)
+    # every writer has finished: a worker killed while writing (SIGKILL, a lost node) left
+    # its temporary file beside the output it was writing, which another worker then wrote
+    from ._fsutil import remove_leftovers
+
+    for i in todo:
+        remove_leftovers(tasks[i].output)
     ordered = [results[i] for i in range(len(tasks))]
     summary_path = Path(summary) if summary is not None else out_root / SUMMARY
     write_summary(ordered, summary_path)

@@ -8,9 +8,9 @@ same input (size and modification time), the same model (SHA-256 of the model fi
 same options. Done files are skipped unless ``force``. Outputs are written atomically (a
 temporary file renamed onto the target), so a killed run never leaves a partial output (a
 worker killed while writing leaves its temporary file, which the run removes once every writer
-has finished), and an input file is never overwritten. A bad file does not stop the run: it is reported in the
-result, the summary table (``outdir/summary.csv``) and, on the command line, at the end with a
-non-zero exit status.
+has finished), and an input file is never overwritten. A bad file does not stop the run: it is
+reported in the result, the summary table (``outdir/summary.csv``) and, on the command line,
+at the end with a non-zero exit status.
 
 With a Dask ``client`` (``pip install gkpca[dask]``) the model file is scattered to the
 workers once, every file is one task, the workers read the input and write the output (so

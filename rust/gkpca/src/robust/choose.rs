@@ -490,19 +490,7 @@ fn pca_fill(
         let corr = (&corr + &corr.t()) * 0.5;
         let (vals, vecs) = top_eigenpairs(corr.view(), d, EigenSolver::Dense)?;
         let vals = vals.mapv(|v| v.max(0.0));
-        let tot: f64 = vals.sum();
-        let mut k = 1;
-        if tot > 0.0 {
-            let mut acc = 0.0;
-            k = vals.len();
-            for (i, v) in vals.iter().enumerate() {
-                acc += v;
-                if acc / tot >= variance {
-                    k = i + 1;
-                    break;
-                }
-            }
-        }
+        let k = frames::rank_for(&vals, variance);
         let vk = vecs.slice(ndarray::s![.., ..k]).to_owned();
         let za = z.select(Axis(0), &active);
         let nz = (&za - &mu) / &sd;

@@ -2,7 +2,7 @@
 //! that joins a model fill to the observed motion at both ends of a gap, windows of frames
 //! and the robust losses.
 
-use ndarray::{Array2, ArrayView2};
+use ndarray::{Array1, Array2, ArrayView2};
 
 /// The robust loss of the reweighting.
 ///
@@ -217,6 +217,22 @@ pub(crate) fn joined(
 /// The median of `|e| / sqrt(Σ σ²)` for Gaussian noise `e` on a joint of 3 values
 /// (`sqrt(median χ²₃ / 3)`).
 pub(crate) const MEDIAN_RADIUS: f64 = 0.888;
+
+/// The number of leading eigenvalues (sorted, non-negative) that reach `share` of their sum.
+pub(crate) fn rank_for(vals: &Array1<f64>, share: f64) -> usize {
+    let tot: f64 = vals.iter().map(|v| v.max(0.0)).sum();
+    if tot <= 0.0 {
+        return 1;
+    }
+    let mut acc = 0.0;
+    for (i, v) in vals.iter().enumerate() {
+        acc += v.max(0.0);
+        if acc / tot >= share {
+            return i + 1;
+        }
+    }
+    vals.len()
+}
 
 /// The median of `v` (reordered), the mean of the middle two for an even count.
 pub(crate) fn median(v: &mut [f64]) -> f64 {

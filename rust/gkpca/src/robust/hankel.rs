@@ -82,27 +82,11 @@ fn pose_basis(
     let cov = (&cov + &cov.t()) * 0.5;
     let (vals, vecs) = top_eigenpairs(cov.view(), z.ncols(), EigenSolver::Dense)?;
     let r = if r == 0 {
-        rank_for(&vals, share).min(max).max(1)
+        frames::rank_for(&vals, share).min(max).max(1)
     } else {
         r
     };
     Ok((mu, vecs.slice(s![.., ..r]).to_owned()))
-}
-
-/// The number of leading eigenvalues (sorted, non-negative) that reach `share` of their sum.
-fn rank_for(vals: &Array1<f64>, share: f64) -> usize {
-    let tot: f64 = vals.iter().map(|v| v.max(0.0)).sum();
-    if tot <= 0.0 {
-        return 1;
-    }
-    let mut acc = 0.0;
-    for (i, v) in vals.iter().enumerate() {
-        acc += v.max(0.0);
-        if acc / tot >= share {
-            return i + 1;
-        }
-    }
-    vals.len()
 }
 
 /// The delay-embedded fill of the gaps of `mask` in `x` (module documentation): the
@@ -235,7 +219,7 @@ pub(crate) fn hankel_fill(
         }
         let c2 = (&c2 + &c2.t()) * 0.5;
         let (ev, evec) = top_eigenpairs(c2.view(), w, EigenSolver::Dense)?;
-        let q = rank_for(&ev, o.variance);
+        let q = frames::rank_for(&ev, o.variance);
         let vk = evec.slice(s![.., ..q]).to_owned();
         let rec = (&em - &m1).dot(&vk).dot(&vk.t()) + &m1;
         // the average of every missing frame's estimates

@@ -114,30 +114,11 @@ impl MotionPrior {
             ));
         }
         let pca = crate::Pca::fit(poses, n.min(d))?;
-        let vals = pca.explained_variance();
-        let total: f64 = vals.sum();
-        let mut k = vals.len();
-        let mut acc = 0.0;
-        for (i, v) in vals.iter().enumerate() {
-            acc += v;
-            if acc >= opts.variance * total {
-                k = i + 1;
-                break;
-            }
-        }
+        let k = super::frames::rank_for(&pca.explained_variance().to_owned(), opts.variance);
         let axes = pca.components().slice(s![..k, ..]).to_owned();
         let mean = pca.mean().to_owned();
         let scores = (&poses - &mean).dot(&axes.t());
-        let lags = opts.max_lag.min(n - 1);
-        let mut autocov = Array3::<f64>::zeros((lags + 1, k, k));
-        for tau in 0..=lags {
-            let r = scores
-                .slice(s![..n - tau, ..])
-                .t()
-                .dot(&scores.slice(s![tau.., ..]))
-                / n as f64;
-            autocov.index_axis_mut(Axis(0), tau).assign(&r);
-        }
+        let autocov = lagged_sums(&scores, opts.max_lag.min(n - 1)) / n as f64;
         Ok(MotionPrior {
             mean,
             axes,
@@ -216,7 +197,6 @@ impl MotionPrior {
     pub fn with_take(&self, x: ArrayView2<'_, f64>, complete: &[bool], max_lag: usize) -> Self {
         let lags = max_lag.min(self.max_lag());
         let n = x.nrows().min(complete.len());
-        let k = self.axes.nrows();
         let mut scores = (&x.slice(s![..n, ..]) - &self.mean).dot(&self.axes.t());
         for (t, mut row) in scores.rows_mut().into_iter().enumerate() {
             if !complete[t] || !row.iter().all(|v| v.is_finite()) {
@@ -225,17 +205,8 @@ impl MotionPrior {
         }
         let used = (0..n).filter(|&t| complete[t]).count();
         let total = (self.frames + used) as f64;
-        let mut autocov = Array3::<f64>::zeros((lags + 1, k, k));
-        for tau in 0..=lags {
-            let mut r = self.autocov.index_axis(Axis(0), tau).to_owned() * self.frames as f64;
-            if tau < n {
-                r += &scores
-                    .slice(s![..n - tau, ..])
-                    .t()
-                    .dot(&scores.slice(s![tau.., ..]));
-            }
-            autocov.index_axis_mut(Axis(0), tau).assign(&(r / total));
-        }
+        let prior = self.autocov.slice(s![..=lags, .., ..]).to_owned() * self.frames as f64;
+        let autocov = (prior + lagged_sums(&scores, lags)) / total;
         MotionPrior {
             mean: self.mean.clone(),
             axes: self.axes.clone(),
@@ -327,6 +298,21 @@ impl MotionPrior {
         let z = out.dot(&self.axes) + &self.mean;
         z.iter().all(|v| v.is_finite()).then_some(z)
     }
+}
+
+/// `Σ_t s_t s_{t+τ}ᵀ` for `τ = 0..=lags` over the rows of `scores` (`(lags + 1) × k × k`; a
+/// lag of at least the number of rows sums nothing).
+fn lagged_sums(scores: &Array2<f64>, lags: usize) -> Array3<f64> {
+    let (n, k) = scores.dim();
+    let mut out = Array3::<f64>::zeros((lags + 1, k, k));
+    for tau in 0..=lags.min(n.saturating_sub(1)) {
+        let r = scores
+            .slice(s![..n - tau, ..])
+            .t()
+            .dot(&scores.slice(s![tau.., ..]));
+        out.index_axis_mut(Axis(0), tau).assign(&r);
+    }
+    out
 }
 
 /// The prior's fill of every run of whole missing frames of `mask` (others keep `lin`): the

@@ -11,7 +11,7 @@ import os
 import signal
 import tempfile
 import threading
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import Any
 
@@ -46,11 +46,11 @@ def _affixes(out: Path) -> tuple[str, str]:
     return f".{out.name}.", f".tmp{out.suffix}"
 
 
-def remove_leftovers(path: str | os.PathLike[str]) -> list[Path]:
-    """Remove the temporary files that :func:`save_atomic` for ``path`` left behind (a process
-    killed while writing, by SIGKILL or a lost machine, cannot remove its own) and return
-    them. Only names of exactly that form are touched; call it when no writer of ``path`` is
-    running.
+def remove_leftovers(paths: Iterable[str | os.PathLike[str]]) -> list[Path]:
+    """Remove the temporary files that :func:`save_atomic` for each of ``paths`` left behind
+    (a process killed while writing, by SIGKILL or a lost machine, cannot remove its own) and
+    return them. Only names of exactly that form are touched, and each folder is listed once;
+    call it when no writer of those paths is running.
 
     Examples
     --------
@@ -58,29 +58,35 @@ def remove_leftovers(path: str | os.PathLike[str]) -> list[Path]:
     >>> d = pathlib.Path(tempfile.mkdtemp())
     >>> _ = (d / ".w.bvh.k3j9x0a1.tmp.bvh").write_text("partial")
     >>> _ = (d / ".w.bvh.notes.txt").write_text("kept")
-    >>> [p.name for p in remove_leftovers(d / "w.bvh")], sorted(p.name for p in d.iterdir())
+    >>> [p.name for p in remove_leftovers([d / "w.bvh"])], sorted(p.name for p in d.iterdir())
     (['.w.bvh.k3j9x0a1.tmp.bvh'], ['.w.bvh.notes.txt'])
     """
-    out = Path(path)
-    prefix, suffix = _affixes(out)
-    directory = out.parent if str(out.parent) else Path(".")
+    by_folder: dict[Path, set[str]] = {}
+    for path in paths:
+        out = Path(path)
+        by_folder.setdefault(out.parent, set()).add(out.name)
     gone = []
-    if not directory.is_dir():
-        return gone
-    for p in directory.iterdir():
-        name = p.name
-        # mkstemp's random part: 8 characters, no dot
-        middle = name[len(prefix) : len(name) - len(suffix)]
-        if (
-            name.startswith(prefix)
-            and name.endswith(suffix)
-            and len(middle) == 8
-            and "." not in middle
-            and p.is_file()
-        ):
-            p.unlink(missing_ok=True)
-            gone.append(p)
+    for directory, names in by_folder.items():
+        if not directory.is_dir():
+            continue
+        for p in directory.iterdir():
+            target = _leftover_of(p.name)
+            if target in names and p.is_file():
+                p.unlink(missing_ok=True)
+                gone.append(p)
     return gone
+
+
+def _leftover_of(name: str) -> str | None:
+    """The target whose :func:`save_atomic` temporary file ``name`` is (prefix, mkstemp's 8
+    random characters without a dot, suffix; see :func:`_affixes`), else ``None``."""
+    cut = name.rfind(".tmp")
+    if not name.startswith(".") or cut < 10:
+        return None
+    stem, middle = name[1 : cut - 9], name[cut - 8 : cut]
+    if name[cut - 9] != "." or "." in middle:
+        return None
+    return stem if _affixes(Path(stem)) == (name[: len(stem) + 2], name[cut:]) else None
 
 
 def save_atomic(write: Callable[[Path], object], path: str | os.PathLike[str]) -> None:

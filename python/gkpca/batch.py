@@ -844,8 +844,7 @@ def denoise_files(
     # its temporary file beside the output it was writing, which another worker then wrote
     from ._fsutil import remove_leftovers
 
-    for i in todo:
-        remove_leftovers(tasks[i].output)
+    remove_leftovers(tasks[i].output for i in todo)
     ordered = [results[i] for i in range(len(tasks))]
     summary_path = Path(summary) if summary is not None else out_root / SUMMARY
     write_summary(ordered, summary_path)

@@ -45,6 +45,8 @@ __all__ = [
     "denoise_windowed",
     "fill_candidates",
     "MotionPrior",
+    "WienerSmoother",
+    "WienerFilter",
     "fill_gaps",
     "interpolate_gaps",
     "detect_outliers",
@@ -478,6 +480,34 @@ def select_stop(
     tol: float | None = None,
     tol_mean: float | None = None,
 ) -> str | None: ...
+
+@final
+class WienerSmoother:
+    """A clean motion's mean and lagged covariances, and the multichannel Wiener smoother
+    built on them."""
+
+    @staticmethod
+    def fit(poses: _F64, max_lag: int = 6) -> WienerSmoother: ...
+    @staticmethod
+    def from_parts(mean: _F64, autocov: _F64, frames: int) -> WienerSmoother: ...
+    def smooth(self, x: _F64, noise_std: _F64, half_window: int) -> _F64: ...
+    def filter(self, noise_std: _F64, half_window: int) -> WienerFilter: ...
+    @property
+    def mean(self) -> _F64: ...
+    @property
+    def autocov(self) -> _F64: ...
+    @property
+    def frames(self) -> int: ...
+
+@final
+class WienerFilter:
+    """A Wiener filter for one noise and half window."""
+
+    def apply(self, x: _F64) -> _F64: ...
+    @property
+    def coef(self) -> _F64: ...
+    @property
+    def half_window(self) -> int: ...
 
 @final
 class MotionPrior:

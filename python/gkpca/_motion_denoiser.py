@@ -24,7 +24,10 @@ At ``denoise`` it
    :data:`CUTOFF_FRACTIONS`, Gaussian and Savitzky-Golay smoothers, the column mean, and a
    smoother chosen per coordinate, each column taking the linear smoother of least SURE, with
    the smoothers' traces by Hutchinson's estimator), the rung's kernel setting, and the kernel
-   setting with a Butterworth stage after it (:data:`AFTER_FRACTIONS`); frames whose
+   setting with a Butterworth stage after it (:data:`AFTER_FRACTIONS`), and the multichannel
+   Wiener smoother with the training motion's lagged covariances
+   (:class:`gkpca._core.WienerSmoother`, half windows :data:`WIENER_HALF_WINDOWS`: each frame
+   estimated from the frames around it with how the joints move together); frames whose
    feature-space distance exceeds the rung's calibrated threshold fall back to the temporal
    stage (Butterworth at the rung's tuned cutoff);
 4. guards every frame: the correction is shrunk to ``tau`` times the radius the estimated noise
@@ -95,6 +98,9 @@ HUTCHINSON_PROBES = 32
 TAUS: tuple[float, ...] = (1.0, 1.25, 1.5, 2.0)
 #: Monte-Carlo SURE probe size, relative to the noise std.
 SURE_EPS = 0.05
+#: Half windows (frames) of the Wiener smoother candidates; the training motion's lagged
+#: covariances are kept up to twice the largest.
+WIENER_HALF_WINDOWS: tuple[int, ...] = (1, 2, 3)
 #: Frames a motion needs for ``denoise`` (noise estimation and the temporal stage).
 MIN_FRAMES = 16
 
@@ -160,17 +166,18 @@ class MotionDenoiseInfo:
     noise_level : float
         Its RMS over coordinates (what picks the rung).
     setting : dict
-        The setting applied: ``stage`` (``"temporal"``, ``"kernel"``, ``"kernel+temporal"``
-        or ``"input"`` when the blend keeps the input), ``rung`` (the ladder's noise std), the
-        kernel's ``window``, ``sigma``, ``n_components``, ``preimage_lambda``; for the
-        temporal stage alone its ``smoother`` (``"butterworth"``, ``"gaussian"``,
-        ``"savgol"``, ``"mean"`` or ``"per-coordinate"``, then ``per_coordinate`` maps each
-        column to its smoother), ``smoother_param`` and ``cutoff_hz``; ``after_cutoff_hz``
-        after the kernel; ``fallback_cutoff_hz``; the guard's ``tau``; ``bone_projection``;
-        the blend ``alpha`` toward the de-noised motion (0: the input); ``mix``: None, or
-        when a combination of candidates won (``combine=True``) one dict per term (``stage``,
-        ``spec``, ``bone_projection``, ``tau``, ``weight``; the fields above describe the
-        term of largest weight and ``alpha`` is its weight).
+        The setting applied: ``stage`` (``"temporal"``, ``"kernel"``, ``"kernel+temporal"``,
+        ``"wiener"`` or ``"input"`` when the blend keeps the input), ``rung`` (the ladder's
+        noise std), the kernel's ``window``, ``sigma``, ``n_components``,
+        ``preimage_lambda``; for the temporal stage alone its ``smoother``
+        (``"butterworth"``, ``"gaussian"``, ``"savgol"``, ``"mean"`` or ``"per-coordinate"``,
+        then ``per_coordinate`` maps each column to its smoother), ``smoother_param`` and
+        ``cutoff_hz``; ``after_cutoff_hz`` after the kernel; ``wiener_half_window`` of the
+        Wiener smoother; ``fallback_cutoff_hz``; the guard's ``tau``; ``bone_projection``; the
+        blend ``alpha`` toward the de-noised motion (0: the input); ``mix``: None, or when a
+        combination of candidates won (``combine=True``) one dict per term (``stage``,
+        ``spec``, ``bone_projection``, ``tau``, ``weight``; the fields above describe the term
+        of largest weight and ``alpha`` is its weight).
     fallback : ndarray of bool, shape (n_frames,)
         Frames unlike the training motion (feature-space distance above the calibrated
         threshold): de-noised by the temporal stage instead of the kernel.
@@ -217,7 +224,12 @@ class MotionDenoiseInfo:
         """One line for people: noise, setting, fallback (what ``gkpca denoise`` prints)."""
         s = self.setting
         parts = [f"stage {s.get('stage')}"]
-        if s.get("stage") != "temporal":
+        if s.get("stage") == "wiener":
+            parts.append(
+                f"Wiener smoother with the training motion's covariances over "
+                f"{2 * int(s.get('wiener_half_window') or 0) + 1} frames"
+            )
+        elif s.get("stage") != "temporal":
             parts.append(
                 f"window {s.get('window')}, sigma {s.get('sigma', 0):.4g}, "
                 f"k {s.get('n_components')}, lambda {s.get('preimage_lambda')}"
@@ -300,6 +312,10 @@ class MotionDenoiser(_Persistent):
         The kernel models the rungs use, fitted on all of the training motion.
     bone_lengths_ : ndarray or None
         The training skeleton's median bone lengths.
+    wiener_ : _core.WienerSmoother or None
+        The training motion's mean and lagged covariances (up to twice the largest of
+        :data:`WIENER_HALF_WINDOWS`), the Wiener smoother candidates; ``None`` for a model file
+        written before it.
     motion_prior_ : _core.MotionPrior or None
         The training motion's dynamics (its principal axes and their scores'
         autocovariance over up to 128 frames), the gap fill's candidate ``prior`` for runs of
@@ -375,6 +391,8 @@ class MotionDenoiser(_Persistent):
         self.models_ = models
         # the training motion's dynamics, for runs of whole missing frames (gkpca::robust)
         self.motion_prior_ = _core.MotionPrior.fit(A)
+        # how the joints move together, for the Wiener smoother candidates (gkpca::temporal)
+        self.wiener_ = _core.WienerSmoother.fit(A, max_lag=2 * max(WIENER_HALF_WINDOWS))
         self.n_features_in_ = d
         self.fit_time_ = time.perf_counter() - t0
         return self
@@ -463,6 +481,8 @@ class MotionDenoiser(_Persistent):
                 if wl <= n:
                     out[("temporal", ("savgol", wl))] = _smoother(xn, ("savgol", wl))
             out[("temporal", ("mean", 0.0))] = np.broadcast_to(xn.mean(axis=0), xn.shape)
+            for h, f in wieners.items():
+                out[("wiener", ("half_window", h))] = f.apply(xn)
             if use_kernel:
                 t = _lowpass(xn, fps, rung["cutoff_hz"])
                 model.set_params(preimage_lambda=rung["preimage_lambda"])
@@ -475,6 +495,14 @@ class MotionDenoiser(_Persistent):
                     out[("kernel+temporal", ("butterworth", c))] = za
             return {key: v / scale_cols for key, v in out.items()}
 
+        # the Wiener filters, one per half window, for the scaled input's noise (a model file
+        # from before the Wiener smoother has none)
+        wiener = getattr(self, "wiener_", None)
+        wieners = (
+            {h: wiener.filter(sig * scale_cols, h) for h in WIENER_HALF_WINDOWS}
+            if wiener is not None
+            else {}
+        )
         rng = np.random.default_rng(p["seed"])
         probe = rng.standard_normal((n, d)) * sig[None, :]
         eps = SURE_EPS
@@ -572,6 +600,7 @@ class MotionDenoiser(_Persistent):
             else None,
             "smoother_param": float(spec[1]) if stage == "temporal" else None,
             "after_cutoff_hz": float(spec[1]) if stage == "kernel+temporal" else None,
+            "wiener_half_window": int(spec[1]) if stage == "wiener" else None,
             "fallback_cutoff_hz": float(rung["cutoff_hz"]),
             "tau": float(tau),
             "bone_projection": bool(proj),
@@ -604,6 +633,9 @@ class MotionDenoiser(_Persistent):
         if prior is not None:
             out["prior.mean"], out["prior.axes"] = prior.mean, prior.axes
             out["prior.autocov"] = prior.autocov
+        wiener = getattr(self, "wiener_", None)
+        if wiener is not None:
+            out["wiener.mean"], out["wiener.autocov"] = wiener.mean, wiener.autocov
         for i, m in enumerate(self.models_):
             for key, a in m._state_arrays().items():
                 out[f"m{i}.{key}"] = a
@@ -613,12 +645,14 @@ class MotionDenoiser(_Persistent):
         from ._io import _json_params
 
         prior = getattr(self, "motion_prior_", None)
+        wiener = getattr(self, "wiener_", None)
         return {
             "fps": self.fps_,
             "train_sd": self.train_sd_,
             "n_features": self.n_features_in_,
             "fit_time": self.fit_time_,
             "prior_frames": prior.frames if prior is not None else None,
+            "wiener_frames": wiener.frames if wiener is not None else None,
             "rungs": [_jsonable(r) for r in self.rungs_],
             "models": [
                 {"params": _json_params(m), "scalars": m._state_scalars()} for m in self.models_
@@ -631,14 +665,10 @@ class MotionDenoiser(_Persistent):
         self.fit_time_ = float(scalars.get("fit_time", float("nan")))
         self.bone_lengths_ = arrays.get("bone_lengths")
         self.noise_floor_ = arrays.get("noise_floor")
-        # a model file written before the prior has none: whole-frame gaps go without it
-        parts = [arrays.get(f"prior.{k}") for k in ("mean", "axes", "autocov")]
-        frames = scalars.get("prior_frames")
-        self.motion_prior_ = (
-            _core.MotionPrior.from_parts(*parts, int(frames))
-            if frames is not None and all(p is not None for p in parts)
-            else None
-        )
+        # a model file written before the prior (or the Wiener smoother) has none: whole-frame
+        # gaps go without it (the Wiener candidates are left out)
+        self.motion_prior_ = _stored(_core.MotionPrior.from_parts, "prior", scalars, arrays)
+        self.wiener_ = _stored(_core.WienerSmoother.from_parts, "wiener", scalars, arrays)
         models = []
         for i, m in enumerate(scalars["models"]):
             est = GreedyKernelPCADenoiser(**m["params"])
@@ -659,6 +689,11 @@ class MotionDenoiser(_Persistent):
             self.n_features_in_ // 3,
         ):
             raise InputError("bone_lengths has the wrong shape for the model's pose size")
+        if self.wiener_ is not None and self.wiener_.mean.shape != (self.n_features_in_,):
+            raise InputError(
+                f"the Wiener smoother has {self.wiener_.mean.size} values per pose, the model "
+                f"{self.n_features_in_}"
+            )
         if self.noise_floor_ is not None and (
             self.noise_floor_.shape != (self.n_features_in_,)
             or not np.all((self.noise_floor_ >= 0) & (self.noise_floor_ <= 1))
@@ -666,6 +701,17 @@ class MotionDenoiser(_Persistent):
             raise InputError(
                 "noise_floor must hold one value in [0, 1] per coordinate of the model's poses"
             )
+
+
+def _stored(build: Any, prefix: str, scalars: dict[str, Any], arrays: dict[str, Any]) -> Any:
+    """``build(*arrays, frames)`` of the parts a model file stores under ``prefix`` (arrays
+    ``prefix.*`` in ``build``'s order, scalar ``prefix_frames``), or None when it has none."""
+    names = {"prior": ("mean", "axes", "autocov"), "wiener": ("mean", "autocov")}[prefix]
+    parts = [arrays.get(f"{prefix}.{k}") for k in names]
+    frames = scalars.get(f"{prefix}_frames")
+    if frames is None or any(p is None for p in parts):
+        return None
+    return build(*parts, int(frames))
 
 
 def _sure_mix(

@@ -1,8 +1,13 @@
 //! Bindings of the temporal filters (`gkpca::temporal`) and the noise estimator
 //! (`gkpca::noise`): conversion, GIL release through `compute`, errors only.
 
-use gkpca::temporal::{self, RtsOptions, WinterOptions, winter::winter_analysis as analysis};
-use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2};
+use gkpca::temporal::{
+    self, RtsOptions, WienerFilter, WienerSmoother, WinterOptions,
+    winter::winter_analysis as analysis,
+};
+use numpy::{
+    IntoPyArray, PyArray1, PyArray2, PyArray3, PyReadonlyArray1, PyReadonlyArray2, PyReadonlyArray3,
+};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
@@ -191,7 +196,114 @@ fn noise_and_excess<'py>(
     Ok((plain.into_pyarray(py), excess.into_pyarray(py)))
 }
 
+/// A clean motion's mean and lagged covariances, and the multichannel Wiener smoother built
+/// on them (`gkpca::temporal::wiener::WienerSmoother`).
+#[pyclass(module = "gkpca._core", name = "WienerSmoother", frozen)]
+pub(crate) struct PyWienerSmoother {
+    inner: WienerSmoother,
+}
+
+#[pymethods]
+impl PyWienerSmoother {
+    /// Fits the mean and lagged covariances (lags `0..=max_lag`) of `poses` (frames x
+    /// values, in time order).
+    #[staticmethod]
+    #[pyo3(signature = (poses, max_lag=6))]
+    fn fit(py: Python<'_>, poses: PyReadonlyArray2<'_, f64>, max_lag: usize) -> PyRes<Self> {
+        let x = owned2(&poses);
+        let inner = compute(py, None, || WienerSmoother::fit(x.view(), max_lag))?;
+        Ok(PyWienerSmoother { inner })
+    }
+
+    /// Rebuilds a smoother from its arrays (mean, autocov) and its number of frames, as
+    /// stored in a model file.
+    #[staticmethod]
+    fn from_parts(
+        mean: PyReadonlyArray1<'_, f64>,
+        autocov: PyReadonlyArray3<'_, f64>,
+        frames: usize,
+    ) -> PyRes<Self> {
+        let inner =
+            WienerSmoother::from_parts(owned1(&mean), autocov.as_array().to_owned(), frames)?;
+        Ok(PyWienerSmoother { inner })
+    }
+
+    /// `x` smoothed: every frame estimated from the `2 half_window + 1` frames around it,
+    /// for the noise std of every coordinate.
+    fn smooth<'py>(
+        &self,
+        py: Python<'py>,
+        x: PyReadonlyArray2<'py, f64>,
+        noise_std: PyReadonlyArray1<'py, f64>,
+        half_window: usize,
+    ) -> PyRes<Bound<'py, PyArray2<f64>>> {
+        let (x, sd) = (owned2(&x), owned1(&noise_std));
+        let inner = &self.inner;
+        let y = compute(py, None, || inner.smooth(x.view(), sd.view(), half_window))?;
+        Ok(y.into_pyarray(py))
+    }
+
+    /// The filter for the noise std of every coordinate and half window, to apply to
+    /// several motions.
+    fn filter(
+        &self,
+        py: Python<'_>,
+        noise_std: PyReadonlyArray1<'_, f64>,
+        half_window: usize,
+    ) -> PyRes<PyWienerFilter> {
+        let sd = owned1(&noise_std);
+        let inner = &self.inner;
+        let f = compute(py, None, || inner.filter(sd.view(), half_window))?;
+        Ok(PyWienerFilter { inner: f })
+    }
+
+    #[getter]
+    fn mean<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        self.inner.mean().to_owned().into_pyarray(py)
+    }
+    #[getter]
+    fn autocov<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray3<f64>> {
+        self.inner.autocov().to_owned().into_pyarray(py)
+    }
+    #[getter]
+    fn frames(&self) -> usize {
+        self.inner.frames()
+    }
+}
+
+/// A Wiener filter for one noise and half window (`gkpca::temporal::wiener::WienerFilter`).
+#[pyclass(module = "gkpca._core", name = "WienerFilter", frozen)]
+pub(crate) struct PyWienerFilter {
+    inner: WienerFilter,
+}
+
+#[pymethods]
+impl PyWienerFilter {
+    /// `x` (frames x values, in time order) filtered, frames outside the take mirrored.
+    fn apply<'py>(
+        &self,
+        py: Python<'py>,
+        x: PyReadonlyArray2<'py, f64>,
+    ) -> PyRes<Bound<'py, PyArray2<f64>>> {
+        let x = owned2(&x);
+        let inner = &self.inner;
+        let y = compute(py, None, || inner.apply(x.view()))?;
+        Ok(y.into_pyarray(py))
+    }
+
+    #[getter]
+    fn coef<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
+        self.inner.coef().to_owned().into_pyarray(py)
+    }
+    #[getter]
+    fn half_window(&self) -> usize {
+        self.inner.half_window()
+    }
+}
+
 pub(crate) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<PyWienerSmoother>()?;
+    m.add_class::<PyWienerFilter>()?;
     m.add_function(wrap_pyfunction!(butterworth, m)?)?;
     m.add_function(wrap_pyfunction!(butter_sos, m)?)?;
     m.add_function(wrap_pyfunction!(winter_analysis, m)?)?;

@@ -12,7 +12,8 @@
 //! - [`eigen`]: top-k eigenpairs with faer: dense, block Krylov (GEMM-based) or Lanczos.
 //! - [`error`]: the error type; bad input never panics.
 //! - [`temporal`]: zero-lag Butterworth (Winter's cutoff), Savitzky–Golay, Gaussian and RTS
-//!   smoothing along frames; [`noise`]: the noise level of a motion from its high frequencies.
+//!   smoothing along frames, and a multichannel Wiener smoother with a clean motion's lagged
+//!   covariances; [`noise`]: the noise level of a motion from its high frequencies.
 //! - [`memory`]: size guards before the large allocations, against the memory available.
 //! - [`model`]: model files, the format's one reader and writer for Rust and Python
 //!   ([`model::format::ModelFile`]) and [`Model`]; [`npy`]: `.npy` matrices.

@@ -16,6 +16,7 @@
 use ndarray::{Array1, Array2, Array3, ArrayView1, ArrayView2, ArrayView3, Axis, s};
 
 use crate::error::{Result, invalid};
+use crate::temporal::wiener::lagged_sums;
 use crate::validate::check_matrix;
 
 /// The ridge added to the observed frames' covariance, relative to its mean diagonal.
@@ -298,21 +299,6 @@ impl MotionPrior {
         let z = out.dot(&self.axes) + &self.mean;
         z.iter().all(|v| v.is_finite()).then_some(z)
     }
-}
-
-/// `Σ_t s_t s_{t+τ}ᵀ` for `τ = 0..=lags` over the rows of `scores` (`(lags + 1) × k × k`; a
-/// lag of at least the number of rows sums nothing).
-fn lagged_sums(scores: &Array2<f64>, lags: usize) -> Array3<f64> {
-    let (n, k) = scores.dim();
-    let mut out = Array3::<f64>::zeros((lags + 1, k, k));
-    for tau in 0..=lags.min(n.saturating_sub(1)) {
-        let r = scores
-            .slice(s![..n - tau, ..])
-            .t()
-            .dot(&scores.slice(s![tau.., ..]));
-        out.index_axis_mut(Axis(0), tau).assign(&r);
-    }
-    out
 }
 
 /// The prior's fill of every run of whole missing frames of `mask` (others keep `lin`): the

@@ -9,6 +9,8 @@
 //! - [`gaussian`]: Gaussian smoothing, `scipy.ndimage.gaussian_filter1d` (mode "reflect",
 //!   truncate 4).
 //! - [`rts`]: a Rauch–Tung–Striebel smoother on a constant-velocity Kalman model.
+//! - [`wiener`]: a multichannel Wiener smoother with a clean motion's lagged covariances
+//!   (all coordinates together, not one column at a time).
 //! - [`padding`]: the edge extensions and the column-parallel driver shared by them.
 //!
 //! Results do not depend on the thread count (each column is filtered on its own, always the
@@ -34,10 +36,12 @@ pub mod gaussian;
 pub mod padding;
 pub mod rts;
 pub mod savgol;
+pub mod wiener;
 pub mod winter;
 
 pub use butterworth::{butter_sos, filtfilt};
 pub use gaussian::gaussian;
 pub use rts::{RtsOptions, rts_smooth};
 pub use savgol::savgol;
+pub use wiener::{WienerFilter, WienerSmoother};
 pub use winter::{WinterOptions, winter_cutoff};

@@ -10,6 +10,7 @@
 //!   parallel over poses.
 //! - [`pca`]: linear PCA, the baseline de-noiser.
 //! - [`eigen`]: top-k eigenpairs with faer: dense, block Krylov (GEMM-based) or Lanczos.
+//! - [`spd`]: symmetric positive definite solves with faer's Cholesky.
 //! - [`error`]: the error type; bad input never panics.
 //! - [`temporal`]: zero-lag Butterworth (Winter's cutoff), Savitzky–Golay, Gaussian and RTS
 //!   smoothing along frames, and a multichannel Wiener smoother with a clean motion's lagged
@@ -58,4 +59,5 @@ pub use preimage::{Denoised, Method, PreimageOptions, Projector, Start};
 pub mod greedy;
 pub mod parallel;
 pub mod select;
+pub mod spd;
 pub mod temporal;

@@ -30,12 +30,7 @@
 //! assert!(err < 1e-2);
 //! ```
 
-use faer::{
-    Accum, MatMut, MatRef, Par,
-    dyn_stack::{MemBuffer, MemStack},
-    linalg::cholesky::llt::{factor, solve},
-    linalg::matmul::matmul,
-};
+use faer::{Accum, MatMut, MatRef, Par, linalg::matmul::matmul};
 use ndarray::{Array1, Array2, ArrayView1, ArrayView2, Axis};
 
 use crate::error::{GkpcaError, Result, invalid};
@@ -174,31 +169,18 @@ impl LearnedPreimage {
         let mut rhs = faer::Mat::<f64>::from_fn(n, d, |i, j| basis[[i, j]] - mean[j]);
         {
             // symmetric: the row-major buffer is the column-major matrix
-            let mut l = faer::Mat::<f64>::from_fn(n, n, |i, j| k[[i, j]]);
+            let l = faer::Mat::<f64>::from_fn(n, n, |i, j| k[[i, j]]);
             drop(k);
-            let par = Par::Seq;
-            let mut buf = MemBuffer::new(factor::cholesky_in_place_scratch::<f64>(
-                n,
-                par,
-                Default::default(),
-            ));
-            factor::cholesky_in_place(
-                l.as_mut(),
-                Default::default(),
-                par,
-                MemStack::new(&mut buf),
-                Default::default(),
-            )
-            .map_err(|_| GkpcaError::Numerical {
-                stage: "learned pre-image",
-                reason: format!(
-                    "the regression matrix K + alpha I is not positive definite \
-                     (alpha = {}); raise preimage_alpha",
-                    opts.alpha
-                ),
-            })?;
-            let mut sbuf = MemBuffer::new(solve::solve_in_place_scratch::<f64>(n, d, par));
-            solve::solve_in_place(l.as_ref(), rhs.as_mut(), par, MemStack::new(&mut sbuf));
+            if !crate::spd::solve_in_place(l, &mut rhs) {
+                return Err(GkpcaError::Numerical {
+                    stage: "learned pre-image",
+                    reason: format!(
+                        "the regression matrix K + alpha I is not positive definite \
+                         (alpha = {}); raise preimage_alpha",
+                        opts.alpha
+                    ),
+                });
+            }
         }
         let coef = Array2::from_shape_fn((n, d), |(i, j)| rhs[(i, j)]);
         if !coef.iter().all(|v| v.is_finite()) {

@@ -28,11 +28,6 @@
 //! # Ok::<(), gkpca::GkpcaError>(())
 //! ```
 
-use faer::{
-    Par,
-    dyn_stack::{MemBuffer, MemStack},
-    linalg::cholesky::llt::{factor, solve},
-};
 use ndarray::{Array1, Array2, Array3, ArrayView1, ArrayView2, ArrayView3, Axis, s};
 
 use crate::error::{GkpcaError, Result, invalid};
@@ -217,7 +212,7 @@ impl WienerSmoother {
         };
         let mean_diag = (0..d).map(|j| self.autocov[[0, j, j]]).sum::<f64>() / d as f64;
         let ridge = (RIDGE * mean_diag).max(f64::MIN_POSITIVE);
-        let mut l = faer::Mat::<f64>::from_fn(m, m, |r, c| {
+        let l = faer::Mat::<f64>::from_fn(m, m, |r, c| {
             let noise = if r == c {
                 noise_std[r % d] * noise_std[r % d] + ridge
             } else {
@@ -226,25 +221,12 @@ impl WienerSmoother {
             cov(r, c) + noise
         });
         let mut rhs = faer::Mat::<f64>::from_fn(m, d, |r, c| cov(r, half * d + c));
-        let par = Par::Seq;
-        let mut buf = MemBuffer::new(factor::cholesky_in_place_scratch::<f64>(
-            m,
-            par,
-            Default::default(),
-        ));
-        factor::cholesky_in_place(
-            l.as_mut(),
-            Default::default(),
-            par,
-            MemStack::new(&mut buf),
-            Default::default(),
-        )
-        .map_err(|_| GkpcaError::Numerical {
-            stage: "Wiener smoother",
-            reason: "the window's covariance plus the noise is not positive definite".into(),
-        })?;
-        let mut sbuf = MemBuffer::new(solve::solve_in_place_scratch::<f64>(m, d, par));
-        solve::solve_in_place(l.as_ref(), rhs.as_mut(), par, MemStack::new(&mut sbuf));
+        if !crate::spd::solve_in_place(l, &mut rhs) {
+            return Err(GkpcaError::Numerical {
+                stage: "Wiener smoother",
+                reason: "the window's covariance plus the noise is not positive definite".into(),
+            });
+        }
         let g = Array2::from_shape_fn((m, d), |(r, c)| rhs[(r, c)]);
         if !g.iter().all(|v| v.is_finite()) {
             return Err(GkpcaError::Numerical {

@@ -17,8 +17,9 @@ import numpy as np
 import pytest
 
 import gkpca
-from gkpca import GreedyKernelPCADenoiser, InputError, KernelPCADenoiser, PCADenoiser
+from gkpca import GreedyKernelPCADenoiser, InputError, KernelPCADenoiser, PCADenoiser, mocap
 from gkpca._base import median_distance
+from gkpca._skeleton_check import pose_joint_names
 from gkpca.cli import main
 from gkpca.mocap import MocapFormatError, bvh
 from gkpca.mocap.asf import parse_amc, parse_asf
@@ -251,6 +252,24 @@ def test_fit_stores_the_skeleton_and_denoise_refuses_another(tmp_path, capsys):
     assert main([*args, "--map-joints", "shinX=shin,shinX_End=shin_End"]) == 0
     out.unlink()
     assert main([*args, "--ignore-skeleton"]) == 0
+
+
+def test_an_amc_take_written_as_bvh_keeps_the_skeleton_of_its_model(tmp_path, capsys):
+    """An ASF's end sites are ``bone_end``, a BVH's ``parent_End``: `gkpca noise` of an AMC
+    writes a BVH that `gkpca denoise` takes with the model fitted on the AMC (the names are
+    compared without case)."""
+    (tmp_path / "35.asf").write_text(TINY_ASF)
+    (tmp_path / "35_01.amc").write_text(tiny_amc_text(60))
+    model, noisy, out = tmp_path / "m.gkpca", tmp_path / "noisy.bvh", tmp_path / "out.bvh"
+    fit = ["-q", "fit", str(tmp_path / "35_01.amc"), "-o", str(model), "--method", "pca"]
+    assert main(fit) == 0
+    assert "forearm_end" in gkpca.load(model).motion_info_["joint_names"]
+    assert (
+        main(["-q", "noise", str(tmp_path / "35_01.amc"), "--std", "0.01", "-o", str(noisy)]) == 0
+    )
+    assert "forearm_End" in pose_joint_names(mocap.load(noisy))
+    assert main(["-q", "denoise", str(noisy), "-m", str(model), "-o", str(out)]) == 0
+    assert out.exists(), capsys.readouterr().err
 
 
 # -- files the CLI reads, interrupted writes --------------------------------------------------

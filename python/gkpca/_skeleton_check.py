@@ -1,6 +1,10 @@
 """The skeleton a model was fitted on, stored in its file and compared with the motions it
 de-noises (``gkpca fit`` records it, ``gkpca denoise`` checks it).
 
+Names are compared without regard to case: an ASF's end sites are ``bone_end`` and a BVH's
+``parent_End``, so a take read from AMC and written as BVH (``gkpca noise``) keeps its
+skeleton. A rig with two joints whose names differ only in case is compared exactly.
+
 A model stores ``motion_info_`` = ``{"joint_names": [...], "fps": f, "units": u}`` (the joints
 of the pose vector in order, the frame rate, the length unit; each may be ``None``), written to
 the model file's ``motion`` header entry by ``est.save`` when set. ``gkpca denoise`` refuses an
@@ -95,17 +99,20 @@ def match_skeleton(
     if unknown:
         raise ValueError(f"--map-joints names {unknown[0]!r}, not a joint of {input_name}")
     mapped = [mapping.get(n, n) for n in have]
+    # without case, unless that makes two joints of either rig one
+    key = _name_key(want, mapped)
+    want_k, mapped_k = [key(n) for n in want], [key(n) for n in mapped]
     order = None
-    if mapped != want:
-        if sorted(mapped) == sorted(want) and len(set(mapped)) == len(mapped):
-            pos = {n: i for i, n in enumerate(mapped)}
-            joints = [pos[n] for n in want]
+    if mapped_k != want_k:
+        if sorted(mapped_k) == sorted(want_k) and len(set(mapped_k)) == len(mapped_k):
+            pos = {n: i for i, n in enumerate(mapped_k)}
+            joints = [pos[n] for n in want_k]
             order = np.array([3 * j + c for j in joints for c in range(3)], dtype=np.int64)
         else:
-            missing = [n for n in want if n not in set(mapped)]
-            extra = [n for n in mapped if n not in set(want)]
+            missing = [n for n, k in zip(want, want_k, strict=True) if k not in set(mapped_k)]
+            extra = [n for n, k in zip(mapped, mapped_k, strict=True) if k not in set(want_k)]
             first = next(
-                (i for i, (a, b) in enumerate(zip(want, mapped, strict=False)) if a != b),
+                (i for i, (a, b) in enumerate(zip(want_k, mapped_k, strict=False)) if a != b),
                 min(len(want), len(mapped)),
             )
             got = mapped[first] if first < len(mapped) else "(none)"
@@ -131,6 +138,22 @@ def match_skeleton(
             f"{fps_m:g} fps"
         )
     return order, notes
+
+
+def _name_key(*rigs: list[str]) -> Any:
+    """``str.casefold`` when no rig has two names that only differ in case, else the names
+    as they are.
+
+    Examples
+    --------
+    >>> _name_key(["lfemur_end"], ["lfemur_End"])("lfemur_End")
+    'lfemur_end'
+    >>> _name_key(["a", "A"], ["a", "A"])("A")
+    'A'
+    """
+    if all(len({n.casefold() for n in r}) == len(set(r)) for r in rigs):
+        return str.casefold
+    return lambda n: n
 
 
 def parents_in_order(parents: Any, order: NDArray[np.int64] | None) -> NDArray[np.int64]:

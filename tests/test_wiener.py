@@ -150,3 +150,25 @@ def test_a_tampered_smoother_in_a_model_file_is_refused(fitted):
         gkpca.InputError, match="Wiener smoother has 6 values per pose, the model 13"
     ):
         gkpca.MotionDenoiser(fps=60.0)._restore(est._state_scalars(), arrays)
+
+
+def test_half_windows_beyond_the_size_cap_are_left_out(fitted, monkeypatch):
+    """A wide pose keeps the filters whose systems stay small; with none left the result is
+    that of a model without the smoother."""
+    from gkpca import _motion_denoiser as md
+
+    est, _, noisy = fitted
+    d = noisy.shape[1]
+    for cap, longest in ((7 * d, 3), (5 * d, 2)):  # h = 3 wins here when it is allowed
+        monkeypatch.setattr(md, "WIENER_MAX_UNKNOWNS", cap)
+        est.denoise(noisy)
+        terms = est.denoise_info_.setting["mix"] or [est.denoise_info_.setting]
+        halves = [t["spec"][1] for t in terms if t.get("stage") == "wiener"]
+        assert halves == [longest]
+    monkeypatch.setattr(md, "WIENER_MAX_UNKNOWNS", 3 * d - 1)
+    capped = est.denoise(noisy)
+    w, est.wiener_ = est.wiener_, None
+    try:
+        assert np.array_equal(capped, est.denoise(noisy))
+    finally:
+        est.wiener_ = w

@@ -101,6 +101,10 @@ SURE_EPS = 0.05
 #: Half windows (frames) of the Wiener smoother candidates; the training motion's lagged
 #: covariances are kept up to twice the largest.
 WIENER_HALF_WINDOWS: tuple[int, ...] = (1, 2, 3)
+#: A Wiener filter solves a system of (2 h + 1) x (values per pose) unknowns; half windows
+#: beyond this many are left out (a pose of 343 values keeps h = 3; its cost grows with the
+#: cube).
+WIENER_MAX_UNKNOWNS = 2400
 #: Frames a motion needs for ``denoise`` (noise estimation and the temporal stage).
 MIN_FRAMES = 16
 
@@ -499,7 +503,11 @@ class MotionDenoiser(_Persistent):
         # from before the Wiener smoother has none)
         wiener = getattr(self, "wiener_", None)
         wieners = (
-            {h: wiener.filter(sig * scale_cols, h) for h in WIENER_HALF_WINDOWS}
+            {
+                h: wiener.filter(sig * scale_cols, h)
+                for h in WIENER_HALF_WINDOWS
+                if (2 * h + 1) * d <= WIENER_MAX_UNKNOWNS
+            }
             if wiener is not None
             else {}
         )

@@ -91,6 +91,16 @@ def test_bad_input_says_what_and_where():
         _core.WienerSmoother.from_parts(w.mean[:3], w.autocov, w.frames)
 
 
+def test_a_filter_larger_than_the_memory_limit_is_refused(monkeypatch):
+    w = _core.WienerSmoother.fit(_correlated(100, 60, 0))
+    monkeypatch.setenv("GKPCA_MEMORY_LIMIT", "1000000")  # 1 MB: 420 x 480 values are 1.6 MB
+    with pytest.raises(gkpca.InputError, match="half_window.*420 x 420"):
+        w.filter(np.full(60, 0.1), 3)
+    w.filter(np.full(60, 0.1), 1)  # 180 x 240 values: 0.35 MB
+    monkeypatch.delenv("GKPCA_MEMORY_LIMIT")
+    w.filter(np.full(60, 0.1), 3)
+
+
 @pytest.fixture(scope="module")
 def fitted():
     # 13 values: not 3-blocks, so no bone normalisation bends the linear structure
@@ -172,3 +182,20 @@ def test_half_windows_beyond_the_size_cap_are_left_out(fitted, monkeypatch):
         assert np.array_equal(capped, est.denoise(noisy))
     finally:
         est.wiener_ = w
+
+
+def test_a_filter_that_cannot_be_built_leaves_its_candidate_out(fitted):
+    est, _, noisy = fitted
+    w = est.wiener_
+    bad = w.autocov.copy()
+    bad[0] = -np.eye(bad.shape[1])  # no covariance: the window's matrix is not positive
+    est.wiener_ = _core.WienerSmoother.from_parts(w.mean, bad, w.frames)
+    try:
+        with pytest.raises(gkpca.NumericalError, match="not positive definite"):
+            est.wiener_.filter(np.full(noisy.shape[1], 0.02), 1)
+        got = est.denoise(noisy)
+        est.wiener_ = None
+        want = est.denoise(noisy)
+    finally:
+        est.wiener_ = w
+    assert np.array_equal(got, want)

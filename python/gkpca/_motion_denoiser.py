@@ -78,7 +78,7 @@ from ._motion_grid import (
 from ._noise import excess_noise, noise_floor_ratio
 from ._registry import register_estimator
 from ._windows import window_counts
-from .exceptions import InputError
+from .exceptions import InputError, NumericalError
 
 __all__ = ["MotionDenoiser", "MotionDenoiseInfo", "LEVELS"]
 
@@ -501,16 +501,7 @@ class MotionDenoiser(_Persistent):
 
         # the Wiener filters, one per half window, for the scaled input's noise (a model file
         # from before the Wiener smoother has none)
-        wiener = getattr(self, "wiener_", None)
-        wieners = (
-            {
-                h: wiener.filter(sig * scale_cols, h)
-                for h in WIENER_HALF_WINDOWS
-                if (2 * h + 1) * d <= WIENER_MAX_UNKNOWNS
-            }
-            if wiener is not None
-            else {}
-        )
+        wieners = _wiener_filters(getattr(self, "wiener_", None), sig * scale_cols)
         rng = np.random.default_rng(p["seed"])
         probe = rng.standard_normal((n, d)) * sig[None, :]
         eps = SURE_EPS
@@ -709,6 +700,22 @@ class MotionDenoiser(_Persistent):
             raise InputError(
                 "noise_floor must hold one value in [0, 1] per coordinate of the model's poses"
             )
+
+
+def _wiener_filters(wiener: Any, noise_std: NDArray[np.float64]) -> dict[int, Any]:
+    """The Wiener filter of every half window of :data:`WIENER_HALF_WINDOWS` within
+    :data:`WIENER_MAX_UNKNOWNS`, for ``noise_std``; a filter the engine cannot build (a window
+    covariance that is not positive definite) is left out, as the candidate is optional."""
+    if wiener is None:
+        return {}
+    out = {}
+    for h in WIENER_HALF_WINDOWS:
+        if (2 * h + 1) * noise_std.size <= WIENER_MAX_UNKNOWNS:
+            try:
+                out[h] = wiener.filter(noise_std, h)
+            except NumericalError:
+                continue
+    return out
 
 
 def _stored(build: Any, prefix: str, scalars: dict[str, Any], arrays: dict[str, Any]) -> Any:

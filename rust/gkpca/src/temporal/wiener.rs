@@ -19,7 +19,7 @@
 //! use ndarray::{Array1, Array2};
 //! let clean = Array2::from_shape_fn((400, 3), |(t, j)| ((t as f64) / 9.0 + j as f64).sin());
 //! let w = WienerSmoother::fit(clean.view(), 6)?;
-//! // a fixed pseudo-random noise of std about 0.1
+//! // a fixed high-frequency disturbance of RMS about 0.12
 //! let noise = Array2::from_shape_fn((400, 3), |(t, j)| 0.17 * ((t * 7 + j * 13) as f64).sin());
 //! let noisy = &clean + &noise;
 //! let z = w.smooth(noisy.view(), Array1::from_elem(3, 0.12).view(), 3)?;
@@ -161,8 +161,9 @@ impl WienerSmoother {
     /// Build it once to smooth several motions with the same noise.
     ///
     /// # Errors
-    /// `noise_std` not of `d` finite values `>= 0`, `2 half > max_lag`, or a window covariance
-    /// that is not positive definite.
+    /// `noise_std` not of `d` finite values `>= 0`, `2 half > max_lag`, a window covariance
+    /// larger than the memory available ([`crate::memory::check`]), or one that is not
+    /// positive definite.
     ///
     /// # Example
     /// ```
@@ -201,6 +202,12 @@ impl WienerSmoother {
         }
         let w = 2 * half + 1;
         let m = w * d;
+        crate::memory::check(
+            "half_window",
+            &format!("the Wiener filter's {m} x {m} window covariance"),
+            crate::memory::f64s(m, m + d, 1.0),
+            "use a shorter half window",
+        )?;
         // Σ + N + ridge, column-major for faer (symmetric, so the layout does not matter)
         let cov = |r: usize, c: usize| {
             let (a, b) = (r / d, c / d);

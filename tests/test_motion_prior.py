@@ -14,6 +14,7 @@ import gkpca
 from gkpca import _core, _missing
 from gkpca._missing import fill_choice
 from gkpca.mocap import procedural
+from model_helpers import written_before
 
 
 @st.composite
@@ -130,9 +131,7 @@ def test_a_saved_model_keeps_its_prior_and_an_older_file_fills_without_it(fitted
     Y = _whole_gap(take)
     assert np.array_equal(back.denoise(Y), est.denoise(Y))
     # a model file written before the prior: the same file without its arrays
-    arrays = {k: v for k, v in est._state_arrays().items() if not k.startswith("prior.")}
-    old = gkpca.MotionDenoiser(fps=120.0)
-    old._restore(est._state_scalars(), arrays)
+    old = written_before(est, "prior")
     assert old.motion_prior_ is None
     old.denoise(Y)
     (fill,) = old.denoise_info_.fill_methods

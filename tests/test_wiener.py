@@ -11,6 +11,7 @@ from hypothesis import strategies as st
 
 import gkpca
 from gkpca import _core
+from model_helpers import written_before
 
 
 def _correlated(n: int, d: int, seed: int) -> np.ndarray:
@@ -137,9 +138,7 @@ def test_a_saved_model_keeps_it_and_an_older_file_goes_without(fitted, tmp_path)
     assert back.wiener_.frames == est.wiener_.frames == 900
     assert np.array_equal(back.wiener_.autocov, est.wiener_.autocov)
     assert np.array_equal(back.denoise(noisy), est.denoise(noisy))
-    arrays = {k: v for k, v in est._state_arrays().items() if not k.startswith("wiener.")}
-    old = gkpca.MotionDenoiser(fps=60.0)
-    old._restore(est._state_scalars(), arrays)
+    old = written_before(est, "wiener")
     assert old.wiener_ is None
     old.denoise(noisy)
     assert "wiener" not in {t["stage"] for t in old.denoise_info_.setting["mix"] or []}

@@ -16,7 +16,7 @@
 use ndarray::{Array1, Array2, Array3, ArrayView1, ArrayView2, ArrayView3, Axis, s};
 
 use crate::error::{Result, invalid};
-use crate::temporal::wiener::lagged_sums;
+use crate::temporal::wiener::{lagged_block, lagged_sums};
 use crate::validate::check_matrix;
 
 /// The ridge added to the observed frames' covariance, relative to its mean diagonal.
@@ -248,11 +248,7 @@ impl MotionPrior {
 
     /// `Cov(s_a, s_b)`, `k × k`.
     fn cov(&self, a: usize, b: usize) -> ArrayView2<'_, f64> {
-        if b >= a {
-            self.autocov.index_axis(Axis(0), b - a)
-        } else {
-            self.autocov.index_axis(Axis(0), a - b).reversed_axes()
-        }
+        lagged_block(&self.autocov, a, b)
     }
 
     /// The conditional mean of the poses at frames `want` given the poses of `x` at frames

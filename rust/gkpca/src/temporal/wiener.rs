@@ -209,14 +209,7 @@ impl WienerSmoother {
             "use a shorter half window",
         )?;
         // Σ + N + ridge, column-major for faer (symmetric, so the layout does not matter)
-        let cov = |r: usize, c: usize| {
-            let (a, b) = (r / d, c / d);
-            if b >= a {
-                self.autocov[[b - a, r % d, c % d]]
-            } else {
-                self.autocov[[a - b, c % d, r % d]]
-            }
-        };
+        let cov = |r: usize, c: usize| lagged_block(&self.autocov, r / d, c / d)[[r % d, c % d]];
         let mean_diag = (0..d).map(|j| self.autocov[[0, j, j]]).sum::<f64>() / d as f64;
         let ridge = (RIDGE * mean_diag).max(f64::MIN_POSITIVE);
         let l = faer::Mat::<f64>::from_fn(m, m, |r, c| {
@@ -336,6 +329,17 @@ impl WienerFilter {
         }
         out += &self.mean;
         Ok(out)
+    }
+}
+
+/// `Cov(c_a, c_b)` (`k × k`) of frames `a` and `b` from lagged covariances
+/// `R(τ) = E[c_t c_{t+τ}ᵀ]` (`(lags + 1) × k × k`): `R(b - a)` when `b >= a`, else
+/// `R(a - b)ᵀ`. The Wiener smoother's and the motion prior's block-Toeplitz covariances.
+pub(crate) fn lagged_block(autocov: &Array3<f64>, a: usize, b: usize) -> ArrayView2<'_, f64> {
+    if b >= a {
+        autocov.index_axis(Axis(0), b - a)
+    } else {
+        autocov.index_axis(Axis(0), a - b).reversed_axes()
     }
 }
 

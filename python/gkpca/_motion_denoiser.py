@@ -628,13 +628,10 @@ class MotionDenoiser(_Persistent):
             out["bone_lengths"] = self.bone_lengths_
         if self.noise_floor_ is not None:
             out["noise_floor"] = self.noise_floor_
-        prior = getattr(self, "motion_prior_", None)
-        if prior is not None:
-            out["prior.mean"], out["prior.axes"] = prior.mean, prior.axes
-            out["prior.autocov"] = prior.autocov
-        wiener = getattr(self, "wiener_", None)
-        if wiener is not None:
-            out["wiener.mean"], out["wiener.autocov"] = wiener.mean, wiener.autocov
+        for attr, (prefix, names, _) in _STORED.items():
+            part = getattr(self, attr, None)
+            if part is not None:
+                out.update({f"{prefix}.{k}": getattr(part, k) for k in names})
         for i, m in enumerate(self.models_):
             for key, a in m._state_arrays().items():
                 out[f"m{i}.{key}"] = a
@@ -643,15 +640,16 @@ class MotionDenoiser(_Persistent):
     def _state_scalars(self) -> dict[str, Any]:
         from ._io import _json_params
 
-        prior = getattr(self, "motion_prior_", None)
-        wiener = getattr(self, "wiener_", None)
+        frames = {}
+        for attr, (prefix, _, _) in _STORED.items():
+            part = getattr(self, attr, None)
+            frames[f"{prefix}_frames"] = part.frames if part is not None else None
         return {
             "fps": self.fps_,
             "train_sd": self.train_sd_,
             "n_features": self.n_features_in_,
             "fit_time": self.fit_time_,
-            "prior_frames": prior.frames if prior is not None else None,
-            "wiener_frames": wiener.frames if wiener is not None else None,
+            **frames,
             "rungs": [_jsonable(r) for r in self.rungs_],
             "models": [
                 {"params": _json_params(m), "scalars": m._state_scalars()} for m in self.models_
@@ -666,8 +664,8 @@ class MotionDenoiser(_Persistent):
         self.noise_floor_ = arrays.get("noise_floor")
         # a model file written before the prior (or the Wiener smoother) has none: whole-frame
         # gaps go without it (the Wiener candidates are left out)
-        self.motion_prior_ = _stored(_core.MotionPrior.from_parts, "prior", scalars, arrays)
-        self.wiener_ = _stored(_core.WienerSmoother.from_parts, "wiener", scalars, arrays)
+        for attr in _STORED:
+            setattr(self, attr, _stored(attr, scalars, arrays))
         models = []
         for i, m in enumerate(scalars["models"]):
             est = GreedyKernelPCADenoiser(**m["params"])
@@ -718,10 +716,19 @@ def _wiener_filters(wiener: Any, noise_std: NDArray[np.float64]) -> dict[int, An
     return out
 
 
-def _stored(build: Any, prefix: str, scalars: dict[str, Any], arrays: dict[str, Any]) -> Any:
-    """``build(*arrays, frames)`` of the parts a model file stores under ``prefix`` (arrays
-    ``prefix.*`` in ``build``'s order, scalar ``prefix_frames``), or None when it has none."""
-    names = {"prior": ("mean", "axes", "autocov"), "wiener": ("mean", "autocov")}[prefix]
+#: The parts of the model file beside the kernel models: attribute -> (prefix of their arrays
+#: ``prefix.name`` and scalar ``prefix_frames``, array names in ``from_parts``' order, the
+#: ``from_parts`` that rebuilds them). Files written before a part go without it.
+_STORED: dict[str, tuple[str, tuple[str, ...], Any]] = {
+    "motion_prior_": ("prior", ("mean", "axes", "autocov"), _core.MotionPrior.from_parts),
+    "wiener_": ("wiener", ("mean", "autocov"), _core.WienerSmoother.from_parts),
+}
+
+
+def _stored(attr: str, scalars: dict[str, Any], arrays: dict[str, Any]) -> Any:
+    """The part ``attr`` of :data:`_STORED` rebuilt from a model file's arrays and scalars, or
+    None when the file has none."""
+    prefix, names, build = _STORED[attr]
     parts = [arrays.get(f"{prefix}.{k}") for k in names]
     frames = scalars.get(f"{prefix}_frames")
     if frames is None or any(p is None for p in parts):
